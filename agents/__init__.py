@@ -1,0 +1,1 @@
+"""seaair agents: controllers for the missions (classical baselines and, with torch, DDPG / MADDPG)."""

@@ -1,0 +1,192 @@
+/* Eddy: an analytic ocean mesoscale eddy sampled at up to 8 probes (the vehicles' sensors).
+ *
+ * Eddy frame: centre (x0 + drift_u t, y0 + drift_v t), rotated by theta; elliptic radius
+ *   q = sqrt((x'/a)^2 + (y'/b)^2),  optionally wiggled:  rho = q (1 + wiggle_amp sin(m phi + omega t)).
+ * Temperature:
+ *   profile 1 (the paper's cone):  T = T_core - (T_core - T_edge) rho          (T_edge on rho = 1)
+ *   profile 2 (Gaussian):          T = T_bg + dTdy_bg (y - y0) + dT exp(-rho^2)
+ * Currents: geostrophic swirl from a Gaussian SSH, stream function Psi = S exp(-rho^2), u = -dPsi/dy,
+ * v = dPsi/dx, so the flow is divergence-free and runs along the isotherms. For a circular eddy of
+ * radius L the azimuthal speed is v_max sqrt(2e) (r/L) exp(-r^2/L^2): zero at the centre, peak |v_max| at
+ * r = L / sqrt(2). v_max > 0 turns counter-clockwise (cyclonic in the northern hemisphere), v_max < 0
+ * clockwise (anticyclonic, as a northern warm-core eddy). An ellipse uses L = sqrt(a b).
+ * Sensor noise: Gaussian, drawn from a counter-based generator keyed by (seed, time, probe), so a
+ * measurement is a pure function of when and where it is taken: reproducible by seed and unaffected by
+ * how often outputs are read or by FMU-state restores.
+ * The field is analytic in time, so doStep integrates nothing: outputs are evaluated at the new time.
+ */
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmu_model.h"
+#include "model_guid.h"
+#include "ode.h"
+
+#define NPROBE 8
+
+typedef struct {
+    /* parameters */
+    double x0, y0, drift_u, drift_v, a, b, theta;
+    int profile;
+    double T_core, T_edge, dT, T_bg, dTdy_bg, v_max, wiggle_amp;
+    int wiggle_mode;
+    double wiggle_omega, noise_std;
+    int seed;
+    /* inputs */
+    double px[NPROBE], py[NPROBE];
+    /* outputs */
+    double T[NPROBE], T_true[NPROBE], dTdx[NPROBE], dTdy[NPROBE], u[NPROBE], v[NPROBE];
+    double centre_x, centre_y;
+} Eddy;
+
+#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, unit, desc}
+#define PI_(name, start, lo, hi, desc) {#name, VT_INTEGER, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, NULL, desc}
+#define PROBE_IN(i)                                                                                          \
+    {"probe[" #i "].x", VT_REAL, CAUS_INPUT, F(Eddy, px[i - 1]), 0, -INF, INF, "m", "Probe " #i " position x"}, \
+    {"probe[" #i "].y", VT_REAL, CAUS_INPUT, F(Eddy, py[i - 1]), 0, -INF, INF, "m", "Probe " #i " position y"}
+#define PROBE_OUT(i)                                                                                                  \
+    {"probe[" #i "].T", VT_REAL, CAUS_OUTPUT, F(Eddy, T[i - 1]), 0, -INF, INF, "degC", "Measured temperature at probe " #i " (with sensor noise)"}, \
+    {"probe[" #i "].T_true", VT_REAL, CAUS_OUTPUT, F(Eddy, T_true[i - 1]), 0, -INF, INF, "degC", "True temperature at probe " #i}, \
+    {"probe[" #i "].dTdx", VT_REAL, CAUS_OUTPUT, F(Eddy, dTdx[i - 1]), 0, -INF, INF, "K/m", "True temperature gradient, x, at probe " #i}, \
+    {"probe[" #i "].dTdy", VT_REAL, CAUS_OUTPUT, F(Eddy, dTdy[i - 1]), 0, -INF, INF, "K/m", "True temperature gradient, y, at probe " #i}, \
+    {"probe[" #i "].u", VT_REAL, CAUS_OUTPUT, F(Eddy, u[i - 1]), 0, -INF, INF, "m/s", "Surface current, x, at probe " #i}, \
+    {"probe[" #i "].v", VT_REAL, CAUS_OUTPUT, F(Eddy, v[i - 1]), 0, -INF, INF, "m/s", "Surface current, y, at probe " #i}
+
+static const VarInfo VARS[] = {
+    P(x0, 300, -INF, INF, "m", "Eddy centre x at t = 0"),
+    P(y0, 200, -INF, INF, "m", "Eddy centre y at t = 0"),
+    P(drift_u, 0, -10, 10, "m/s", "Drift velocity of the centre, x (westward is negative)"),
+    P(drift_v, 0, -10, 10, "m/s", "Drift velocity of the centre, y"),
+    P(a, 300, 0, INF, "m", "Semi-axis along the eddy's own x axis (Gaussian: e-folding radius)"),
+    P(b, 150, 0, INF, "m", "Semi-axis along the eddy's own y axis (Gaussian: e-folding radius)"),
+    P(theta, 0, -INF, INF, "rad", "Orientation of the a axis, from +x counter-clockwise"),
+    PI_(profile, 1, 1, 2, "Temperature profile: 1 = linear cone (paper), 2 = Gaussian"),
+    P(T_core, 15, -5, 40, "degC", "Core temperature (profile 1)"),
+    P(T_edge, 10, -5, 40, "degC", "Temperature on the ellipse rho = 1 (profile 1)"),
+    P(dT, 2, -20, 20, "K", "Core temperature anomaly over the background (profile 2); > 0 warm eddy"),
+    P(T_bg, 20, -5, 40, "degC", "Background temperature at y = y0 (profile 2)"),
+    P(dTdy_bg, 0, -1, 1, "K/m", "Meridional background gradient (profile 2)"),
+    P(v_max, 0, -5, 5, "m/s", "Peak swirl speed; > 0 counter-clockwise, < 0 clockwise"),
+    P(wiggle_amp, 0, 0, 0.9, "1", "Relative isotherm deformation amplitude"),
+    PI_(wiggle_mode, 3, 0, 64, "Azimuthal wavenumber m of the isotherm deformation"),
+    P(wiggle_omega, 0, -INF, INF, "rad/s", "Angular frequency of the isotherm deformation"),
+    P(noise_std, 0, 0, 100, "K", "Standard deviation of the temperature sensor noise"),
+    PI_(seed, 1, 0, 2147483647, "Seed of the sensor noise"),
+    PROBE_IN(1), PROBE_IN(2), PROBE_IN(3), PROBE_IN(4), PROBE_IN(5), PROBE_IN(6), PROBE_IN(7), PROBE_IN(8),
+    PROBE_OUT(1), PROBE_OUT(2), PROBE_OUT(3), PROBE_OUT(4), PROBE_OUT(5), PROBE_OUT(6), PROBE_OUT(7), PROBE_OUT(8),
+    {"centre_x", VT_REAL, CAUS_OUTPUT, F(Eddy, centre_x), 0, -INF, INF, "m", "Eddy centre x"},
+    {"centre_y", VT_REAL, CAUS_OUTPUT, F(Eddy, centre_y), 0, -INF, INF, "m", "Eddy centre y"},
+};
+
+static int check(const void *mv, ModelMsg *msg) {
+    const Eddy *m = mv;
+    if (!(m->a > 0) || !(m->b > 0))
+        return snprintf(msg->text, sizeof msg->text, "semi-axes must be positive (a = %g, b = %g)", m->a, m->b), 1;
+    if (m->profile == 1 && !(m->T_core != m->T_edge))
+        return snprintf(msg->text, sizeof msg->text, "profile 1 needs T_core != T_edge"), 1;
+    return 0;
+}
+
+static void init(void *mv, double t0) {
+    (void)mv;
+    (void)t0;
+}
+
+static int step(void *mv, double t, double h, ModelMsg *msg) {
+    (void)mv, (void)t, (void)h, (void)msg;
+    return 0;
+}
+
+static uint64_t splitmix64(uint64_t x) {
+    x += 0x9E3779B97F4A7C15ull;
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+    return x ^ (x >> 31);
+}
+
+/* Standard normal draw keyed by (seed, t, probe): Box-Muller on two hashed uniforms. */
+static double gauss_at(int seed, double t, int probe) {
+    uint64_t tb;
+    t += 0.0;  /* -0.0 and 0.0 are the same instant */
+    memcpy(&tb, &t, sizeof tb);
+    uint64_t k = splitmix64(splitmix64((uint64_t)(uint32_t)seed) ^ splitmix64(tb) ^ ((uint64_t)probe << 56));
+    uint64_t k2 = splitmix64(k);
+    double u1 = ((k >> 11) + 1.0) * 0x1.0p-53;  /* (0, 1] */
+    double u2 = (k2 >> 11) * 0x1.0p-53;         /* [0, 1) */
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
+}
+
+typedef struct {
+    double T, dTdx, dTdy, u, v;
+} Sample;
+
+static Sample field(const Eddy *m, double t, double x, double y) {
+    double ct = cos(m->theta), st = sin(m->theta);
+    double dx = x - (m->x0 + m->drift_u * t), dy = y - (m->y0 + m->drift_v * t);
+    double xe = ct * dx + st * dy, ye = -st * dx + ct * dy;
+    double q = sqrt((xe / m->a) * (xe / m->a) + (ye / m->b) * (ye / m->b));
+    double rho = q, drho_xe = 0.0, drho_ye = 0.0;  /* rho and its gradient in the eddy frame */
+    if (q > 0.0) {
+        double dq_xe = xe / (m->a * m->a * q), dq_ye = ye / (m->b * m->b * q);
+        double w = 1.0, dw_xe = 0.0, dw_ye = 0.0;
+        if (m->wiggle_amp != 0.0) {
+            double r2 = xe * xe + ye * ye, arg = m->wiggle_mode * atan2(ye, xe) + m->wiggle_omega * t;
+            double k = m->wiggle_amp * m->wiggle_mode * cos(arg);
+            w = 1.0 + m->wiggle_amp * sin(arg);
+            dw_xe = k * (-ye / r2);
+            dw_ye = k * (xe / r2);
+        }
+        rho = q * w;
+        drho_xe = dq_xe * w + q * dw_xe;
+        drho_ye = dq_ye * w + q * dw_ye;
+    }
+    double drho_x = ct * drho_xe - st * drho_ye, drho_y = st * drho_xe + ct * drho_ye;
+    double g = exp(-rho * rho);
+    Sample s;
+    if (m->profile == 1) {
+        double slope = m->T_core - m->T_edge;
+        s.T = m->T_core - slope * rho;
+        s.dTdx = -slope * drho_x;
+        s.dTdy = -slope * drho_y;
+    } else {
+        s.T = m->T_bg + m->dTdy_bg * (y - m->y0) + m->dT * g;
+        s.dTdx = m->dT * g * (-2.0 * rho) * drho_x;
+        s.dTdy = m->dT * g * (-2.0 * rho) * drho_y + m->dTdy_bg;
+    }
+    double L = sqrt(m->a * m->b), S = -m->v_max * sqrt(2.0 * M_E) * L / 2.0;
+    double dpsi = S * g * (-2.0 * rho);  /* dPsi/drho */
+    s.u = -dpsi * drho_y;
+    s.v = dpsi * drho_x;
+    return s;
+}
+
+static void outputs(void *mv, double t) {
+    Eddy *m = mv;
+    m->centre_x = m->x0 + m->drift_u * t;
+    m->centre_y = m->y0 + m->drift_v * t;
+    for (int i = 0; i < NPROBE; i++) {
+        Sample s = field(m, t, m->px[i], m->py[i]);
+        m->T_true[i] = s.T;
+        m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(m->seed, t, i) : 0.0);
+        m->dTdx[i] = s.dTdx;
+        m->dTdy[i] = s.dTdy;
+        m->u[i] = s.u;
+        m->v[i] = s.v;
+    }
+}
+
+const ModelInfo MODEL = {
+    .name = "Eddy",
+    .description = "Ocean mesoscale eddy: temperature, gradient and geostrophic current at 8 probes",
+    .guid = MODEL_GUID,
+    .size = sizeof(Eddy),
+    .vars = VARS,
+    .nvars = sizeof VARS / sizeof VARS[0],
+    .default_stop_time = 600.0,
+    .default_step_size = 1.0,
+    .check = check,
+    .init = init,
+    .step = step,
+    .outputs = outputs,
+};

@@ -1,0 +1,1 @@
+"""seaair orchestrator: scenarios and SSP systems, the fmpy master algorithm, environments, traces."""

@@ -1,0 +1,1 @@
+"""seaair reports: metrics, figures and PDF reports made from MCAP traces."""
