@@ -1,16 +1,183 @@
-"""The `seaair` command line."""
+"""seaair: a co-simulation digital twin for sea-air cooperative observation of ocean eddies.
+
+Run FMUs and SSP systems, run mission scenarios into MCAP traces, and check partner FMUs against the
+role contracts. `seaair COMMAND --help` explains each command."""
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = Path("out")
+
+
+def _sets(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="sets", action="append", metavar="NAME=VALUE", default=[],
+                   help="override a parameter, e.g. --set eddy.noise_std=0.5 (repeatable); values are "
+                        "read as TOML: 1.5, 3, true, \"start\"")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .scenario import parse_sets
+    from .simulate import build_master, output_names, simulate, write_csv
+
+    master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time,
+                                     sets=parse_sets(args.sets))
+    names, columns = output_names(master, qualified)
+    out = Path(args.output) if args.output else Path(f"{Path(args.source).stem}.csv")
+    try:
+        if out.suffix == ".mcap":
+            from .recording import OutputRecorder
+            from .trace import TraceWriter
+
+            with TraceWriter(out) as trace:
+                master.start()
+                rec = OutputRecorder(trace, master)
+                rec.record(master.time)
+                for _ in range(int(round(args.stop_time / master.step_size))):
+                    master.step()
+                    rec.record(master.time)
+        else:
+            row, close = write_csv(out, columns)
+            try:
+                simulate(master, args.stop_time, names, row)
+            finally:
+                close()
+    finally:
+        master.close()
+    print(f"wrote {out} ({len(columns)} outputs, step {master.step_size:g} s, to t = {args.stop_time:g} s)")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .runner import run_plain
+    from .scenario import load_scenario, parse_sets
+
+    sets = parse_sets(args.sets)
+    if args.seed is not None:
+        sets["seed"] = args.seed
+    scenario = load_scenario(args.scenario, sets)
+    trace = Path(args.trace) if args.trace else DEFAULT_OUT / f"{scenario.name}-seed{scenario.seed}.mcap"
+    result = run_plain(scenario, trace, progress=not args.quiet)
+    print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to t = {result.sim_time:g} s; "
+          f"inputs held at their start values (no mission policy); trace {result.trace}")
+    if result.error:
+        print(f"error: {result.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .fmu import describe
+    from .roles import check_role
+
+    aliases = {}
+    for item in args.alias:
+        ours, sep, theirs = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--alias {item!r}: expected OUR_NAME=FMU_NAME, e.g. x=pos_x")
+        aliases[ours] = theirs
+    info = describe(args.fmu)
+    report = check_role(info, args.role, aliases, probes=args.probes)
+    print(f"{info.path.name} ({info.model_name}, FMI {info.fmi_version}, {info.generation_tool or 'unknown tool'}) "
+          f"as role '{args.role}':\n")
+    print(report.table())
+    if report.ok:
+        print(f"\nOK: {info.path.name} can play '{args.role}'.")
+        return 0
+    print(f"\nNot usable as '{args.role}': " + "; ".join(report.problems()), file=sys.stderr)
+    print("Map differently named variables with --alias OUR_NAME=FMU_NAME (in a scenario: "
+          "[components.NAME] aliases = {...}).", file=sys.stderr)
+    return 1
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .runner import run_plain
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, {"duration": args.duration} if args.duration else None)
+    trace = DEFAULT_OUT / "demo" / f"{scenario.name}.mcap"
+    print(f"demo: co-simulating {scenario.name} ({len(scenario.components)} FMUs: "
+          f"{', '.join(c.name for c in scenario.components)}) for {scenario.duration:g} s of simulated time.")
+    print("      No mission policy is applied yet: every FMU input is held at its start value.")
+    result = run_plain(scenario, trace, progress=True)
+    from .trace import read_trace
+
+    t = read_trace(result.trace)
+    counts = ", ".join(f"{topic} {t.message_count(topic)}" for topic in t.topics)
+    print(f"demo: {result.status}; trace {result.trace} ({counts})")
+    return 0 if result.status == "ok" else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="seaair", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("simulate", help="co-simulate one FMU or an SSP system, no mission",
+                       description="Plain co-simulation of an FMU or an SSP system (.ssd/.ssp): inputs at their "
+                                   "start values, every output at every communication point, t = 0 included.")
+    p.add_argument("source", metavar="FMU_OR_SSD", help="an .fmu, .ssd or .ssp file")
+    p.add_argument("--stop-time", type=float, default=10.0, metavar="T", help="end time [s] (default 10)")
+    p.add_argument("--step-size", type=float, default=None, metavar="H",
+                   help="communication step [s] (default: the FMU's default experiment step; required for systems)")
+    p.add_argument("-o", "--output", metavar="out.csv|out.mcap",
+                   help="CSV (columns: time, then every output) or MCAP trace (default: SOURCE.csv)")
+    _sets(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("run", help="run a scenario into an MCAP trace",
+                       description="Run a scenario (a shipped name such as isotherm-paper, or a .toml path) "
+                                   "from start to end and write its MCAP trace.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
+    p.add_argument("--seed", type=int, default=None, help="seed of this run (default: the scenario's)")
+    p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _sets(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="check an FMU against a role contract (eddy, usv, uav)",
+                       description="Print what an FMU offers against what the role needs; exits non-zero when "
+                                   "something required is missing or wrong.")
+    p.add_argument("fmu", metavar="FMU", help="the .fmu file")
+    p.add_argument("--role", required=True, choices=("eddy", "usv", "uav"), help="the role it should play")
+    p.add_argument("--alias", action="append", default=[], metavar="OUR_NAME=FMU_NAME",
+                   help="map one of our variable names to the FMU's (repeatable)")
+    p.add_argument("--probes", type=int, default=1, help="eddy role: how many probes it must serve (default 1)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("demo", help="the demo `make demo` runs",
+                       description="Run the default demo scenario into out/demo/ and say what was run.")
+    p.add_argument("--scenario", default="rendezvous-eddy", help="scenario (default rendezvous-eddy)")
+    p.add_argument("--duration", type=float, default=None, help="shorten the simulated time [s]")
+    p.set_defaults(func=cmd_demo)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="seaair", description=__doc__)
-    parser.add_subparsers(dest="command")
+    parser = build_parser()
     args = parser.parse_args(argv)
-    parser.print_help()
-    return 0 if args.command is None else 2
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    from .fmu import FmuError
+    from .master import MasterError
+    from .scenario import ScenarioError
+    from .ssp import SspError
+
+    handled: tuple[type[BaseException], ...] = (ScenarioError, SspError, FmuError, MasterError, FileNotFoundError,
+                                                 ValueError)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except handled as exc:
+        print(f"seaair {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"seaair {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -344,10 +344,10 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
+/* Also allowed after an error: FMI 2.0 lets a master restart from a state saved before it (2.1.3). */
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state) {
     Instance *c = comp;
-    if (!allowed(c, "fmi2SetFMUstate", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_TERMINATED))
-        return fmi2Error;
+    if (!allowed(c, "fmi2SetFMUstate", ANY_STATE)) return fmi2Error;
     const Snapshot *s = state;
     if (!s) return fail(c, "fmi2SetFMUstate: null state");
     c->dyn = s->dyn;

@@ -10,6 +10,9 @@
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
+#ifndef M_E  /* like M_PI, not ISO C99: absent under -std=c99 and from MSVC's math.h */
+#define M_E 2.71828182845904523536
+#endif
 
 #define ODE_MAX_STATES 16
 

@@ -1,0 +1,496 @@
+"""The master algorithm: fixed-step co-simulation of any set of FMI 2.0 / 3.0 co-simulation FMUs.
+
+Time is an integer tick: t_k = t0 + k * h, never an accumulated float. Each step, every component steps
+from t_k to t_{k+1} (a component with decimation d steps every d ticks with d * h), then connection values
+move from outputs to inputs through the SSP linear transformation (factor, offset) and the unit
+conversion between the two variables' units:
+- Jacobi (default): all components step on the inputs of t_k, then all connections update.
+- Gauss-Seidel: components step in order; each one's outputs reach later components' inputs at once.
+Reset between episodes restores an FMU-state snapshot taken after initialization, or calls fmi2Reset and
+initializes again, whichever the FMU supports; the chosen way is checked once against a fresh instance
+and replaced by re-instantiation when the FMU resets wrongly.
+The master knows nothing of missions: names are "component.variable" and values are numbers.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from .fmu import FmuError, FmuInfo, Instance, Port, describe, unit_conversion
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+RESET_STRATEGIES = ("snapshot", "reset", "reinstantiate")
+
+
+class ConnectionLike(Protocol):
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float
+    offset: float
+
+
+@dataclass
+class ComponentSpec:
+    """One component of a system: which FMU, its parameters, and how its variables are named."""
+
+    name: str
+    path: Path
+    parameters: dict[str, float | int | bool] = field(default_factory=dict)
+    aliases: dict[str, str] = field(default_factory=dict)  # our name -> the FMU's name
+    decimation: int = 1
+
+
+class MasterError(RuntimeError):
+    pass
+
+
+def split_name(qualified: str) -> tuple[str, str]:
+    comp, sep, var = qualified.partition(".")
+    if not sep or not comp or not var:
+        raise MasterError(f"{qualified!r} is not of the form component.variable")
+    return comp, var
+
+
+class Component:
+    """A component in the running system: its spec, its FMU instance and its reset bookkeeping."""
+
+    def __init__(self, spec: ComponentSpec):
+        self.spec = spec
+        self.name = spec.name
+        self.info: FmuInfo = describe(spec.path)
+        self.instance: Instance | None = None
+        self.strategy: str = "snapshot" if self.info.can_get_set_state else "reset"
+        self.verified = False
+        self.snapshot_ok = self.reset_ok = False
+        self.snapshot: object | None = None
+        self.applied: dict[str, float | int | bool] = {}
+
+    def reset_way(self, same_parameters: bool) -> str:
+        """How to get back to the start: a snapshot only holds the parameters it was taken with."""
+        if self.strategy == "snapshot" and same_parameters and self.snapshot is not None:
+            return "snapshot"
+        if self.strategy in ("snapshot", "reset") and self.reset_ok:
+            return "reset"
+        return "reinstantiate"
+
+    def fmu_name(self, name: str) -> str:
+        return self.spec.aliases.get(name, name)
+
+    def variable(self, name: str):
+        fmu_name = self.fmu_name(name)
+        var = self.info.variables.get(fmu_name)
+        if var is None:
+            alias = f" (alias of {name!r})" if fmu_name != name else ""
+            raise MasterError(f"component {self.name} ({self.info.path.name}) has no variable {fmu_name!r}{alias}")
+        return var
+
+    def new_instance(self) -> Instance:
+        inst = Instance(self.info, self.name)
+        inst.instantiate()
+        return inst
+
+
+@dataclass
+class _Link:
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    factor: float
+    offset: float
+    kind: str
+
+
+class Reader:
+    """Reads a fixed list of "component.variable" values with one FMI call per component and kind."""
+
+    def __init__(self, master: Master, names: Sequence[str]):
+        self.names = list(names)
+        self._master = master
+        self._plan = master._plan(self.names)
+        self._ports: list[tuple[Port, np.ndarray]] = []
+        self.values = np.zeros(len(self.names))
+        self._bind()
+
+    def _bind(self) -> None:
+        self._ports = [(self._master._components[c].instance.port(vs), idx) for c, vs, idx in self._plan]
+
+    def read(self) -> np.ndarray:
+        for port, idx in self._ports:
+            self.values[idx] = port.read()
+        return self.values
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(zip(self.names, self.read().tolist()))
+
+
+class Writer:
+    """Writes a fixed list of "component.variable" inputs with one FMI call per component and kind."""
+
+    def __init__(self, master: Master, names: Sequence[str]):
+        self.names = list(names)
+        for n in self.names:
+            if n in master._connected_inputs:
+                raise MasterError(f"{n} is fed by a connection; it cannot also be written directly")
+        self._master = master
+        self._plan = master._plan(self.names)
+        self._ports: list[tuple[Port, np.ndarray]] = []
+        self._bind()
+
+    def _bind(self) -> None:
+        self._ports = [(self._master._components[c].instance.port(vs), idx) for c, vs, idx in self._plan]
+
+    def write(self, values: Sequence[float] | np.ndarray) -> None:
+        values = np.asarray(values, dtype=float)
+        for port, idx in self._ports:
+            port.write(values[idx])
+
+
+class Master:
+    def __init__(
+        self,
+        components: Sequence[ComponentSpec],
+        connections: Iterable[ConnectionLike] = (),
+        *,
+        step_size: float,
+        start_time: float = 0.0,
+        stop_time: float | None = None,
+        algorithm: str = "jacobi",
+        reset_strategy: str | None = None,
+    ):
+        if algorithm not in ALGORITHMS:
+            raise MasterError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
+        if not step_size > 0:
+            raise MasterError(f"step size must be positive, not {step_size}")
+        self.step_size, self.start_time, self.stop_time, self.algorithm = step_size, start_time, stop_time, algorithm
+        self._components: dict[str, Component] = {}
+        for spec in components:
+            if spec.name in self._components:
+                raise MasterError(f"two components are named {spec.name!r}")
+            if spec.decimation < 1:
+                raise MasterError(f"{spec.name}: decimation must be >= 1")
+            self._components[spec.name] = comp = Component(spec)
+            if reset_strategy is not None:
+                if reset_strategy not in RESET_STRATEGIES:
+                    raise MasterError(f"reset strategy must be one of {RESET_STRATEGIES}, not {reset_strategy!r}")
+                if reset_strategy == "snapshot" and not comp.info.can_get_set_state:
+                    raise MasterError(f"{spec.name}: the FMU cannot get and set its state; no snapshot reset")
+                comp.strategy = reset_strategy
+        self.order = list(self._components)
+        self._links = [self._link(c) for c in connections]
+        self._connected_inputs = {f"{lk.dst}.{lk.dst_var}" for lk in self._links}
+        self.tick = 0
+        self.started = False
+        self._readers: list[Reader | Writer] = []
+
+    # ---- structure ----
+
+    @property
+    def components(self) -> Mapping[str, Component]:
+        return self._components
+
+    @property
+    def time(self) -> float:
+        return self.start_time + self.tick * self.step_size
+
+    def _component(self, name: str) -> Component:
+        try:
+            return self._components[name]
+        except KeyError:
+            raise MasterError(f"no component named {name!r} (have: {', '.join(self._components)})") from None
+
+    def _link(self, c: ConnectionLike) -> _Link:
+        src, dst = self._component(c.start_element), self._component(c.end_element)
+        sv, dv = src.variable(c.start_connector), dst.variable(c.end_connector)
+        if sv.causality not in ("output", "parameter", "calculatedParameter", "local"):
+            raise MasterError(f"connection source {src.name}.{c.start_connector} is an {sv.causality}, not an output")
+        if dv.causality not in ("input", "parameter"):
+            raise MasterError(f"connection target {dst.name}.{c.end_connector} is an {dv.causality}, not an input")
+        if sv.kind != dv.kind:
+            raise MasterError(f"connection {src.name}.{c.start_connector} -> {dst.name}.{c.end_connector} joins "
+                              f"a {sv.kind} to a {dv.kind}")
+        factor, offset = float(getattr(c, "factor", 1.0)), float(getattr(c, "offset", 0.0))
+        if sv.kind == "real" and not getattr(c, "suppress_unit_conversion", False):
+            try:
+                uf, uo = unit_conversion(src.info, sv.unit, dst.info, dv.unit)
+            except ValueError as exc:
+                where = f"{src.name}.{c.start_connector} -> {dst.name}.{c.end_connector}"
+                raise MasterError(f"connection {where}: {exc}") from None
+            # SSP: the linear transformation applies to the value in the source unit; then convert units
+            factor, offset = factor * uf, offset * uf + uo
+        return _Link(src.name, sv.name, dst.name, dv.name, factor, offset, sv.kind)
+
+    def _plan(self, names: Sequence[str]) -> list[tuple[str, list[str], np.ndarray]]:
+        """Group qualified names by (component, kind): [(component, fmu names, indices into names)]."""
+        groups: dict[tuple[str, str], tuple[list[str], list[int]]] = {}
+        for i, qn in enumerate(names):
+            cname, var = split_name(qn)
+            comp = self._component(cname)
+            v = comp.variable(var)
+            vs, idx = groups.setdefault((cname, v.kind), ([], []))
+            vs.append(v.name)
+            idx.append(i)
+        return [(c, vs, np.array(idx, dtype=np.intp)) for (c, _), (vs, idx) in groups.items()]
+
+    def reader(self, names: Sequence[str]) -> Reader:
+        self._require_started()
+        r = Reader(self, names)
+        self._readers.append(r)
+        return r
+
+    def writer(self, names: Sequence[str]) -> Writer:
+        self._require_started()
+        w = Writer(self, names)
+        self._readers.append(w)
+        return w
+
+    def _require_started(self) -> None:
+        if not self.started:
+            raise MasterError("start() the master first")
+
+    # ---- connections ----
+
+    def _prepare_links(self) -> None:
+        """Ports for every connection: per source component one read, per target component one write."""
+        src_vars: dict[str, list[str]] = {}
+        for lk in self._links:
+            if lk.kind == "real" and lk.src_var not in src_vars.setdefault(lk.src, []):
+                src_vars[lk.src].append(lk.src_var)
+        self._src_ports = {c: self._components[c].instance.port(vs) for c, vs in src_vars.items()}
+        offsets, pos = {}, 0
+        for c, vs in src_vars.items():
+            offsets[c] = pos
+            pos += len(vs)
+        self._src_slices = {c: slice(offsets[c], offsets[c] + len(vs)) for c, vs in src_vars.items()}
+        self._src_values = np.zeros(pos)
+        self._dst: dict[str, tuple[Port, np.ndarray, np.ndarray, np.ndarray]] = {}
+        dst_links: dict[str, list[_Link]] = {}
+        for lk in self._links:
+            if lk.kind == "real":
+                dst_links.setdefault(lk.dst, []).append(lk)
+        for c, lks in dst_links.items():
+            port = self._components[c].instance.port([lk.dst_var for lk in lks])
+            idx = np.array([offsets[lk.src] + src_vars[lk.src].index(lk.src_var) for lk in lks], dtype=np.intp)
+            self._dst[c] = (port, idx, np.array([lk.factor for lk in lks]), np.array([lk.offset for lk in lks]))
+        # which targets each source feeds, for Gauss-Seidel's immediate updates
+        self._feeds = {c: sorted({lk.dst for lk in self._links if lk.src == c}, key=self.order.index)
+                       for c in self._components}
+        self._discrete = [lk for lk in self._links if lk.kind != "real"]
+
+    def _read_sources(self, names: Iterable[str]) -> None:
+        for c in names:
+            port = self._src_ports.get(c)
+            if port is not None:
+                self._src_values[self._src_slices[c]] = port.read()
+
+    def _write_targets(self, names: Iterable[str]) -> None:
+        for c in names:
+            d = self._dst.get(c)
+            if d is not None:
+                port, idx, f, o = d
+                np.multiply(self._src_values[idx], f, out=port.values)
+                port.values += o
+                port.write()
+        for lk in self._discrete:
+            if lk.dst in names:
+                value = self._components[lk.src].instance.get_values([lk.src_var])[lk.src_var]
+                self._components[lk.dst].instance.set_values({lk.dst_var: value})
+
+    def _propagate_all(self) -> None:
+        self._read_sources(self.order)
+        self._write_targets(self.order)
+
+    # ---- lifecycle ----
+
+    def start(self) -> None:
+        """Instantiate every component, apply parameters, initialize, and exchange initial values."""
+        if self.started:
+            raise MasterError("already started; use reset()")
+        for comp in self._components.values():
+            comp.instance = comp.new_instance()
+        self._initialize(self._components.values())
+        self._prepare_links()
+        self._propagate_initial()
+        for comp in self._components.values():
+            if comp.strategy == "snapshot":
+                comp.snapshot = comp.instance.get_state()
+        self.started = True
+
+    def _initialize(self, comps: Iterable[Component], overrides: Mapping[str, Mapping] | None = None) -> None:
+        for comp in comps:
+            params = {**comp.spec.parameters, **(overrides or {}).get(comp.name, {})}
+            inst = comp.instance
+            if params:
+                try:
+                    inst.set_values({comp.fmu_name(k): v for k, v in params.items()})
+                except KeyError as exc:
+                    raise MasterError(str(exc.args[0])) from None
+            comp.applied = dict(params)
+            inst.enter_initialization(self.start_time, self.stop_time)
+
+    def _propagate_initial(self) -> None:
+        # Initial values: exchange in initialization mode (twice, so values one connection deep settle),
+        # leave it, and exchange once more so inputs match the outputs that initialization computed.
+        for _ in range(2):
+            self._propagate_all()
+        for comp in self._components.values():
+            comp.instance.exit_initialization()
+        self._propagate_all()
+
+    def step(self, n: int = 1) -> None:
+        """Advance n communication steps."""
+        h = self.step_size
+        for _ in range(n):
+            t = self.start_time + self.tick * h
+            if self.algorithm == "jacobi":
+                for name in self.order:
+                    comp = self._components[name]
+                    d = comp.spec.decimation
+                    if self.tick % d == 0:
+                        comp.instance.do_step(t, d * h)
+                self.tick += 1
+                self._propagate_all()
+            else:
+                for name in self.order:
+                    comp = self._components[name]
+                    d = comp.spec.decimation
+                    if self.tick % d == 0:
+                        comp.instance.do_step(t, d * h)
+                        self._read_sources((name,))
+                        self._write_targets(self._feeds[name])
+                self.tick += 1
+
+    def reset(self, parameters: Mapping[str, float | int | bool] | None = None) -> None:
+        """Back to the start time, with optional parameter changes ("component.variable" -> value)."""
+        self._require_started()
+        overrides: dict[str, dict] = {}
+        for qn, value in (parameters or {}).items():
+            cname, var = split_name(qn)
+            self._component(cname).variable(var)
+            overrides.setdefault(cname, {})[var] = value
+        self.tick = 0
+        fresh = []
+        for comp in self._components.values():
+            if not comp.verified:
+                self._verify_reset(comp)
+            wanted = {**comp.spec.parameters, **overrides.get(comp.name, {})}
+            way = comp.reset_way(same_parameters=wanted == comp.applied)
+            if way == "snapshot":
+                comp.instance.set_state(comp.snapshot)
+                continue
+            if way == "reinstantiate":
+                if comp.snapshot is not None:
+                    comp.instance.free_state(comp.snapshot)
+                    comp.snapshot = None
+                comp.instance.free()
+                comp.instance = comp.new_instance()
+            else:
+                comp.instance.reset()
+            fresh.append(comp)
+        if fresh:
+            self._initialize(fresh, overrides)
+            self._rebind()
+            for _ in range(2):
+                self._propagate_all()
+            for comp in fresh:
+                comp.instance.exit_initialization()
+        self._propagate_all()
+        for comp in fresh:
+            if comp.strategy == "snapshot" and comp.snapshot_ok:
+                if comp.snapshot is not None:
+                    comp.instance.free_state(comp.snapshot)
+                comp.snapshot = comp.instance.get_state()
+
+    def _rebind(self) -> None:
+        self._prepare_links()
+        for r in self._readers:
+            r._bind()
+
+    def _verify_reset(self, comp: Component, steps: int = 3) -> None:
+        """Once per component: do its fast resets give what a fresh instance gives? What fails is not used."""
+        comp.verified = True
+        outputs = [v.name for v in comp.info.outputs()]
+        h = self.step_size * comp.spec.decimation
+
+        def initialized(inst: Instance) -> None:
+            if comp.spec.parameters:
+                inst.set_values({comp.fmu_name(k): v for k, v in comp.spec.parameters.items()})
+            inst.enter_initialization(self.start_time, self.stop_time)
+            inst.exit_initialization()
+
+        def run(inst: Instance) -> list[dict]:
+            out = [inst.get_values(outputs)]
+            for k in range(steps):
+                inst.do_step(self.start_time + k * h, h)
+                out.append(inst.get_values(outputs))
+            return out
+
+        probe = comp.new_instance()
+        try:
+            initialized(probe)
+            state = probe.get_state() if comp.info.can_get_set_state else None
+            expected = run(probe)  # a fresh instance's trajectory
+            if state is not None:
+                try:
+                    probe.set_state(state)
+                    comp.snapshot_ok = run(probe) == expected
+                finally:
+                    probe.free_state(state)
+            try:
+                probe.reset()
+                initialized(probe)
+                comp.reset_ok = run(probe) == expected
+            except FmuError:
+                comp.reset_ok = False
+        except FmuError:
+            comp.snapshot_ok = comp.reset_ok = False
+        finally:
+            probe.free()
+        if comp.strategy == "snapshot" and not comp.snapshot_ok:
+            comp.strategy = "reset"
+        if comp.strategy == "reset" and not comp.reset_ok:
+            comp.strategy = "reinstantiate"
+
+    def close(self) -> None:
+        for comp in self._components.values():
+            if comp.instance is not None:
+                try:
+                    if comp.snapshot is not None:
+                        comp.instance.free_state(comp.snapshot)
+                        comp.snapshot = None
+                except FmuError:
+                    pass
+                comp.instance.free()
+                comp.instance = None
+        self.started = False
+
+    def __enter__(self) -> Master:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- slow-path access by name ----
+
+    def get(self, names: Sequence[str]) -> dict[str, float | int | bool]:
+        out = {}
+        for cname, vs, idx in self._plan(names):
+            vals = self._components[cname].instance.get_values(vs)
+            for i, v in zip(idx, vs):
+                out[names[i]] = vals[v]
+        return out
+
+    def set(self, values: Mapping[str, float | int | bool]) -> None:
+        by_comp: dict[str, dict] = {}
+        for qn, value in values.items():
+            cname, var = split_name(qn)
+            comp = self._component(cname)
+            by_comp.setdefault(cname, {})[comp.variable(var).name] = value
+        for cname, vals in by_comp.items():
+            self._components[cname].instance.set_values(vals)

@@ -1,0 +1,124 @@
+"""What every run records in its MCAP trace: metadata (the resolved scenario, every FMU's identity,
+seeds, versions), the scenario and system files as attachments, every component's outputs on
+`/fmu/<component>`, and a Foxglove scene of the vehicles."""
+from __future__ import annotations
+
+import json
+import platform
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+from .master import Master
+from .scenario import Scenario
+from .trace import TraceWriter, parse_start_time, vehicle_entity
+
+VEHICLE_COLORS = {"usv": (0.1, 0.45, 0.85, 1.0), "uav": (0.9, 0.3, 0.1, 1.0)}
+PACKAGES = ("seaair", "fmpy", "numpy", "mcap", "torch", "pettingzoo", "gymnasium")
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def fmu_identities(master: Master) -> dict[str, dict[str, str]]:
+    return {
+        name: {"model": c.info.model_name, "guid": c.info.guid, "sha256": c.info.sha256, "path": str(c.info.path),
+               "fmi_version": c.info.fmi_version, "generation_tool": c.info.generation_tool}
+        for name, c in master.components.items()
+    }
+
+
+def run_metadata(scenario: Scenario, master: Master, **extra: Any) -> dict[str, dict[str, str]]:
+    return {
+        "seaair.scenario": {"name": scenario.name, "resolved": json.dumps(scenario.resolved(), sort_keys=True)},
+        "seaair.fmus": {name: json.dumps(ident, sort_keys=True) for name, ident in fmu_identities(master).items()},
+        "seaair.seeds": {"scenario": str(scenario.seed)},
+        "seaair.versions": versions(),
+        **({"seaair.invocation": {k: str(v) for k, v in extra.items()}} if extra else {}),
+    }
+
+
+def run_attachments(scenario: Scenario) -> list[tuple[str, bytes, str]]:
+    out = []
+    if scenario.path is not None and Path(scenario.path).exists():
+        out.append((Path(scenario.path).name, Path(scenario.path).read_bytes(), "application/toml"))
+    if scenario.system_path.exists():
+        out.append((scenario.system_path.name, scenario.system_path.read_bytes(), "application/xml"))
+    return out
+
+
+def open_run_trace(path: str | Path, scenario: Scenario, master: Master, **extra: Any) -> TraceWriter:
+    return TraceWriter(
+        path,
+        start_time_ns=parse_start_time(scenario.start_time),
+        metadata=run_metadata(scenario, master, **extra),
+        attachments=run_attachments(scenario),
+    )
+
+
+_JSON_TYPES = {"real": "number", "integer": "integer", "boolean": "boolean"}
+
+
+class OutputRecorder:
+    """Writes every output of every component, one message per component per recorded step."""
+
+    def __init__(self, trace: TraceWriter, master: Master, roles: dict[str, str] | None = None):
+        self.trace, self.master = trace, master
+        self.roles = roles or {}
+        self.groups: list[tuple[str, list[str]]] = []
+        names: list[str] = []
+        for cname, comp in master.components.items():
+            outs = comp.info.outputs()
+            if not outs:
+                continue
+            schema = {
+                "type": "object",
+                "title": f"Outputs of {cname} ({comp.info.model_name})",
+                "properties": {v.name: {"type": _JSON_TYPES[v.kind], "description": _describe(v)} for v in outs},
+            }
+            trace.add_channel(f"/fmu/{cname}", f"seaair.fmu.{comp.info.model_name}", schema)
+            self.groups.append((cname, [v.name for v in outs]))
+            names += [f"{cname}.{v.name}" for v in outs]
+        self.kinds = [master.components[n.partition(".")[0]].variable(n.partition(".")[2]).kind for n in names]
+        self.reader = master.reader(names)
+
+    def values(self) -> dict[str, dict[str, Any]]:
+        vals = self.reader.read()
+        out, i = {}, 0
+        for cname, vars_ in self.groups:
+            payload = {}
+            for v in vars_:
+                x, kind = vals[i], self.kinds[i]
+                payload[v] = float(x) if kind == "real" else int(x) if kind == "integer" else bool(x)
+                i += 1
+            out[cname] = payload
+        return out
+
+    def record(self, t: float) -> dict[str, dict[str, Any]]:
+        values = self.values()
+        for cname, payload in values.items():
+            self.trace.write(f"/fmu/{cname}", t, payload)
+        return values
+
+    def scene(self, t: float, values: dict[str, dict[str, Any]]) -> None:
+        entities = []
+        for cname, payload in values.items():
+            role = self.roles.get(cname)
+            if role in VEHICLE_COLORS and "x" in payload and "y" in payload:
+                heading = payload.get("psi", payload.get("cog", 0.0))
+                size = (40.0, 16.0, 8.0) if role == "usv" else (60.0, 60.0, 10.0)
+                entities.append(vehicle_entity(cname, payload["x"], payload["y"], heading, VEHICLE_COLORS[role],
+                                               size=size, shape="cube" if role == "usv" else "sphere"))
+        if entities:
+            self.trace.scene_update(t, entities)
+
+
+def _describe(v: Any) -> str:
+    return f"{v.description} [{v.unit}]" if v.unit else v.description

@@ -1,0 +1,89 @@
+"""Plain co-simulation of one FMU or a system, with no mission: what `seaair simulate` runs.
+
+Inputs keep their start values (or --set values); every output is recorded at every communication
+point, t = 0 included, into CSV (`time` then every output) or an MCAP trace.
+"""
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .fmu import describe
+from .master import ComponentSpec, Master, MasterError, split_name
+from .ssp import read_ssd
+
+
+def build_master(
+    source: str | Path, *, step_size: float | None, stop_time: float, sets: Mapping[str, Any] | None = None
+) -> tuple[Master, bool]:
+    """A master for an .fmu (one component named after its model) or an .ssd/.ssp system.
+
+    Returns the master and whether output names should be qualified with the component name."""
+    source = Path(source)
+    sets = dict(sets or {})
+    if source.suffix.lower() == ".fmu":
+        info = describe(source)
+        name = info.model_identifier
+        params = {k.partition(".")[2] if k.startswith(name + ".") else k: v for k, v in sets.items()}
+        for k in params:
+            if k not in info.variables:
+                raise MasterError(f"--set {k}: {source.name} has no variable {k!r}")
+        h = step_size or info.default_step or 1.0
+        return Master([ComponentSpec(name, source, params)], step_size=h, stop_time=stop_time), False
+    system = read_ssd(source)
+    params: dict[str, dict[str, Any]] = {n: {} for n in system.components}
+    for qn, value in {**system.parameters, **sets}.items():
+        comp, var = split_name(qn)
+        if comp not in params:
+            raise MasterError(f"--set {qn}: the system has no component {comp!r} ({', '.join(params)})")
+        params[comp][var] = value
+    specs = [ComponentSpec(n, c.source, params[n]) for n, c in system.components.items()]
+    if step_size is None:
+        raise MasterError("a system needs --step-size")
+    return Master(specs, system.connections, step_size=step_size, stop_time=stop_time), True
+
+
+def output_names(master: Master, qualified: bool) -> tuple[list[str], list[str]]:
+    """(qualified names to read, column names to write) of every output of every component."""
+    names, columns = [], []
+    for comp in master.components.values():
+        for v in comp.info.outputs():
+            names.append(f"{comp.name}.{v.name}")
+            columns.append(f"{comp.name}.{v.name}" if qualified else v.name)
+    return names, columns
+
+
+def simulate(
+    master: Master,
+    stop_time: float,
+    names: list[str],
+    on_row: Callable[[float, np.ndarray], None],
+) -> int:
+    """Run from the start to stop_time, calling on_row(t, outputs) at every communication point."""
+    steps = int(round(stop_time / master.step_size))
+    master.start()
+    reader = master.reader(names)
+    on_row(master.time, reader.read())
+    for _ in range(steps):
+        master.step()
+        on_row(master.time, reader.read())
+    return steps
+
+
+def write_csv(path: Path, columns: list[str]) -> tuple[Callable[[float, np.ndarray], None], Callable[[], None]]:
+    f = open(path, "w", newline="")
+    w = csv.writer(f)
+    w.writerow(["time", *columns])
+
+    def row(t: float, values: np.ndarray) -> None:
+        w.writerow([repr(float(t)), *(repr(float(x)) for x in values)])
+
+    return row, f.close
+
+
+def split_output_name(qualified: str) -> tuple[str, str]:
+    return split_name(qualified)

@@ -1,0 +1,1003 @@
+"""MCAP traces: the one file every run, training run and report reads or writes.
+
+Layout of a trace (see design.md, "Traces (MCAP)"):
+
+* Messages are JSON (message encoding ``json``, schema encoding ``jsonschema``), serialized
+  deterministically, so two runs with the same inputs give byte-identical message data.
+* Log time = publish time = ``start_time_ns`` + simulation time in ns. The start time is a fixed UTC
+  default (2026-01-01), or the scenario's, so traces are reproducible and Foxglove shows a real date.
+* Anything non-deterministic (wall clock, status) goes into metadata only: the ``seaair.run`` record,
+  written on close. ``seaair.trace`` (written first) holds the time base the reader needs.
+* Events go to ``/events`` as ``foxglove.Log`` (for Foxglove's Log panel) and, with their structured
+  fields, to ``/events/detail`` as ``seaair.Event`` (for reports); the Log schema has no room for fields.
+* Chunked, indexed, with a summary section (the mcap Writer's defaults), so readers can seek.
+
+A trace cut short (crash, kill, full disk) lacks its summary; :func:`read_trace` then reads it as a
+stream, keeps every complete chunk, and reports ``complete=False`` with the reason.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import re
+import time
+import warnings
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from .foxglove_schemas import (
+    FOXGLOVE_SCHEMAS,
+    LINE_LOOP,
+    LINE_STRIP,
+    LOG_LEVELS,
+    LOG_SCHEMA,
+    SCENE_UPDATE_SCHEMA,
+)
+
+__all__ = [
+    "DEFAULT_START_TIME_NS",
+    "EVENTS_DETAIL_TOPIC",
+    "EVENTS_TOPIC",
+    "EVENT_SCHEMA",
+    "SCHEMAS",
+    "SCENE_TOPIC",
+    "Trace",
+    "TraceError",
+    "TraceWriter",
+    "canonical_json",
+    "format_time_ns",
+    "parse_start_time",
+    "polyline_entity",
+    "read_trace",
+    "scene_update_payload",
+    "sim_time_ns",
+    "vehicle_entity",
+]
+
+# 2026-01-01T00:00:00Z: fixed so that traces are reproducible and do not show 1970 in Foxglove.
+DEFAULT_START_TIME_NS = 1_767_225_600 * 1_000_000_000
+
+EVENTS_TOPIC = "/events"
+EVENTS_DETAIL_TOPIC = "/events/detail"
+SCENE_TOPIC = "/scene"
+MAP_FRAME = "map"
+
+TRACE_METADATA = "seaair.trace"  # time base and format, written when the trace opens
+RUN_METADATA = "seaair.run"  # wall clock and status, written when it closes
+_RESERVED_METADATA = (TRACE_METADATA, RUN_METADATA)
+FORMAT_VERSION = "1"
+
+EVENT_SCHEMA: dict[str, Any] = {
+    "title": "seaair.Event",
+    "description": "A run event with its structured fields (mirrors the foxglove.Log message on /events)",
+    "type": "object",
+    "properties": {
+        "time": {"type": "number", "description": "Simulation time [s]"},
+        "name": {"type": "string", "description": "Event name, e.g. 'run.error'"},
+        "level": {"type": "string", "enum": ["debug", "info", "warning", "error", "fatal"]},
+        "message": {"type": "string", "description": "Human-readable message"},
+        "fields": {"type": "object", "description": "Structured, JSON-serializable details"},
+    },
+    "required": ["time", "name", "level", "message", "fields"],
+}
+
+_LEVEL_ALIASES = {"warn": "warning", "critical": "fatal"}
+_LEVEL_NAMES = {value: name for name, value in LOG_LEVELS.items()}
+
+
+class TraceError(Exception):
+    """A trace cannot be written or read as asked; the message says which file and why."""
+
+
+# --- time base ------------------------------------------------------------------------------------
+
+_ISO_RE = re.compile(
+    r"^(?P<date>\d{4}-\d{2}-\d{2})[T ](?P<time>\d{2}:\d{2}(?::\d{2})?)(?:\.(?P<frac>\d{1,9}))?"
+    r"(?P<tz>Z|[+-]\d{2}:?\d{2})?$"
+)
+_EPOCH = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
+
+
+def parse_start_time(text: str) -> int:
+    """Parse an ISO 8601 UTC timestamp (``"2026-03-01T00:00:00Z"``, fractions to ns) into Unix ns.
+
+    Integer arithmetic throughout, so the result is exact. A timestamp without a zone is taken as UTC,
+    since scenarios give UTC start times.
+    """
+    match = _ISO_RE.match(text.strip())
+    if match is None:
+        raise ValueError(f"start time {text!r} is not an ISO 8601 timestamp like '2026-01-01T00:00:00Z'")
+    tz = match["tz"] or "Z"
+    tz = "+00:00" if tz == "Z" else (tz if ":" in tz else f"{tz[:3]}:{tz[3:]}")
+    clock = match["time"] if match["time"].count(":") == 2 else match["time"] + ":00"
+    try:
+        moment = _dt.datetime.fromisoformat(f"{match['date']}T{clock}{tz}")
+    except ValueError as exc:
+        raise ValueError(f"start time {text!r} is not a valid date and time: {exc}") from None
+    delta = moment - _EPOCH
+    seconds = delta.days * 86_400 + delta.seconds
+    frac_ns = int((match["frac"] or "0").ljust(9, "0"))
+    ns = seconds * 1_000_000_000 + frac_ns
+    if ns < 0:
+        raise ValueError(f"start time {text!r} is before 1970, which MCAP log times cannot express")
+    return ns
+
+
+def format_time_ns(ns: int) -> str:
+    """Unix ns as an ISO 8601 UTC string with ns precision (for metadata a person reads)."""
+    seconds, frac = divmod(ns, 1_000_000_000)
+    moment = _EPOCH + _dt.timedelta(seconds=seconds)
+    return moment.strftime("%Y-%m-%dT%H:%M:%S") + (f".{frac:09d}" if frac else "") + "Z"
+
+
+def sim_time_ns(sim_time_s: float | int) -> int:
+    """Simulation time in s -> integer ns, rounded to the nearest ns (so 0.1 * 3 gives 300000000).
+
+    Prefer integer ticks where the caller has them: ``TraceWriter.write_ns(topic, k * step_ns, ...)``.
+    """
+    if isinstance(sim_time_s, (int, np.integer)) and not isinstance(sim_time_s, bool):
+        return int(sim_time_s) * 1_000_000_000
+    value = float(sim_time_s)
+    if not math.isfinite(value):
+        raise ValueError(f"simulation time must be finite, got {sim_time_s!r}")
+    return round(value * 1e9)
+
+
+# --- deterministic JSON ---------------------------------------------------------------------------
+
+
+def _jsonable(obj: Any, where: str = "payload") -> Any:
+    """Plain JSON types only: NaN/inf become None (JSON has no NaN), numpy becomes Python."""
+    if obj is None or isinstance(obj, (str, bool)):
+        return obj
+    if isinstance(obj, int):
+        return int(obj)  # also flattens int subclasses (IntEnum) to plain int
+    if isinstance(obj, float):
+        return float(obj) if math.isfinite(obj) else None  # float(): np.float64 is a float subclass
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist(), where)
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item(), where)
+    if isinstance(obj, Mapping):
+        out = {}
+        for key, value in obj.items():
+            if isinstance(key, (bool, np.bool_)) or not isinstance(key, (str, int, np.integer)):
+                raise TypeError(f"{where} has a key {key!r} of type {type(key).__name__}; keys must be str")
+            name = str(key)
+            out[name] = _jsonable(value, f"{where}.{name}")
+        return out
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(value, f"{where}[{i}]") for i, value in enumerate(obj)]
+    raise TypeError(f"{where} has a value of type {type(obj).__name__}, which is not JSON-serializable")
+
+
+def canonical_json(payload: Any) -> bytes:
+    """The one serialization of a payload: sorted keys, no spaces, no NaN, numpy converted."""
+    return json.dumps(_jsonable(payload), sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _metadata_record(name: str, data: Mapping[str, Any]) -> dict[str, str]:
+    # MCAP metadata is str -> str; other values are stored as canonical JSON text.
+    record: dict[str, str] = {}
+    for key, value in data.items():
+        if not isinstance(key, str):
+            raise TypeError(f"metadata {name!r} has a non-str key {key!r}")
+        record[key] = value if isinstance(value, str) else canonical_json(value).decode()
+    return record
+
+
+def _pick_compression() -> CompressionType:
+    # The mcap package decompresses whatever it can import; use the best codec present, else none.
+    try:
+        import zstandard  # noqa: F401
+
+        return CompressionType.ZSTD
+    except ImportError:
+        pass
+    try:
+        import lz4.frame  # noqa: F401
+
+        return CompressionType.LZ4
+    except ImportError:
+        return CompressionType.NONE
+
+
+def _foxglove_time(ns: int) -> dict[str, int]:
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _normalize_level(level: str | int) -> str:
+    if isinstance(level, int) and not isinstance(level, bool):
+        if level not in _LEVEL_NAMES or level == 0:
+            raise ValueError(f"event level {level} is not 1..5 (DEBUG, INFO, WARNING, ERROR, FATAL)")
+        return _LEVEL_NAMES[level]
+    name = str(level).lower()
+    name = _LEVEL_ALIASES.get(name, name)
+    if name not in LOG_LEVELS or name == "unknown":
+        raise ValueError(f"event level {level!r} is not one of debug, info, warning, error, fatal")
+    return name
+
+
+# --- writer ---------------------------------------------------------------------------------------
+
+
+class TraceWriter:
+    """Writes one MCAP trace. Use as a context manager so that any exit finishes the file::
+
+        with TraceWriter(path, metadata={"seaair.scenario": {...}}) as trace:
+            trace.add_channel("/usv_0/state", "seaair.UsvState", schema)
+            trace.write("/usv_0/state", t, {"x": x, "y": y})
+
+    An exception (KeyboardInterrupt included) leaving the block is recorded as an error event at the
+    last simulation time written, the file is finished, and the exception propagates.
+
+    ``decimate={"/topic": n}`` keeps every n-th message of that topic (the first one kept); events are
+    never decimated. ``chunk_size`` bounds what a crash can lose: only the chunk being filled.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        start_time_ns: int = DEFAULT_START_TIME_NS,
+        metadata: Mapping[str, Mapping[str, Any]] | None = None,
+        attachments: Sequence[tuple[str, bytes, str]] | None = None,
+        decimate: Mapping[str, int] | None = None,
+        chunk_size: int = 1024 * 1024,
+    ) -> None:
+        if isinstance(start_time_ns, bool) or not isinstance(start_time_ns, (int, np.integer)):
+            raise TypeError(f"start_time_ns must be an int of Unix ns, got {start_time_ns!r}")
+        if start_time_ns < 0:
+            raise ValueError(f"start_time_ns must be >= 0, got {start_time_ns}")
+        self.path = Path(path)
+        self.start_time_ns = int(start_time_ns)
+        self._decimate: dict[str, int] = {}
+        for topic, every in (decimate or {}).items():
+            if topic in (EVENTS_TOPIC, EVENTS_DETAIL_TOPIC):
+                raise ValueError(f"{topic} is never decimated: every event must reach the trace")
+            if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+                raise ValueError(f"decimate[{topic!r}] must be an int >= 1, got {every!r}")
+            self._decimate[topic] = every
+        for name in metadata or {}:
+            if name in _RESERVED_METADATA:
+                raise ValueError(f"metadata name {name!r} is reserved for the trace writer")
+
+        self._wall_start_ns = time.time_ns()
+        self._mono_start = time.monotonic()
+        self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (channel id, schema name, data)
+        self._schema_ids: dict[tuple[str, bytes], int] = {}
+        self._seen: dict[str, int] = {}  # messages offered per topic, for decimation
+        self._written: dict[str, int] = {}
+        self._last_sim_ns = 0
+        self._finished = False
+
+        self._stream = open(self.path, "wb")  # closed in _finish()
+        try:
+            self._writer = Writer(self._stream, chunk_size=chunk_size, compression=_pick_compression())
+            self._writer.start(profile="", library=f"seaair.trace/{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
+            # Written first, outside chunks, so that even a truncated trace keeps its time base.
+            self._writer.add_metadata(
+                TRACE_METADATA,
+                {
+                    "format_version": FORMAT_VERSION,
+                    "start_time_ns": str(self.start_time_ns),
+                    "start_time_utc": format_time_ns(self.start_time_ns),
+                    "time_base": "log_time = publish_time = start_time_ns + simulation time in ns",
+                    "decimate": canonical_json(self._decimate).decode(),
+                },
+            )
+            for name, data in (metadata or {}).items():
+                self.add_metadata(name, data)
+            for name, data, media_type in attachments or ():
+                self.add_attachment(name, data, media_type)
+            self.add_channel(EVENTS_TOPIC, "foxglove.Log", LOG_SCHEMA)
+            self.add_channel(EVENTS_DETAIL_TOPIC, "seaair.Event", EVENT_SCHEMA)
+        except BaseException:
+            self._stream.close()
+            raise
+
+    # -- setup ------------------------------------------------------------------------------------
+
+    def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
+        """Add a metadata record (str -> str; other values are stored as canonical JSON text)."""
+        self._check_open()
+        self._writer.add_metadata(name, _metadata_record(name, data))
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
+        """Attach a file (scenario, system file). Its times are the start time, to stay reproducible."""
+        self._check_open()
+        self._writer.add_attachment(
+            create_time=self.start_time_ns,
+            log_time=self.start_time_ns,
+            name=name,
+            media_type=media_type,
+            data=bytes(data),
+        )
+
+    def add_channel(self, topic: str, schema_name: str, json_schema: Mapping[str, Any]) -> None:
+        """Register a JSON topic. Registering it again with the same schema is a no-op."""
+        self._check_open()
+        data = canonical_json(json_schema)
+        known = self._channels.get(topic)
+        if known is not None:
+            if known[1:] != (schema_name, data):
+                raise TraceError(
+                    f"topic {topic!r} is already registered with schema {known[1]!r}, a different one"
+                )
+            return
+        schema_id = self._schema_ids.get((schema_name, data))
+        if schema_id is None:
+            schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema", data=data)
+            self._schema_ids[(schema_name, data)] = schema_id
+        channel_id = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+        self._channels[topic] = (channel_id, schema_name, data)
+
+    # -- messages ---------------------------------------------------------------------------------
+
+    def write(self, topic: str, sim_time_s: float | int, payload: Mapping[str, Any]) -> bool:
+        """Write a message at simulation time ``sim_time_s`` [s]. Returns False if decimation dropped it."""
+        return self.write_ns(topic, sim_time_ns(sim_time_s), payload)
+
+    def write_ns(self, topic: str, sim_ns: int, payload: Mapping[str, Any]) -> bool:
+        """Like :meth:`write` with an exact integer simulation time in ns (e.g. ``tick * step_ns``)."""
+        self._check_open()
+        if isinstance(sim_ns, bool) or not isinstance(sim_ns, (int, np.integer)):
+            raise TypeError(f"sim_ns must be an int number of ns, got {sim_ns!r}; use write() for seconds")
+        if topic not in self._channels:
+            known = ", ".join(sorted(self._channels))
+            raise TraceError(f"unknown topic {topic!r}: call add_channel() for it first (known: {known})")
+        sim_ns = int(sim_ns)
+        seen = self._seen.get(topic, 0)
+        self._seen[topic] = seen + 1
+        self._last_sim_ns = max(self._last_sim_ns, sim_ns)
+        every = self._decimate.get(topic, 1)
+        if seen % every:
+            return False
+        self._add(topic, sim_ns, canonical_json(payload))
+        return True
+
+    def _add(self, topic: str, sim_ns: int, data: bytes) -> None:
+        log_time = self.start_time_ns + sim_ns
+        if log_time < 0:
+            raise ValueError(
+                f"simulation time {sim_ns} ns is before the epoch for start {self.start_time_ns}"
+            )
+        channel_id = self._channels[topic][0]
+        sequence = self._written.get(topic, 0)
+        self._written[topic] = sequence + 1
+        self._writer.add_message(
+            channel_id=channel_id, log_time=log_time, publish_time=log_time, data=data, sequence=sequence
+        )
+
+    def event(
+        self, sim_time_s: float | int, name: str, message: str, level: str | int = "info", **fields: Any
+    ) -> None:
+        """Record an event: ``foxglove.Log`` on /events, ``seaair.Event`` (with fields) on /events/detail."""
+        self._event_ns(sim_time_ns(sim_time_s), name, message, level, fields)
+
+    def _event_ns(
+        self, sim_ns: int, name: str, message: str, level: str | int, fields: Mapping[str, Any]
+    ) -> None:
+        self._check_open()
+        level_name = _normalize_level(level)
+        self._last_sim_ns = max(self._last_sim_ns, sim_ns)
+        log = {
+            "timestamp": _foxglove_time(self.start_time_ns + sim_ns),
+            "level": LOG_LEVELS[level_name],
+            "message": str(message),
+            "name": str(name),
+            "file": "",  # no source location: it would differ between checkouts and break reproducibility
+            "line": 0,
+        }
+        detail = {
+            "time": sim_ns / 1e9,
+            "name": str(name),
+            "level": level_name,
+            "message": str(message),
+            "fields": _jsonable(dict(fields), "event fields"),
+        }
+        self._add(EVENTS_TOPIC, sim_ns, canonical_json(log))
+        self._add(EVENTS_DETAIL_TOPIC, sim_ns, canonical_json(detail))
+
+    def scene_update(
+        self,
+        sim_time_s: float | int,
+        entities: Iterable[Mapping[str, Any]],
+        *,
+        deletions: Iterable[Mapping[str, Any]] = (),
+        topic: str = SCENE_TOPIC,
+    ) -> bool:
+        """Write a ``foxglove.SceneUpdate`` (registering ``topic`` on first use), stamped at the sim time."""
+        if topic not in self._channels:
+            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
+        sim_ns = sim_time_ns(sim_time_s)
+        payload = scene_update_payload(
+            entities, timestamp_ns=self.start_time_ns + sim_ns, deletions=deletions
+        )
+        return self.write_ns(topic, sim_ns, payload)
+
+    def flush(self) -> None:
+        """Close the current chunk and push it to disk, so that a crash after this loses nothing before it."""
+        self._check_open()
+        self._writer.flush()
+
+    # -- finishing --------------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        return self._finished
+
+    @property
+    def last_sim_time_s(self) -> float:
+        return self._last_sim_ns / 1e9
+
+    def close(self, error: str | None = None) -> None:
+        """Finish the file (idempotent). With ``error``, first record it as a ``run.error`` event."""
+        if self._finished:
+            return
+        status = "ok"
+        if error is not None:
+            status = "error"
+            self._event_ns(self._last_sim_ns, "run.error", error, "error", {})
+        self._finish(status, error)
+
+    def _finish(self, status: str, error: str | None) -> None:
+        if self._finished:
+            return
+        self._finished = True  # first, so that a failure below is not retried on a half-written file
+        try:
+            wall_end_ns = time.time_ns()
+            run = {
+                "status": status,
+                "wall_start_utc": format_time_ns(self._wall_start_ns),
+                "wall_end_utc": format_time_ns(wall_end_ns),
+                "wall_elapsed_s": f"{time.monotonic() - self._mono_start:.6f}",
+                "last_sim_time_s": repr(self._last_sim_ns / 1e9),
+                "messages_written": canonical_json(self._written).decode(),
+            }
+            if error is not None:
+                run["error"] = error
+            self._writer.add_metadata(RUN_METADATA, run)
+            self._writer.finish()
+        finally:
+            self._stream.close()
+
+    def _check_open(self) -> None:
+        if self._finished:
+            raise TraceError(f"trace {self.path} is already closed")
+
+    def __enter__(self) -> TraceWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc is None:
+            self.close()
+            return
+        # Record the failure, finish the file, and let the original exception propagate: a problem
+        # while finishing must not replace it, so it only becomes a warning.
+        interrupted = not isinstance(exc, Exception)
+        text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        try:
+            if not self._finished:
+                self._event_ns(
+                    self._last_sim_ns,
+                    "run.interrupted" if interrupted else "run.error",
+                    text,
+                    "error",
+                    {"exception_type": type(exc).__name__, "exception_message": str(exc)},
+                )
+        except Exception as secondary:
+            warnings.warn(f"could not record the error in trace {self.path}: {secondary}", stacklevel=2)
+        try:
+            self._finish("interrupted" if interrupted else "error", text)
+        except Exception as secondary:
+            warnings.warn(f"could not finish trace {self.path}: {secondary}", stacklevel=2)
+
+
+# --- Foxglove scene builders ----------------------------------------------------------------------
+
+Color = Sequence[float] | Mapping[str, float] | str
+
+
+def _color(color: Color) -> dict[str, float]:
+    """RGBA in 0..1 from (r, g, b[, a]), {"r", "g", "b"[, "a"]} or "#rrggbb[aa]"."""
+    if isinstance(color, str):
+        text = color.lstrip("#")
+        if len(text) not in (6, 8) or not re.fullmatch(r"[0-9a-fA-F]+", text):
+            raise ValueError(f"color {color!r} is not '#rrggbb' or '#rrggbbaa'")
+        parts = [int(text[i : i + 2], 16) / 255.0 for i in range(0, len(text), 2)]
+    elif isinstance(color, Mapping):
+        parts = [color["r"], color["g"], color["b"], color.get("a", 1.0)]
+    else:
+        parts = list(color)
+    if len(parts) == 3:
+        parts.append(1.0)
+    if len(parts) != 4:
+        raise ValueError(f"color {color!r} needs 3 or 4 components")
+    r, g, b, a = (float(p) for p in parts)
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def _yaw_pose(x: float, y: float, z: float, heading: float) -> dict[str, Any]:
+    half = 0.5 * float(heading)
+    return {
+        "position": {"x": float(x), "y": float(y), "z": float(z)},
+        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+    }
+
+
+def _entity(
+    entity_id: str, frame_id: str, timestamp_ns: int, **primitives: list[dict[str, Any]]
+) -> dict[str, Any]:
+    # Every field present, as Foxglove's own writers do, so no viewer has to guess defaults.
+    entity: dict[str, Any] = {
+        "timestamp": _foxglove_time(timestamp_ns),
+        "frame_id": frame_id,
+        "id": str(entity_id),
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [],
+    }
+    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
+        entity[kind] = primitives.get(kind, [])
+    return entity
+
+
+def vehicle_entity(
+    entity_id: str,
+    x: float,
+    y: float,
+    heading: float,
+    color: Color,
+    *,
+    z: float = 0.0,
+    size: tuple[float, float, float] = (20.0, 8.0, 4.0),
+    shape: str = "cube",
+    label: str | None = None,
+    frame_id: str = MAP_FRAME,
+    timestamp_ns: int = 0,
+) -> dict[str, Any]:
+    """A ``foxglove.SceneEntity`` for a vehicle at (x, y) [m] in the map frame.
+
+    ``heading`` [rad] is counter-clockwise from +x (the USV model's ψ, ẋ = U cos ψ). The body is a cube
+    (or a sphere, e.g. for the UAV) turned to the heading, with an arrow along it and a text label.
+    ``timestamp_ns`` is overwritten by :meth:`TraceWriter.scene_update`.
+    """
+    if shape not in ("cube", "sphere"):
+        raise ValueError(f"vehicle shape must be 'cube' or 'sphere', got {shape!r}")
+    rgba = _color(color)
+    pose = _yaw_pose(x, y, z, heading)
+    length, width, height = (float(s) for s in size)
+    body = {"pose": pose, "size": {"x": length, "y": width, "z": height}, "color": rgba}
+    arrow = {
+        "pose": pose,
+        "shaft_length": length,
+        "shaft_diameter": 0.25 * width,
+        "head_length": 0.5 * length,
+        "head_diameter": 0.6 * width,
+        "color": rgba,
+    }
+    text = {
+        "pose": _yaw_pose(x, y, z + height + 0.5 * length, 0.0),
+        "billboard": True,
+        "font_size": 14.0,
+        "scale_invariant": True,
+        "color": rgba,
+        "text": str(entity_id if label is None else label),
+    }
+    return _entity(entity_id, frame_id, timestamp_ns, **{f"{shape}s": [body]}, arrows=[arrow], texts=[text])
+
+
+def polyline_entity(
+    entity_id: str,
+    points: Iterable[Sequence[float]] | np.ndarray,
+    color: Color,
+    *,
+    thickness: float = 2.0,
+    scale_invariant: bool = True,
+    closed: bool = False,
+    z: float = 0.0,
+    frame_id: str = MAP_FRAME,
+    timestamp_ns: int = 0,
+) -> dict[str, Any]:
+    """A ``foxglove.SceneEntity`` with one line through ``points`` ((x, y) or (x, y, z) [m]), e.g. the
+    target isotherm or a track. ``closed`` draws a loop; ``thickness`` is in pixels when
+    ``scale_invariant``, else metres. Non-finite points are dropped (a contour may have gaps)."""
+    pts = []
+    for point in points:  # rows of an (n, 2) / (n, 3) array, or sequences
+        coords = [float(c) for c in point]
+        if len(coords) not in (2, 3):
+            raise ValueError(f"polyline point {point!r} needs 2 or 3 coordinates")
+        px, py, pz = coords[0], coords[1], (coords[2] if len(coords) == 3 else float(z))
+        if math.isfinite(px) and math.isfinite(py) and math.isfinite(pz):
+            pts.append({"x": px, "y": py, "z": pz})
+    line = {
+        "type": LINE_LOOP if closed else LINE_STRIP,
+        "pose": _yaw_pose(0.0, 0.0, 0.0, 0.0),
+        "thickness": float(thickness),
+        "scale_invariant": bool(scale_invariant),
+        "points": pts,
+        "color": _color(color),
+        "colors": [],
+        "indices": [],
+    }
+    return _entity(entity_id, frame_id, timestamp_ns, lines=[line])
+
+
+def scene_update_payload(
+    entities: Iterable[Mapping[str, Any]],
+    *,
+    timestamp_ns: int | None = None,
+    deletions: Iterable[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
+    """A ``foxglove.SceneUpdate`` message; with ``timestamp_ns`` every entity is stamped with it."""
+    stamped = []
+    for entity in entities:
+        entity = dict(entity)  # shallow copy: never alter the caller's entity
+        if timestamp_ns is not None:
+            entity["timestamp"] = _foxglove_time(timestamp_ns)
+        stamped.append(entity)
+    return {"deletions": [dict(d) for d in deletions], "entities": stamped}
+
+
+# --- reader ---------------------------------------------------------------------------------------
+
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+class _NoSummary(Exception):
+    """The footer is intact but points to no summary section."""
+
+
+class _Scan:
+    """What one sequential pass over a (possibly damaged) MCAP stream could read."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.messages: list[Message] = []
+        self.metadata: list[Metadata] = []
+        self.attachments: list[Attachment] = []
+        self.problem: str | None = None
+        self.saw_header = False
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc)
+    name = type(exc).__name__
+    if name == "EndOfFile" or not text:
+        return "the file ends in the middle of a record" if name == "EndOfFile" else name
+    return f"{name}: {text}"
+
+
+def _scan_stream(path: Path) -> _Scan:
+    """Read records front to back, keeping everything up to the first unreadable one.
+
+    Chunks are parsed here one by one so that a chunk whose content is damaged is skipped while later
+    ones are still read (its record length is intact, so the stream stays in step).
+    """
+    scan = _Scan()
+    with open(path, "rb") as f:
+        records = StreamReader(f, skip_magic=False, emit_chunks=True).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except Exception as exc:  # damaged data can fail in any decoder
+                scan.problem = _describe(exc)
+                break
+            scan.saw_header = True
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception as exc:
+                    scan.problem = scan.problem or f"a damaged chunk was skipped ({_describe(exc)})"
+                    continue
+            else:
+                inner = [record]
+            for item in inner:
+                if isinstance(item, Schema):
+                    scan.schemas[item.id] = item
+                elif isinstance(item, Channel):
+                    scan.channels[item.id] = item
+                elif isinstance(item, Message):
+                    scan.messages.append(item)
+                elif isinstance(item, Metadata):
+                    scan.metadata.append(item)
+                elif isinstance(item, Attachment):
+                    scan.attachments.append(item)
+    return scan
+
+
+class Trace:
+    """A trace read back. Topics, schemas, metadata and attachments are read when it opens; message
+    payloads are decoded per topic on first use and cached (do not modify the returned dicts).
+
+    ``complete`` is False, with ``problem`` saying why in a sentence, when the file lacks its summary
+    (the run did not finish it) or part of it could not be read; what could be read is still there.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: dict[str, bytes] = {}
+        self.start_time_ns = DEFAULT_START_TIME_NS
+        self._channels: dict[str, Channel] = {}
+        self._schema_names: dict[str, str] = {}
+        self._schema_data: dict[str, bytes] = {}
+        self._counts: dict[str, int] | None = None  # from the summary's statistics
+        self._raw: dict[str, list[tuple[int, bytes]]] | None = None
+        self._decoded: dict[str, list[tuple[float, dict[str, Any]]]] = {}
+        self._complete = True
+        self._problem: str | None = None
+        self._open()
+
+    # -- loading ----------------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        try:
+            with open(self.path, "rb") as f:
+                head = f.read(len(_MAGIC))
+        except FileNotFoundError:
+            raise TraceError(f"{self.path} does not exist") from None
+        except OSError as exc:
+            raise TraceError(f"{self.path} cannot be read: {exc}") from None
+        if head != _MAGIC:
+            why = "the file is empty" if not head else "it does not start with the MCAP magic bytes"
+            raise TraceError(f"{self.path} is not an MCAP trace: {why}")
+        try:
+            self._open_indexed()
+        except _NoSummary:
+            self._open_streamed("its footer says it has no summary section (index)")
+        except Exception:  # no readable footer: the writer never finished the file
+            self._open_streamed(
+                "it ends without the summary section a finished trace has (the run writing it stopped)"
+            )
+
+    def _open_indexed(self) -> None:
+        with open(self.path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            if summary is None:
+                raise _NoSummary()
+            channels = sorted(summary.channels.values(), key=lambda c: c.id)
+            metadata = list(reader.iter_metadata())
+            attachments = list(reader.iter_attachments())
+        self._set_records(summary.schemas, channels, metadata, attachments)
+        if summary.statistics is not None:
+            by_id = summary.statistics.channel_message_counts
+            self._counts = {c.topic: by_id.get(c.id, 0) for c in channels}
+
+    def _open_streamed(self, reason: str) -> None:
+        scan = _scan_stream(self.path)
+        self._complete = False
+        if not scan.saw_header:
+            self._problem = (
+                f"{self.path} is incomplete: its MCAP header cannot be read ({scan.problem}), so nothing in "
+                "it is readable."
+            )
+        else:
+            tail = f" (reading stopped because {scan.problem})" if scan.problem else ""
+            self._problem = (
+                f"{self.path} is incomplete: {reason}. It was read front to back instead, and "
+                f"{len(scan.messages)} messages written before the cut were recovered{tail}."
+            )
+        self._set_records(scan.schemas, list(scan.channels.values()), scan.metadata, scan.attachments)
+        self._bucket(scan.messages)
+
+    def _set_records(
+        self,
+        schemas: Mapping[int, Schema],
+        channels: Sequence[Channel],
+        metadata: Sequence[Metadata],
+        attachments: Sequence[Attachment],
+    ) -> None:
+        for channel in channels:
+            self._channels[channel.topic] = channel
+            schema = schemas.get(channel.schema_id)
+            self._schema_names[channel.topic] = schema.name if schema is not None else ""
+            self._schema_data[channel.topic] = schema.data if schema is not None else b""
+        for record in metadata:
+            self.metadata[record.name] = dict(record.metadata)  # a repeated name: the later record wins
+        for record in attachments:
+            self.attachments[record.name] = bytes(record.data)
+        base = self.metadata.get(TRACE_METADATA, {}).get("start_time_ns")
+        if base is not None and base.isdigit():
+            self.start_time_ns = int(base)
+
+    def _bucket(self, messages: Iterable[Message]) -> None:
+        by_id = {channel.id: topic for topic, channel in self._channels.items()}
+        raw: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in self._channels}
+        for message in messages:
+            topic = by_id.get(message.channel_id)
+            if topic is not None:
+                raw[topic].append((message.log_time, bytes(message.data)))
+        for items in raw.values():
+            items.sort(key=lambda item: item[0])  # stable: equal times keep their written order
+        self._raw = raw
+
+    def _load_raw(self) -> dict[str, list[tuple[int, bytes]]]:
+        # One pass for all topics: every chunk holds all topics, so per-topic reads would decompress
+        # the whole file once per topic.
+        if self._raw is None:
+            try:
+                with open(self.path, "rb") as f:
+                    reader = make_reader(f, validate_crcs=True)  # a damaged chunk must fail, not decode
+                    messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
+                self._bucket(messages)
+            except Exception as exc:  # a damaged chunk in a finished file
+                scan = _scan_stream(self.path)
+                self._complete = False
+                self._problem = (
+                    f"{self.path} is damaged: its messages could not all be read ({_describe(exc)}), so it "
+                    f"was read sequentially up to the damage ({len(scan.messages)} messages)."
+                )
+                self._bucket(scan.messages)
+        assert self._raw is not None
+        return self._raw
+
+    # -- what is in it ----------------------------------------------------------------------------
+
+    @property
+    def complete(self) -> bool:
+        """True when the file was finished and every message in it could be read."""
+        self._load_raw()  # a damaged chunk shows only when messages are read
+        return self._complete
+
+    @property
+    def problem(self) -> str | None:
+        """Why the trace is not complete, in a sentence; None when it is."""
+        self._load_raw()
+        return self._problem
+
+    @property
+    def topics(self) -> list[str]:
+        """Topics in registration order (including topics without messages)."""
+        return list(self._channels)
+
+    @property
+    def schemas(self) -> dict[str, str]:
+        """Topic -> schema name (``foxglove.Log``, ``seaair.Event``, ...)."""
+        return dict(self._schema_names)
+
+    def json_schema(self, topic: str) -> dict[str, Any]:
+        """The JSON Schema registered for ``topic``."""
+        self._check_topic(topic)
+        data = self._schema_data[topic]
+        return json.loads(data) if data else {}
+
+    def sim_time_s(self, log_time_ns: int) -> float:
+        """Log time (Unix ns) -> simulation time [s] of this trace."""
+        return (log_time_ns - self.start_time_ns) / 1e9
+
+    def _check_topic(self, topic: str) -> None:
+        if topic not in self._channels:
+            raise TraceError(f"{self.path} has no topic {topic!r} (topics: {', '.join(self._channels)})")
+
+    def message_count(self, topic: str) -> int:
+        """Number of messages on ``topic`` (from the summary when there is one, without reading them)."""
+        self._check_topic(topic)
+        if self._raw is None and self._counts is not None:
+            return self._counts.get(topic, 0)
+        return len(self._load_raw()[topic])
+
+    def raw_messages(self, topic: str) -> list[tuple[int, bytes]]:
+        """(log time ns, message bytes) in log-time order: the exact record, for comparing runs."""
+        self._check_topic(topic)
+        return list(self._load_raw()[topic])
+
+    def messages(self, topic: str) -> Iterator[tuple[float, dict[str, Any]]]:
+        """(simulation time [s], payload) in log-time order."""
+        return iter(self._decode(topic))
+
+    def _decode(self, topic: str) -> list[tuple[float, dict[str, Any]]]:
+        self._check_topic(topic)
+        cached = self._decoded.get(topic)
+        if cached is not None:
+            return cached
+        encoding = self._channels[topic].message_encoding
+        if encoding != "json":
+            raise TraceError(f"{self.path}: topic {topic!r} has message encoding {encoding!r}, not json")
+        decoded = []
+        for log_time, data in self._load_raw()[topic]:
+            try:
+                payload = json.loads(data)
+            except ValueError as exc:
+                raise TraceError(f"{self.path}: a message on {topic!r} is not valid JSON ({exc})") from None
+            decoded.append((self.sim_time_s(log_time), payload))
+        self._decoded[topic] = decoded
+        return decoded
+
+    def table(self, topic: str, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """Columns of a topic: ``"time"`` (simulation time [s]) and one per scalar field.
+
+        Nested objects are flattened with dots (``pose.position.x``); lists and strings are left out.
+        A column whose values are all bool is bool, all int is int64, otherwise float64 with NaN where
+        a message lacks the field or has null (NaN was written as null). A payload key ``time`` is not
+        a column: ``"time"`` always means the simulation time.
+        """
+        rows = [(t, _flatten(payload)) for t, payload in self._decode(topic)]
+        if fields is None:
+            names: dict[str, None] = {}
+            for _, flat in rows:
+                for key, value in flat.items():
+                    if key != "time" and _is_scalar_number(value):
+                        names[key] = None
+            columns = list(names)
+        else:
+            columns = [f for f in fields if f != "time"]
+            for name in columns:
+                values = [flat[name] for _, flat in rows if name in flat]
+                if rows and not values:
+                    raise TraceError(f"{self.path}: no message on {topic!r} has a field {name!r}")
+                bad = next((v for v in values if v is not None and not _is_scalar_number(v)), None)
+                if bad is not None:
+                    raise TraceError(
+                        f"{self.path}: field {name!r} on {topic!r} is not numeric (e.g. {bad!r})"
+                    )
+        out: dict[str, np.ndarray] = {"time": np.array([t for t, _ in rows], dtype=float)}
+        for name in columns:
+            values = [flat.get(name) for _, flat in rows]
+            out[name] = _column(values)
+        return out
+
+    def events(self) -> list[dict[str, Any]]:
+        """The run's events (``seaair.Event`` dicts: time, name, level, message, fields) in time order."""
+        if EVENTS_DETAIL_TOPIC not in self._channels:
+            return []
+        return [payload for _, payload in self._decode(EVENTS_DETAIL_TOPIC)]
+
+    def __repr__(self) -> str:
+        state = "complete" if self._complete else "incomplete"
+        return f"Trace({str(self.path)!r}, {len(self._channels)} topics, {state})"
+
+
+def _flatten(payload: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(payload, dict):
+        return {prefix or "value": payload}
+    flat: dict[str, Any] = {}
+    for key, value in payload.items():
+        name = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _is_scalar_number(value: Any) -> bool:
+    return isinstance(value, (bool, int, float))
+
+
+def _column(values: list[Any]) -> np.ndarray:
+    present = [v for v in values if v is not None and _is_scalar_number(v)]
+    if len(present) == len(values) and values:
+        if all(isinstance(v, bool) for v in present):
+            return np.array(present, dtype=bool)
+        if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+            return np.array(present, dtype=np.int64)
+    return np.array([float(v) if v is not None and _is_scalar_number(v) else math.nan for v in values])
+
+
+def read_trace(path: str | Path) -> Trace:
+    """Open a trace for reading. Raises :class:`TraceError` only for a file that is missing or is not
+    MCAP at all; a truncated or damaged trace opens with ``complete=False`` and a ``problem``."""
+    return Trace(Path(path))
+
+
+# The schema registry, re-exported so callers need one import for traces.
+SCHEMAS: dict[str, dict[str, Any]] = {**FOXGLOVE_SCHEMAS, "seaair.Event": EVENT_SCHEMA}

@@ -1,0 +1,32 @@
+"""Shared fixtures: the built FMUs and the shipped scenarios, located from the repository root."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_DIR = ROOT / "build" / "fmus"
+SCENARIOS = ROOT / "scenarios"
+
+
+def built_fmu(name: str) -> Path:
+    path = FMU_DIR / f"{name}.fmu"
+    if not path.exists():
+        pytest.fail(f"{path} is missing: build the FMUs first with `make fmus`")
+    return path
+
+
+@pytest.fixture(scope="session")
+def eddy_fmu() -> Path:
+    return built_fmu("Eddy")
+
+
+@pytest.fixture(scope="session")
+def usv_fmu() -> Path:
+    return built_fmu("USV")
+
+
+@pytest.fixture(scope="session")
+def uav_fmu() -> Path:
+    return built_fmu("UAV")
