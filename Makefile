@@ -4,6 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 FMUS   := build/fmus/Eddy.fmu build/fmus/USV.fmu build/fmus/UAV.fmu
+# Test fixtures (fmus/testing), not models: `make SEAAIR_TEST_FMUS=OFF fmus` leaves them out.
+SEAAIR_TEST_FMUS ?= ON
+TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu)
 FMU_SOURCES := $(shell find fmus -type f 2>/dev/null)
 
 .PHONY: all venv fmus test demo bench lint clean
@@ -19,13 +22,13 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 # The FMI headers come from the installed fmpy (its c-code folder).
-$(FMUS) &: $(STAMP) $(FMU_SOURCES)
+$(FMUS) $(TEST_FMUS) &: $(STAMP) $(FMU_SOURCES)
 	cmake -S fmus -B build/cmake -DCMAKE_BUILD_TYPE=Release -DPython3_EXECUTABLE=$(abspath $(BIN)/python) \
-	      -DFMU_OUTPUT_DIR=$(abspath build/fmus) >/dev/null
+	      -DFMU_OUTPUT_DIR=$(abspath build/fmus) -DSEAAIR_TEST_FMUS=$(SEAAIR_TEST_FMUS) >/dev/null
 	cmake --build build/cmake --parallel 2
-	@touch $(FMUS)
+	@touch $(FMUS) $(TEST_FMUS)
 
-fmus: $(FMUS)
+fmus: $(FMUS) $(TEST_FMUS)
 
 test: fmus
 	$(BIN)/python -m pytest -q

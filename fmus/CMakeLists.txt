@@ -1,5 +1,6 @@
 # Builds each model into an FMI 2.0 co-simulation FMU: build/fmus/<Name>.fmu with modelDescription.xml
 # (generated from the model's variable table), binaries/<platform>/<Name>.so and sources/.
+# With SEAAIR_TEST_FMUS (default ON), also the test fixtures of testing/ into build/fmus/testing/.
 cmake_minimum_required(VERSION 3.16)
 project(seaair_fmus C)
 
@@ -96,3 +97,10 @@ endfunction()
 add_fmu(USV usv/usv.c)
 add_fmu(Eddy eddy/eddy.c)
 add_fmu(UAV uav/uav.c)
+
+# Test fixtures (a partner-style FMI 2.0 USV with fault injection, a minimal FMI 3.0 FMU), packaged apart
+# into <FMU_OUTPUT_DIR>/testing/: see testing/CMakeLists.txt. They are not models and are not shipped.
+option(SEAAIR_TEST_FMUS "Also build the test-fixture FMUs of fmus/testing into FMU_OUTPUT_DIR/testing" ON)
+if(SEAAIR_TEST_FMUS)
+  add_subdirectory(testing)
+endif()

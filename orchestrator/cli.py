@@ -52,7 +52,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .runner import run_plain
     from .scenario import load_scenario, parse_sets
 
     sets = parse_sets(args.sets)
@@ -60,13 +59,42 @@ def cmd_run(args: argparse.Namespace) -> int:
         sets["seed"] = args.seed
     scenario = load_scenario(args.scenario, sets)
     trace = Path(args.trace) if args.trace else DEFAULT_OUT / f"{scenario.name}-seed{scenario.seed}.mcap"
-    result = run_plain(scenario, trace, progress=not args.quiet)
-    print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to t = {result.sim_time:g} s; "
-          f"inputs held at their start values (no mission policy); trace {result.trace}")
+    if args.policy is None:
+        from .runner import run_plain
+
+        result = run_plain(scenario, trace, progress=not args.quiet)
+        print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to "
+              f"t = {result.sim_time:g} s with inputs at their start values (no --policy); trace {result.trace}")
+    else:
+        from agents.policy import load_policy
+
+        from .envs import make
+        from .runner import run_mission
+
+        env = make(scenario)
+        policy = load_policy(args.policy, env)
+        result = run_mission(env, policy, trace, seed=scenario.seed, progress=not args.quiet,
+                             policy_label=args.policy)
+        print(f"{result.status}: {scenario.name}, seed {scenario.seed}, policy {args.policy}, "
+              f"t = {result.sim_time:g} s; trace {result.trace}")
+        print(format_metrics(result.metrics))
     if result.error:
         print(f"error: {result.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def format_metrics(metrics: dict) -> str:
+    lines = []
+    for k, v in metrics.items():
+        if isinstance(v, float):
+            lines.append(f"  {k:24s} {v:.4g}")
+        elif isinstance(v, dict):
+            lines.append(f"  {k:24s} " + ", ".join(f"{a}: {x:.4g}" if isinstance(x, float) else f"{a}: {x}"
+                                                  for a, x in v.items()))
+        else:
+            lines.append(f"  {k:24s} {v}")
+    return "\n".join(lines)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -134,6 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
     p.add_argument("--seed", type=int, default=None, help="seed of this run (default: the scenario's)")
     p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
+    p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
+                   help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
+                        "headings by contour), random, or a trained policy folder or name in agents/pretrained/; "
+                        "without it the FMUs run with inputs at their start values")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sets(p)
     p.set_defaults(func=cmd_run)

@@ -180,7 +180,7 @@ def describe(path: str | Path) -> FmuInfo:
         can_get_set_state=bool(cs.canGetAndSetFMUstate),
         can_serialize_state=bool(cs.canSerializeFMUstate),
         can_vary_step=bool(cs.canHandleVariableCommunicationStepSize),
-        default_step=md.defaultExperiment.stepSize if md.defaultExperiment else None,
+        default_step=_number(md.defaultExperiment.stepSize) if md.defaultExperiment else None,  # fmpy gives text
         model_description=md,
     )
     with _cache_lock:

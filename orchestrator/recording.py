@@ -88,6 +88,8 @@ class OutputRecorder:
             names += [f"{cname}.{v.name}" for v in outs]
         self.kinds = [master.components[n.partition(".")[0]].variable(n.partition(".")[2]).kind for n in names]
         self.reader = master.reader(names)
+        self._poses = {c: p for c in master.components if self.roles.get(c) in VEHICLE_COLORS
+                       and (p := _pose_outputs(master.components[c])) is not None}
 
     def values(self) -> dict[str, dict[str, Any]]:
         vals = self.reader.read()
@@ -110,14 +112,28 @@ class OutputRecorder:
     def scene(self, t: float, values: dict[str, dict[str, Any]]) -> None:
         entities = []
         for cname, payload in values.items():
-            role = self.roles.get(cname)
-            if role in VEHICLE_COLORS and "x" in payload and "y" in payload:
-                heading = payload.get("psi", payload.get("cog", 0.0))
+            role, pose = self.roles.get(cname), self._poses.get(cname)
+            if pose is not None:
+                x, y, psi, to_m = pose
+                heading = payload[psi] if psi else 0.0
                 size = (40.0, 16.0, 8.0) if role == "usv" else (60.0, 60.0, 10.0)
-                entities.append(vehicle_entity(cname, payload["x"], payload["y"], heading, VEHICLE_COLORS[role],
-                                               size=size, shape="cube" if role == "usv" else "sphere"))
+                entities.append(vehicle_entity(cname, to_m * payload[x], to_m * payload[y], heading,
+                                               VEHICLE_COLORS[role], size=size,
+                                               shape="cube" if role == "usv" else "sphere"))
         if entities:
             self.trace.scene_update(t, entities)
+
+
+def _pose_outputs(comp: Any) -> tuple[str, str, str | None, float] | None:
+    """A vehicle's position and heading outputs by the FMU's own names (a partner FMU's aliases applied),
+    and the factor that takes its position unit to metres (a partner may give km)."""
+    outputs = {v.name: v for v in comp.info.outputs()}
+    x, y = comp.fmu_name("x"), comp.fmu_name("y")
+    if x not in outputs or y not in outputs:
+        return None
+    psi = next((comp.fmu_name(n) for n in ("psi", "cog") if comp.fmu_name(n) in outputs), None)
+    unit = comp.info.units.get(outputs[x].unit or "")
+    return x, y, psi, unit.factor if unit is not None else 1.0
 
 
 def _describe(v: Any) -> str:

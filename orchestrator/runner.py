@@ -10,12 +10,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from .fmu import FmuError
 from .master import MasterError
 from .recording import OutputRecorder, open_run_trace
 from .scenario import Scenario
+
+AGENT_STEP_SCHEMA = {
+    "type": "object",
+    "title": "One decision of one agent",
+    "properties": {
+        "observation": {"type": "array", "items": {"type": "number"}},
+        "action": {"type": "array", "items": {"type": "number"}},
+        "reward": {"type": "number"},
+        "terminated": {"type": "boolean"},
+        "truncated": {"type": "boolean"},
+        "cross_track_m": {"type": ["number", "null"], "description": "true cross-track distance (mission 1) [m]"},
+        "data_left": {"type": ["number", "null"], "description": "fraction of the USV's data not yet read"},
+        "decision_time": {"type": "number", "description": "simulation time the decision was taken [s]"},
+    },
+}
+METRICS_SCHEMA = {"type": "object", "title": "Episode metrics from ground truth"}
 
 SCENE_PERIOD_S = 10.0  # the Foxglove scene is a view, not data: a few frames a minute are enough
 
@@ -60,7 +77,82 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
             error = str(exc)
             fields = {"component": exc.component, "call": exc.call} if isinstance(exc, FmuError) else {}
             trace.event(master.time, "fmu_error", error, level="error", **fields)
+            trace.close(error, record=False)  # so that the trace's run status says "error", not "ok"
         finally:
             master.close()
     return RunResult(trace_path, "failed" if error else "ok", steps_done,
                      scenario.step_size * steps_done, error)
+
+
+def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | None = None,
+                progress: bool = False, policy_label: str | None = None) -> RunResult:
+    """One episode of a mission env with a policy (anything with reset(env) and act(obs, infos)), into a
+    trace: every co-simulation step's FMU outputs, every decision's observations, actions and rewards, the
+    mission's events and its metrics. The caller builds both, so the orchestrator never imports agents."""
+    scenario: Scenario = env.scenario
+    policy_spec = policy_label or getattr(policy, "name", type(policy).__name__)
+    trace_path = Path(trace_path)
+    trace_path.parent.mkdir(parents=True, exist_ok=True)
+    decimation = int(scenario.trace.get("decimation", 1))
+    scene_every = max(decimation, int(math.ceil(SCENE_PERIOD_S / scenario.step_size)))
+    error, metrics, decisions = None, {}, 0
+    seed = scenario.seed if seed is None else seed
+    with open_run_trace(trace_path, scenario, env.master, mode="mission", policy=policy_spec, seed=seed) as trace:
+        try:
+            for agent in env.possible_agents:
+                trace.add_channel(f"/agents/{agent}", "seaair.AgentStep", AGENT_STEP_SCHEMA)
+            trace.add_channel("/mission/metrics", "seaair.Metrics", METRICS_SCHEMA)
+            obs, infos = env.reset(seed=seed)
+            policy.reset(env)
+            recorder = OutputRecorder(trace, env.master, scenario.roles)
+            state = {"k": 0}
+
+            def record(t: float) -> None:
+                state["k"] += 1
+                if state["k"] % decimation == 0:
+                    values = recorder.record(t)
+                    if state["k"] % scene_every == 0:
+                        recorder.scene(t, values)
+
+            env.observers.append(record)
+            recorder.scene(env.master.time, recorder.record(env.master.time))
+            trace.event(env.master.time, "start", f"{scenario.name} with policy {policy_spec}, seed {seed}",
+                        policy=policy_spec, seed=seed)
+            bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=f"{scenario.name} {policy_spec}")
+            while env.agents:
+                actions = policy.act({a: obs[a] for a in env.agents}, infos)
+                t_decision = env.master.time
+                next_obs, rewards, terms, truncs, infos = env.step(actions)
+                decisions += 1
+                for t_ev, name, message, fields in env.pop_events():
+                    level = fields.pop("level", "info")
+                    trace.event(t_ev, name, message, level=level, **fields)
+                for agent, act in actions.items():
+                    info = infos.get(agent, {})
+                    trace.write(f"/agents/{agent}", env.master.time, {
+                        "observation": [float(x) for x in obs[agent]],
+                        "action": [float(x) for x in np.asarray(act).reshape(-1)],
+                        "reward": float(rewards.get(agent, 0.0)),
+                        "terminated": bool(terms.get(agent, False)),
+                        "truncated": bool(truncs.get(agent, False)),
+                        "cross_track_m": info.get("cross_track_m"),
+                        "data_left": info.get("data_left"),
+                        "decision_time": t_decision,
+                    })
+                    if "metrics" in info:
+                        trace.write("/mission/metrics", env.master.time, {"agent": agent, **info["metrics"]})
+                    if "episode_metrics" in info:
+                        metrics = info["episode_metrics"]
+                obs = {**obs, **next_obs}
+                bar.n = env.master.tick
+                bar.refresh()
+            bar.close()
+            trace.write("/mission/metrics", env.master.time, {"agent": "all", **metrics})
+            trace.event(env.master.time, "end", f"episode finished after {decisions} decisions", decisions=decisions)
+        except (FmuError, MasterError) as exc:
+            error = str(exc)
+            fields = {"component": exc.component, "call": exc.call} if isinstance(exc, FmuError) else {}
+            trace.event(env.master.time, "fmu_error", error, level="error", **fields)
+        finally:
+            env.close()
+    return RunResult(trace_path, "failed" if error else "ok", env.master.tick, env.master.time, error, metrics)

@@ -442,14 +442,16 @@ class TraceWriter:
     def last_sim_time_s(self) -> float:
         return self._last_sim_ns / 1e9
 
-    def close(self, error: str | None = None) -> None:
-        """Finish the file (idempotent). With ``error``, first record it as a ``run.error`` event."""
+    def close(self, error: str | None = None, *, record: bool = True) -> None:
+        """Finish the file (idempotent). With ``error`` the run's status is "error", and the error is first
+        recorded as a ``run.error`` event, unless ``record`` is False (the caller has recorded its own)."""
         if self._finished:
             return
         status = "ok"
         if error is not None:
             status = "error"
-            self._event_ns(self._last_sim_ns, "run.error", error, "error", {})
+            if record:
+                self._event_ns(self._last_sim_ns, "run.error", error, "error", {})
         self._finish(status, error)
 
     def _finish(self, status: str, error: str | None) -> None:

@@ -30,3 +30,14 @@ def usv_fmu() -> Path:
 @pytest.fixture(scope="session")
 def uav_fmu() -> Path:
     return built_fmu("UAV")
+
+
+# Test fixtures written the way other exporters write FMUs (fmus/testing, built into build/fmus/testing/).
+@pytest.fixture(scope="session")
+def partner_usv_fmu() -> Path:
+    return built_fmu("testing/PartnerUSV")
+
+
+@pytest.fixture(scope="session")
+def counter3_fmu() -> Path:
+    return built_fmu("testing/Counter3")

@@ -117,9 +117,15 @@ class FmuInstance:
         self.time = 0.0
 
     def free(self) -> None:
+        """Free the instance (if there is one) and unload the library; safe to call twice."""
+        if self.slave is None:
+            return
         if self._instantiated:
-            self.slave.freeInstance()
-            self._instantiated = False
+            self.slave.freeInstance()  # fmpy unloads the library here too
+        else:
+            self.slave.freeLibrary()
+        self._instantiated = False
+        self.slave = None
         _LOGS.pop(self.key, None)
 
     # -- values -------------------------------------------------------------------------------------

@@ -144,5 +144,4 @@ def test_a_wrong_guid_fails_to_instantiate_with_a_logged_reason(usv_fmu):
         assert any("GUID" in text for text in inst.errors()), inst.messages
     finally:
         inst.free()
-        inst.slave.freeLibrary()
     assert_fmu_still_works(usv_fmu)

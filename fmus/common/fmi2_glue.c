@@ -228,8 +228,8 @@ static int check_set(Instance *c, const char *fn, fmi2ValueReference vr, double 
         fail(c, "%s: parameter %s is fixed after initialization", fn, v->name);
         return 0;
     }
-    if (isnan(value)) {
-        fail(c, "%s: %s = NaN", fn, v->name);
+    if (!isfinite(value)) {
+        fail(c, "%s: %s = %s is not a finite number", fn, v->name, isnan(value) ? "NaN" : value > 0 ? "+inf" : "-inf");
         return 0;
     }
     if (value < v->min || value > v->max) {

@@ -1,0 +1,58 @@
+"""The paper's hybrid for mission 2: each USV's heading from a mission-1 controller, every agent's speed
+from a speed policy (MADDPG or the schedule planner). The environment takes full USV actions
+[heading change, speed]; this wrapper fills the heading and leaves the speeds to the speed policy."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class NominalSpeed:
+    """Speeds that hold each vehicle at its nominal speed: the USVs' start speed, the UAV's best range."""
+
+    name = "nominal"
+
+    def reset(self, env: Any) -> None:
+        self.env = env
+
+    def act(self, observations, infos):
+        out = {}
+        for a in observations:
+            if a == self.env.uav:
+                out[a] = np.array([speed_action(20.0, *self.env.V_limits)], dtype=np.float32)
+            else:
+                u0 = float(self.env.scenario.component(a).parameters.get("U0", 1.5))
+                out[a] = np.array([speed_action(u0, *self.env.limits[a])], dtype=np.float32)
+        return out
+
+
+def speed_action(v: float, lo: float, hi: float) -> float:
+    """The action in [-1, 1] that commands speed v within [lo, hi]."""
+    if hi <= lo:
+        return 0.0
+    return float(np.clip(2.0 * (v - lo) / (hi - lo) - 1.0, -1.0, 1.0))
+
+
+class HybridPolicy:
+    def __init__(self, heading: Any, speed: Any):
+        self.heading, self.speed = heading, speed
+        self.name = f"{getattr(heading, 'name', 'heading')}+{getattr(speed, 'name', 'speed')}"
+
+    def reset(self, env: Any) -> None:
+        self.env = env
+        self.heading.reset(env)
+        self.speed.reset(env)
+
+    def act(self, observations, infos):
+        speeds = self.speed.act(observations, infos)
+        usvs = {a: observations[a] for a in observations if a != self.env.uav}
+        heading = self.heading.act({a: infos[a]["heading_obs"] for a in usvs}, infos) if usvs else {}
+        out = {}
+        for a in observations:
+            if a == self.env.uav:
+                out[a] = np.asarray(speeds[a], dtype=np.float32).reshape(1)
+            else:
+                out[a] = np.array([float(np.asarray(heading[a]).reshape(-1)[0]),
+                                   float(np.asarray(speeds[a]).reshape(-1)[0])], dtype=np.float32)
+        return out

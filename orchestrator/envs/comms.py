@@ -1,0 +1,89 @@
+"""Communication between far-apart agents: BeiDou short messages, and the UAV-USV data link.
+
+A BeiDou report is packed into real bytes (at most `beidou_bytes`, 70 by default: the paper's link
+carries 77 bytes a minute) and decoded by the receivers, so what agents learn is quantized as it would
+be. Agent k reports every `period` seconds at offset k * period / n, so reports do not collide.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+# agent index, time [s], x, y [m], speed [cm/s], phase, state of charge [%], data left [%]
+REPORT = struct.Struct("<BIffHBBB")
+
+
+@dataclass(frozen=True)
+class Report:
+    agent: int
+    time: float
+    x: float
+    y: float
+    speed: float
+    phase: int
+    soc: float
+    data_left: float
+
+
+def encode(r: Report, limit: int = 70) -> bytes:
+    data = REPORT.pack(r.agent, int(round(r.time)), r.x, r.y, int(min(max(r.speed, 0.0), 655.35) * 100 + 0.5),
+                       int(r.phase) & 0xFF, int(round(min(max(r.soc, 0.0), 1.0) * 100)),
+                       int(round(min(max(r.data_left, 0.0), 1.0) * 100)))
+    if len(data) > limit:
+        raise ValueError(f"a report of {len(data)} bytes does not fit a {limit}-byte BeiDou message")
+    return data
+
+
+def decode(data: bytes) -> Report:
+    agent, t, x, y, cms, phase, soc, left = REPORT.unpack(data)
+    return Report(agent, float(t), float(x), float(y), cms / 100.0, phase, soc / 100.0, left / 100.0)
+
+
+class BeidouSchedule:
+    """When each of n agents sends its reports."""
+
+    def __init__(self, n: int, period: float):
+        self.n, self.period = n, period
+
+    def due(self, k: int, t_prev: float, t: float) -> bool:
+        """Whether agent k sends a report in (t_prev, t], or at t = 0."""
+        offset = k * self.period / self.n
+        if t_prev < 0:
+            return t >= offset
+        i_prev = math.floor((t_prev - offset) / self.period)
+        i_now = math.floor((t - offset) / self.period)
+        return i_now > i_prev and t >= offset
+
+
+class DataLink:
+    """Short-range radio: while the UAV is within d_max of a USV with data left, data flows at `rate`.
+
+    One link at a time: the nearest USV in range with data left is served."""
+
+    def __init__(self, names: list[str], d_max: float, rate_bps: float, volume_bytes: float):
+        self.d_max, self.rate = d_max, rate_bps
+        self.bits_left = {n: volume_bytes * 8.0 for n in names}
+        self.volume_bits = volume_bytes * 8.0
+        self.active: str | None = None
+
+    def fraction_left(self, name: str) -> float:
+        return self.bits_left[name] / self.volume_bits
+
+    def update(self, distances: dict[str, float], flying: bool, dt: float) -> list[tuple[str, str]]:
+        """Advance dt seconds; returns events [(kind, usv)] with kind in link_start, link_end, data_read."""
+        events = []
+        candidates = [(d, n) for n, d in distances.items() if self.bits_left[n] > 0 and d <= self.d_max]
+        serving = min(candidates)[1] if (flying and candidates) else None
+        if serving != self.active:
+            if self.active is not None and self.bits_left[self.active] > 0:
+                events.append(("link_end", self.active))
+            if serving is not None:
+                events.append(("link_start", serving))
+            self.active = serving
+        if serving is not None:
+            self.bits_left[serving] = max(0.0, self.bits_left[serving] - self.rate * dt)
+            if self.bits_left[serving] == 0.0:
+                events.append(("data_read", serving))
+                self.active = None
+        return events

@@ -1,0 +1,56 @@
+"""Episode metrics from ground truth, accumulated decision by decision."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .geometry import SweptAngle
+
+
+class TrackingMetrics:
+    """Mission 1, one USV: cross-track error after acquisition, time to acquire, laps, energy."""
+
+    def __init__(self, tolerance: float, direction: int):
+        self.tolerance = tolerance
+        self.swept = SweptAngle(direction)
+        self.acquire_time: float | None = None
+        self.errors: list[float] = []
+        self.energy = 0.0
+        self.time = 0.0
+
+    def update(self, t: float, e: float, x: float, y: float, cx: float, cy: float, energy: float) -> bool:
+        """Add one decision; returns True at the decision the isotherm is first acquired."""
+        self.swept.update(x, y, cx, cy)
+        self.energy, self.time = energy, t
+        acquired_now = False
+        if self.acquire_time is None and abs(e) <= self.tolerance:
+            self.acquire_time, acquired_now = t, True
+        if self.acquire_time is not None:
+            self.errors.append(abs(e))
+        return acquired_now
+
+    def result(self) -> dict[str, float]:
+        err = np.asarray(self.errors)
+        has = err.size > 0
+        return {
+            "cross_track_mean_m": float(err.mean()) if has else math.nan,
+            "cross_track_rms_m": float(np.sqrt((err**2).mean())) if has else math.nan,
+            "cross_track_max_m": float(err.max()) if has else math.nan,
+            "cross_track_var_m2": float(err.var()) if has else math.nan,
+            "acquire_time_s": float(self.acquire_time) if self.acquire_time is not None else math.nan,
+            "within_tolerance_frac": float((err <= self.tolerance).mean()) if has else 0.0,
+            "laps": float(self.swept.laps),
+            "angle_swept_rad": float(self.swept.total),
+            "energy_wh": float(self.energy),
+        }
+
+
+def mean_over(results: list[dict[str, float]]) -> dict[str, float]:
+    """Average each metric over agents, ignoring NaN (an agent that never acquired has no error)."""
+    out = {}
+    for key in results[0] if results else []:
+        vals = np.array([r[key] for r in results], dtype=float)
+        finite = vals[np.isfinite(vals)]
+        out[key] = float(finite.mean()) if finite.size else math.nan
+    return out

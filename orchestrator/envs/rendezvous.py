@@ -1,0 +1,367 @@
+"""Mission 2: sea-air rendezvous (the paper's section 4).
+
+The UAV takes off from its mother ship at `launch_time`, flies its fixed course, turns back as soon as
+every USV's data has been read (at range_out at the latest) and lands. A USV is read once the UAV has been
+within d_max long enough to move its data volume at the link rate; then it is done and leaves `agents`.
+When the UAV lands or its battery empties, the mission is over for everyone.
+
+Actions in [-1, 1]: a USV gives [heading change (x heading_range_deg), speed (U_min..U_max)], the UAV
+[speed (V_min..V_max)]. The paper's hybrid fills each USV's heading from a mission-1 controller and lets
+MADDPG choose speeds; that composition lives in agents/, helped by infos[usv]["heading_obs"] (mission 1's
+onboard observation) and infos[usv]["sensor"].
+Communication: "ideal" (everyone knows everyone's state) or "beidou" (others' states only as decoded
+short-message reports every beidou_period; observations carry the report's age).
+Observations: "paper" = eq. 33, the three USV-UAV distances / d_scale; "full" (default) adds, for a USV,
+its along- and cross-course position, the UAV's along-course position, own speed, time, UAV phase and
+charge, own data left and the age of what it knows; for the UAV the same over all USVs.
+Rewards: "paper" = eq. 37 (shared): 1 while an unread USV is within d_max, else -lambda1 * sum of unread
+distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; "paper-local" = eqs. 35-36 per agent; "shaped"
+(default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end, minus
+10 x the fraction of the UAV battery used and speed_penalty x the change of the UAV's speed action.
+"""
+from __future__ import annotations
+
+import math
+from functools import cache
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from ..scenario import Scenario, ScenarioError
+from .base import MissionEnv
+from .comms import BeidouSchedule, DataLink, Report, decode, encode
+from .sensing import onboard_observation, sensor_info
+from .settings import RendezvousSettings
+
+UAV_OUTPUTS = ("x", "y", "V", "phase", "energy_used", "soc", "distance")
+ON_DECK, TAKE_OFF, OUTBOUND, INBOUND, LANDED, EMPTY = range(6)
+OBS_LIMIT = 10.0
+
+
+class RendezvousEnv(MissionEnv):
+    metadata = {"render_modes": ["rgb_array"], "name": "seaair_rendezvous_v0", "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario, settings: RendezvousSettings, render_mode: str | None = None):
+        super().__init__(scenario, settings, render_mode)
+        uavs = [c.name for c in scenario.components if scenario.roles.get(c.name) == "uav"]
+        if len(uavs) != 1:
+            raise ScenarioError(f"{self.where}: mission 2 needs exactly one component in the uav role, has {uavs}")
+        self.uav = uavs[0]
+        self.possible_agents = [*self.usvs, self.uav]
+        self.agents: list[str] = []
+        self.horizon = 10.0 * settings.control_period
+        p = {c.name: c.parameters for c in scenario.components}
+        self.limits = {u: (float(p[u].get("U_min", 0.5)), float(p[u].get("U_max", 2.5))) for u in self.usvs}
+        self.r_max = {u: float(p[u].get("r_max", 0.17453292519943295)) for u in self.usvs}
+        self.V_limits = (float(p[self.uav].get("V_min", 12.0)), float(p[self.uav].get("V_max", 28.0)))
+        self.course_origin = (float(p[self.uav].get("x0", 0.0)), float(p[self.uav].get("y0", 0.0)))
+        self.course = float(p[self.uav].get("heading", 0.0))
+        self.E_bat = float(p[self.uav].get("E_bat", 600.0))
+        self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
+
+    @cache  # noqa: B019 - cached per env and agent, as PettingZoo recommends
+    def observation_space(self, agent: str) -> spaces.Box:
+        n = len(self.usvs)
+        if self.settings.observation == "paper":
+            dim = n
+        elif agent == self.uav:
+            dim = 4 * n + 6  # distances, along, cross, data left per USV; own along, V, t, phase, soc, age
+        else:
+            dim = n + 3 + 6
+        return spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(dim,), dtype=np.float32)
+
+    @cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, shape=(1 if agent == self.uav else 2,), dtype=np.float32)
+
+    def _bind_mission(self) -> None:
+        self.uav_reader = self.master.reader([f"{self.uav}.{v}" for v in UAV_OUTPUTS])
+        self.uav_speed = self.master.writer([f"{self.uav}.V_cmd"])
+        self.uav_launch = self.master.writer([f"{self.uav}.launch"])
+        comp = self.master.components[self.uav]
+        self.uav_turn = (self.master.writer([f"{self.uav}.turn_back"])
+                         if comp.fmu_name("turn_back") in comp.info.variables else None)
+
+    def uav_state(self) -> dict[str, float]:
+        s = dict(zip(UAV_OUTPUTS, self.uav_reader.read().tolist()))
+        s["phase"] = int(round(s["phase"]))
+        return s
+
+    # ---- geometry of the fixed course ----
+
+    def along_cross(self, x: float, y: float) -> tuple[float, float]:
+        dx, dy = x - self.course_origin[0], y - self.course_origin[1]
+        c, s = math.cos(self.course), math.sin(self.course)
+        return dx * c + dy * s, -dx * s + dy * c
+
+    # ---- episode ----
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._begin_episode(seed)
+        s = self.settings
+        self.agents = list(self.possible_agents)
+        usv, probe, uav = self.usv_state(), self.probe_state(), self.uav_state()
+        self.T_target = {u: probe[u]["T_true"] if self.targets_setting[u] == "start" else float(self.targets_setting[u])
+                         for u in self.usvs}
+        self.filters = self.new_filters()
+        for u in self.usvs:
+            self.filters[u].reset(probe[u]["T"])
+        self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
+        self.psi_cmd = {u: usv[u]["psi"] for u in self.usvs}
+        self.U_cmd = {u: float(self.scenario.component(u).parameters.get("U0", 1.5)) for u in self.usvs}
+        self.V_cmd = float(np.clip(20.0, *self.V_limits))
+        self.last_action = dict.fromkeys(self.usvs, 0.0)
+        self.last_uav_action = 0.0
+        self.prev_V = 0.0
+        self.launched = self.turned = False
+        self.phase = uav["phase"]
+        self.read_time: dict[str, float] = {}
+        self.unread_at_end: list[str] = []
+        self.uav_path: list[tuple[float, float]] = [(uav["x"], uav["y"])]
+        self.knowledge: dict[str, dict[str, Report]] = {a: {} for a in self.possible_agents}
+        self._last_msg_time = -1.0
+        self._exchange_messages(usv, uav)
+        self.prev_d = self._distances(usv, uav)
+        self.E_start = uav["energy_used"]
+        self.min_distance = dict(self.prev_d)
+        obs, infos = {}, {}
+        summary = {u: self.filters[u].summary() for u in self.usvs}
+        for a in self.agents:
+            obs[a] = self._observe(a, usv, uav)
+            infos[a] = self._info(a, usv, uav, summary)
+        for u in self.usvs:
+            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
+        return obs, infos
+
+    def _distances(self, usv: dict, uav: dict) -> dict[str, float]:
+        return {u: math.hypot(usv[u]["x"] - uav["x"], usv[u]["y"] - uav["y"]) for u in self.usvs}
+
+    def _report(self, agent: str, usv: dict, uav: dict) -> Report:
+        k = self.possible_agents.index(agent)
+        if agent == self.uav:
+            return Report(k, self.master.time, uav["x"], uav["y"], uav["V"], uav["phase"], uav["soc"], 0.0)
+        st = usv[agent]
+        return Report(k, self.master.time, st["x"], st["y"], st["U"], 0, st["soc"], self.link.fraction_left(agent))
+
+    def _exchange_messages(self, usv: dict, uav: dict) -> None:
+        """Who knows what about whom: ideal comms, or the BeiDou reports sent since the last call."""
+        t = self.master.time
+        for k, sender in enumerate(self.possible_agents):
+            if self.settings.comms == "ideal" or self.schedule.due(k, self._last_msg_time, t):
+                report = self._report(sender, usv, uav)
+                if self.settings.comms == "beidou":
+                    report = decode(encode(report, self.settings.beidou_bytes))
+                for receiver in self.possible_agents:
+                    if receiver != sender:
+                        self.knowledge[receiver][sender] = report
+        self._last_msg_time = t
+
+    def _known(self, agent: str, other: str, usv: dict, uav: dict) -> tuple[Report, float]:
+        """What `agent` knows of `other` and how old it is [s]; an agent knows itself exactly."""
+        if agent == other:
+            return self._report(other, usv, uav), 0.0
+        rep = self.knowledge[agent].get(other)
+        if rep is None:
+            return Report(0, 0.0, math.nan, math.nan, 0.0, 0, 0.0, 1.0), math.inf
+        return rep, self.master.time - rep.time
+
+    def step(self, actions: dict[str, np.ndarray]):
+        s = self.settings
+        usv = self.usv_state()
+        for a in self.agents:
+            act = np.clip(np.asarray(actions[a], dtype=float).reshape(-1), -1.0, 1.0)
+            if a == self.uav:
+                self.V_cmd = self.V_limits[0] + (act[0] + 1.0) / 2.0 * (self.V_limits[1] - self.V_limits[0])
+                self.uav_action_change = abs(act[0] - self.last_uav_action)
+                self.last_uav_action = float(act[0])
+            else:
+                self.last_action[a] = float(act[0])
+                self.psi_cmd[a] = usv[a]["psi"] + self.direction[a] * act[0] * math.radians(s.heading_range_deg)
+                lo, hi = self.limits[a]
+                self.U_cmd[a] = lo + (act[1] + 1.0) / 2.0 * (hi - lo)
+        if self.uav not in self.agents:
+            self.uav_action_change = 0.0
+        self.usv_writer.write([v for u in self.usvs for v in (self.psi_cmd[u], self.U_cmd[u])])
+        self.uav_speed.write([self.V_cmd])
+        read_now: list[str] = []
+        h = self.scenario.step_size
+
+        def on_step() -> None:
+            t = self.master.time
+            usv_s, uav_s = self.usv_state(), self.uav_state()
+            self._flight_events(uav_s)
+            if not self.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
+                self.uav_launch.write([1.0])
+                self.launched = True
+            d = self._distances(usv_s, uav_s)
+            for u in self.usvs:
+                self.min_distance[u] = min(self.min_distance[u], d[u])
+            flying = uav_s["phase"] in (OUTBOUND, INBOUND)
+            for kind, u in self.link.update({u: d[u] for u in self.usvs if u not in self.read_time}, flying, h):
+                if kind == "data_read":
+                    self.read_time[u] = t
+                    read_now.append(u)
+                    self.emit("data_read", f"{u}: all data read by {self.uav}", agent=u, distance_m=d[u])
+                else:
+                    self.emit(kind, f"{kind.replace('_', ' ')}: {self.uav} - {u}", agent=u, distance_m=d[u])
+            if (len(self.read_time) == len(self.usvs) and not self.turned and uav_s["phase"] == OUTBOUND
+                    and self.uav_turn is not None):
+                self.uav_turn.write([1.0])
+                self.turned = True
+            self._exchange_messages(usv_s, uav_s)
+            self.uav_path.append((uav_s["x"], uav_s["y"]))
+
+        self.advance(self.filters, on_step)
+        usv, uav = self.usv_state(), self.uav_state()
+        self._flight_events(uav)
+        summary = {u: self.filters[u].summary() for u in self.usvs}
+        d = self._distances(usv, uav)
+        over = uav["phase"] in (LANDED, EMPTY)
+        truncated = self.truncated_now and not over
+        rewards = self._rewards(d, uav, read_now, over or truncated)
+        obs, terms, truncs, infos = {}, {}, {}, {}
+        for a in list(self.agents):
+            obs[a] = self._observe(a, usv, uav)
+            infos[a] = self._info(a, usv, uav, summary)
+            done = (a in self.read_time) or over
+            terms[a] = bool(done)
+            truncs[a] = bool(truncated and not done)
+        for u in self.usvs:
+            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
+        self.prev_d = d
+        self.prev_V = uav["V"]
+        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
+        if not self.agents:
+            m = self.metrics(uav)
+            for a in infos:
+                infos[a]["episode_metrics"] = m
+        return obs, rewards, terms, truncs, infos
+
+    def _flight_events(self, uav: dict) -> None:
+        phase = uav["phase"]
+        if phase == self.phase:
+            return
+        names = {TAKE_OFF: ("launched", "took off"), OUTBOUND: ("outbound", "is wing-borne, outbound"),
+                 INBOUND: ("turned_back", "turned back"), LANDED: ("landed", "landed"),
+                 EMPTY: ("battery_empty", "battery empty")}
+        name, text = names.get(phase, (f"phase_{phase}", f"phase {phase}"))
+        level = "error" if phase == EMPTY else "info"
+        self.emit(name, f"{self.uav} {text}", level=level, agent=self.uav, x=uav["x"], y=uav["y"],
+                  energy_wh=uav["energy_used"])
+        self.phase = phase
+
+    def _rewards(self, d: dict, uav: dict, read_now: list[str], ending: bool) -> dict[str, float]:
+        s = self.settings
+        unread = [u for u in self.usvs if u not in self.read_time]
+        dV = uav["V"] - self.prev_V
+        if s.reward == "paper":
+            if any(d[u] <= s.d_max for u in unread) or read_now:
+                r = 1.0
+            else:
+                r = -s.lambda1 * sum(d[u] / 1000.0 for u in unread) - s.lambda2 * dV
+            return dict.fromkeys(self.agents, r)
+        if s.reward == "paper-local":
+            local = {}
+            for u in self.usvs:
+                local[u] = 1.0 if d[u] <= s.d_max else (-s.lambda1 * (d[u] - self.prev_d[u]) / 1000.0
+                                                         - s.lambda2 * abs(dV))
+            out = {a: local[a] for a in self.agents if a != self.uav}
+            if self.uav in self.agents:
+                out[self.uav] = float(np.mean([local[u] for u in unread])) if unread else 0.0
+            return out
+        r = 10.0 * len(read_now)
+        r -= 10.0 * (uav["energy_used"] - getattr(self, "_E_prev", self.E_start)) / self.E_bat
+        r -= s.speed_penalty * self.uav_action_change
+        self._E_prev = uav["energy_used"]
+        if ending:
+            r -= 10.0 * len(unread)
+            if uav["phase"] == LANDED and not unread:
+                r += 5.0
+        return dict.fromkeys(self.agents, r)
+
+    def _observe(self, agent: str, usv: dict, uav: dict) -> np.ndarray:
+        s, scale = self.settings, self.settings.d_scale
+        me_uav = agent == self.uav
+        uav_rep, uav_age = self._known(agent, self.uav, usv, uav)
+        dists, along, cross, left, ages = [], [], [], [], []
+        for u in self.usvs:
+            rep, age = self._known(agent, u, usv, uav)
+            ages.append(age)
+            if u in self.read_time:
+                dists.append(0.0)
+                along.append(0.0)
+                cross.append(0.0)
+                left.append(0.0)
+                continue
+            dist = math.hypot(rep.x - uav_rep.x, rep.y - uav_rep.y)
+            a_, c_ = self.along_cross(rep.x, rep.y)
+            dists.append(dist / scale)
+            along.append(a_ / scale)
+            cross.append(c_ / scale)
+            left.append(rep.data_left if agent != u else self.link.fraction_left(u))
+        if s.observation == "paper":
+            vec = dists
+        elif me_uav:
+            own_along = self.along_cross(uav["x"], uav["y"])[0] / scale
+            age = max([a for a in ages if math.isfinite(a)], default=0.0) / s.beidou_period
+            vec = [*dists, *along, *cross, *left, own_along, uav["V"] / self.V_limits[1],
+                   self.master.time / self.scenario.duration, uav["phase"] / 5.0, uav["soc"], age]
+        else:
+            a_, c_ = self.along_cross(usv[agent]["x"], usv[agent]["y"])
+            uav_along = self.along_cross(uav_rep.x, uav_rep.y)[0] / scale
+            vec = [*dists, a_ / scale, c_ / scale, uav_along, usv[agent]["U"] / self.limits[agent][1],
+                   self.master.time / self.scenario.duration, uav_rep.phase / 5.0, uav_rep.soc,
+                   self.link.fraction_left(agent), min(uav_age, 1e6) / s.beidou_period]
+        arr = np.nan_to_num(np.asarray(vec, dtype=np.float64), nan=OBS_LIMIT, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
+        return np.clip(arr, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+    def _info(self, agent: str, usv: dict, uav: dict, summary: dict) -> dict[str, Any]:
+        info: dict[str, Any] = {"knowledge": {o: self._known(agent, o, usv, uav)[0] for o in self.possible_agents}}
+        if agent == self.uav:
+            info["state"] = dict(uav)
+        else:
+            st = usv[agent]
+            info["state"] = dict(st)
+            info["heading_obs"] = onboard_observation(
+                summary[agent], self.T_target[agent], self.pol, self.direction[agent], st["r"], self.r_max[agent],
+                self.last_action[agent], self.settings.T_scale, self.horizon)
+            info["sensor"] = sensor_info(summary[agent], self.T_target[agent], self.pol, self.direction[agent], st)
+            info["data_left"] = self.link.fraction_left(agent)
+        return info
+
+    def plan(self) -> dict[str, Any]:
+        """What every agent knows before the mission (the UAV's flight plan and the vehicles' limits)."""
+        p = self.scenario.component(self.uav).parameters
+        eddy = self.scenario.component(self.eddy).parameters
+        return {"launch_time": self.settings.launch_time, "course_origin": self.course_origin, "course": self.course,
+                "V_limits": self.V_limits, "t_vtol": float(p.get("t_vtol", 60.0)),
+                "c1": float(p.get("c1", 0.01125)), "c2": float(p.get("c2", 1800.0)),
+                "range_out": float(p.get("range_out", 100e3)), "d_max": self.settings.d_max,
+                "link_time": self.settings.data_volume * 8.0 / self.settings.link_rate,
+                "usv_limits": dict(self.limits), "direction": dict(self.direction),
+                "eddy_centre": (float(eddy.get("x0", 0.0)), float(eddy.get("y0", 0.0))),
+                "control_period": self.settings.control_period, "usvs": list(self.usvs), "uav": self.uav}
+
+    def metrics(self, uav: dict | None = None) -> dict[str, Any]:
+        uav = uav or self.uav_state()
+        n_read = len(self.read_time)
+        landed = uav["phase"] == LANDED
+        return {
+            "usvs_read": n_read,
+            "success": bool(n_read == len(self.usvs) and landed),
+            "uav_distance_km": uav["distance"] / 1000.0,
+            "uav_energy_wh": uav["energy_used"],
+            "uav_energy_left_wh": max(0.0, self.E_bat - uav["energy_used"]),
+            "uav_landed": landed,
+            "uav_battery_empty": uav["phase"] == EMPTY,
+            "mission_time_s": self.master.time,
+            "read_times_s": {u: self.read_time.get(u, math.nan) for u in self.usvs},
+            "min_distance_m": dict(self.min_distance),
+        }
+
+    def state(self) -> np.ndarray:
+        usv, uav = self.usv_state(), self.uav_state()
+        parts = [[usv[u]["x"], usv[u]["y"], usv[u]["U"], self.link.fraction_left(u)] for u in self.usvs]
+        parts.append([uav["x"], uav["y"], uav["V"], uav["phase"]])
+        return np.asarray(parts, dtype=np.float32).ravel()

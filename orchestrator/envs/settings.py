@@ -1,0 +1,144 @@
+"""Mission settings: the scenario's [mission] block, validated, with every variant design.md names.
+
+Each setting has a default, a check and a sentence saying what it expects, so a malformed mission block
+gets an error naming the file, the key and what was expected (like the rest of the scenario).
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from ..scenario import Scenario, ScenarioError
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _pos(v: Any) -> bool:
+    return _num(v) and v > 0
+
+
+def _nonneg(v: Any) -> bool:
+    return _num(v) and v >= 0
+
+
+def _int_pos(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _choice(*options: str) -> Callable[[Any], bool]:
+    return lambda v: v in options
+
+
+def _per_agent(check: Callable[[Any], bool]) -> Callable[[Any], bool]:
+    return lambda v: check(v) or (isinstance(v, list) and len(v) > 0 and all(check(x) for x in v))
+
+
+def _target(v: Any) -> bool:
+    return _num(v) or v == "start"
+
+
+def setting(default: Any, check: Callable[[Any], bool], expected: str) -> Any:
+    return field(default=default, metadata={"check": check, "expected": expected})
+
+
+@dataclass
+class CommonSettings:
+    kind: str = setting("isotherm", _choice("isotherm", "rendezvous"), '"isotherm" or "rendezvous"')
+    control_period: float = setting(1.0, _pos, "the decision period in seconds, a multiple of step_size")
+    sample_rate: float = setting(10.0, _pos, "sensor samples per second (at most 1 / step_size)")
+    T_target: Any = setting("start", _per_agent(_target),
+                            'the target isotherm in degC, "start" (the true temperature at the start), or one per USV')
+    direction: Any = setting("ccw", _per_agent(_choice("ccw", "cw")), '"ccw" or "cw", or one per USV')
+    polarity: str = setting("warm", _choice("warm", "cold"), '"warm" (core warmer than the edge) or "cold"')
+    heading_range_deg: float = setting(60.0, lambda v: _num(v) and 0 < v <= 180,
+                                       "the largest heading change per decision in degrees (the paper: 60)")
+    T_scale: float = setting(1.0, _pos, "the temperature scale of the observations in degC")
+    filter_tau: float = setting(5.0, _pos, "time constant of the onboard temperature filter in seconds")
+    tolerance_m: float = setting(10.0, _pos, "cross-track distance counted as on the isotherm, in metres")
+    start_jitter_m: float = setting(0.0, _nonneg, "random offset of the USVs' start positions per episode, in metres")
+
+
+@dataclass
+class IsothermSettings(CommonSettings):
+    observation: str = setting("onboard", _choice("onboard", "paper"), '"onboard" or "paper"')
+    reward: str = setting("shaped", _choice("shaped", "paper"), '"shaped" or "paper"')
+    w1: float = setting(0.5, _num, "the paper's reward coefficient w1 (Table 2)")
+    w2: float = setting(0.5, _num, "the paper's penalty coefficient w2 (Table 2)")
+    r_arrive: float = setting(1.0, _num, "the paper's arrival reward")
+    K_goal: float = setting(0.1, _pos, "the paper's arrival threshold |T - T_target| in degC")
+    T_range: Any = setting(None, lambda v: v is None or (isinstance(v, list) and len(v) == 2 and all(map(_num, v))
+                                                         and v[0] < v[1]),
+                           "[T_low, T_high] in degC for the paper's normalized temperature K (default T_target -/+ 5)")
+    lookahead_m: float = setting(0.0, _nonneg,
+                                 "line-of-sight lookahead of the paper's angle to the target trajectory, in metres "
+                                 "(0: five times tolerance_m)")
+    back: bool = setting(False, lambda v: isinstance(v, bool), "true or false: the paper's `back` action")
+    back_patience: int = setting(10, _int_pos, "decisions below back_threshold before steering back")
+    back_threshold: float = setting(0.0, _num, "reward below which a decision counts towards `back`")
+    lost_m: float = setting(0.0, _nonneg, "end the episode for a USV farther than this from its isotherm (0: never)")
+
+
+@dataclass
+class RendezvousSettings(CommonSettings):
+    control_period: float = setting(300.0, _pos, "the decision period in seconds, a multiple of step_size")
+    sample_rate: float = setting(1.0, _pos, "sensor samples per second (at most 1 / step_size)")
+    observation: str = setting("full", _choice("full", "paper"), '"full" (eq. 33 plus own state) or "paper" (eq. 33)')
+    reward: str = setting("shaped", _choice("shaped", "paper", "paper-local"),
+                          '"shaped", "paper" (eq. 37, shared) or "paper-local" (eqs. 35-36, per agent)')
+    lambda1: float = setting(0.5, _num, "the paper's distance coefficient (Table 4)")
+    lambda2: float = setting(0.5, _num, "the paper's speed-change coefficient (Table 4)")
+    comms: str = setting("beidou", _choice("ideal", "beidou"), '"ideal" or "beidou"')
+    beidou_period: float = setting(600.0, _pos, "seconds between one agent's BeiDou short messages")
+    beidou_bytes: int = setting(70, lambda v: isinstance(v, int) and 20 <= v <= 70,
+                                "bytes a BeiDou short message may carry (20 to 70)")
+    d_max: float = setting(5000.0, _pos, "radio range between the UAV and a USV in metres")
+    link_rate: float = setting(2.0e6, _pos, "radio link rate in bit/s")
+    data_volume: float = setting(50.0e6, _pos, "data volume each USV holds, in bytes")
+    launch_time: float = setting(3600.0, _nonneg, "when the UAV takes off, in seconds")
+    d_scale: float = setting(50000.0, _pos, "distance scale of the observations in metres")
+    speed_penalty: float = setting(0.1, _nonneg, "shaped reward: penalty per unit change of the UAV speed action")
+
+
+def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = None):
+    """The scenario's mission block (plus overrides) as validated settings of the mission's kind."""
+    raw = {**scenario.mission, **(overrides or {})}
+    kind = raw.get("kind", "isotherm")
+    cls = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings}.get(kind)
+    where = str(scenario.path) if scenario.path else "<scenario>"
+    if cls is None:
+        raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\" or \"rendezvous\", got {kind!r}")
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in raw.items():
+        if key not in known:
+            close = difflib.get_close_matches(key, list(known), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else f"; allowed keys: {', '.join(known)}"
+            raise ScenarioError(f"{where}: unknown key 'mission.{key}'{hint}")
+        f = known[key]
+        if not f.metadata["check"](value):
+            raise ScenarioError(f"{where}: key 'mission.{key}': expected {f.metadata['expected']}, got {value!r}")
+        values[key] = value
+    settings = cls(**values)
+    period_steps = settings.control_period / scenario.step_size
+    if abs(period_steps - round(period_steps)) > 1e-9 or round(period_steps) < 1:
+        raise ScenarioError(f"{where}: key 'mission.control_period': expected a multiple of step_size = "
+                            f"{scenario.step_size} s, got {settings.control_period}")
+    if settings.sample_rate * scenario.step_size > 1 + 1e-9:
+        raise ScenarioError(f"{where}: key 'mission.sample_rate': expected at most 1 / step_size = "
+                            f"{1 / scenario.step_size:g} Hz, got {settings.sample_rate}")
+    return settings
+
+
+def per_agent(value: Any, n: int, where: str, key: str) -> list[Any]:
+    """A setting given once for all USVs or as one value per USV."""
+    if isinstance(value, list):
+        if len(value) != n:
+            raise ScenarioError(f"{where}: key 'mission.{key}': expected one value or {n} values (one per USV), "
+                                f"got {len(value)}")
+        return list(value)
+    return [value] * n
