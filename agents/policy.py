@@ -73,3 +73,22 @@ def load_policy(spec: str, env: Any) -> Policy:
     from .checkpoint import load_trained_policy
 
     return load_trained_policy(path, env)
+
+
+def resolve_policy_path(spec: str) -> Path | None:
+    """The folder of a trained policy spec, or None for the built-in controllers."""
+    if spec in ("contour", "planner", "random"):
+        return None
+    path = Path(spec)
+    return path if path.exists() else (PRETRAINED / spec if (PRETRAINED / spec).exists() else None)
+
+
+def policy_env_overrides(spec: str) -> dict[str, Any]:
+    """Mission settings a trained policy was trained with (its observation variant must match)."""
+    import json
+
+    path = resolve_policy_path(spec)
+    if path is None or not (path / "config.json").exists():
+        return {}
+    config = json.loads((path / "config.json").read_text())
+    return dict(config.get("hyperparameters", {}).get("env", {}))

@@ -145,7 +145,8 @@ class RawFmu:
         self.lib = lib
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
-        self.c = lib.fmi2Instantiate(name.encode(), 1, md.guid.encode(), (folder / "resources").as_uri().encode(), callbacks, 0, 0)
+        resources = (folder / "resources").as_uri().encode()
+        self.c = lib.fmi2Instantiate(name.encode(), 1, md.guid.encode(), resources, callbacks, 0, 0)
         if not self.c:
             raise RuntimeError(f"fmi2Instantiate failed for {name}")
 
@@ -338,7 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         "same_trajectory_as_raw": bool(same),
         "reset_ms_per_episode": {k: v["median_ms"] for k, v in bench_reset(args.reset_repeats).items()},
         "targets": {"ratio_max": TARGET_RATIO, "steps_per_s_min": TARGET_STEPS_PER_S,
-                    "ratio_met": ratio <= TARGET_RATIO, "steps_per_s_met": per_call["steps_per_s"] >= TARGET_STEPS_PER_S},
+                    "ratio_met": ratio <= TARGET_RATIO,
+                    "steps_per_s_met": per_call["steps_per_s"] >= TARGET_STEPS_PER_S},
         "repeats_us_per_step": {"master": per_call["repeats_us_per_step"],
                                 "master_step_n": master["step_n_in_one_call"]["repeats_us_per_step"],
                                 "raw_floor": raw["repeats_us_per_step"]},

@@ -66,12 +66,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to "
               f"t = {result.sim_time:g} s with inputs at their start values (no --policy); trace {result.trace}")
     else:
-        from agents.policy import load_policy
+        from agents.policy import load_policy, policy_env_overrides
 
         from .envs import make
         from .runner import run_mission
 
-        env = make(scenario)
+        env = make(scenario, **policy_env_overrides(args.policy))
         policy = load_policy(args.policy, env)
         result = run_mission(env, policy, trace, seed=scenario.seed, progress=not args.quiet,
                              policy_label=args.policy)
@@ -95,6 +95,83 @@ def format_metrics(metrics: dict) -> str:
         else:
             lines.append(f"  {k:24s} {v}")
     return "\n".join(lines)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import shlex
+    import time
+
+    from agents.train import train
+
+    from .envs import make
+    from .scenario import load_scenario, parse_sets
+
+    sets = parse_sets(args.sets)
+    scenario = load_scenario(args.scenario, sets)
+    out = Path(args.out)
+    if args.algo == "ddpg":
+        from agents.ddpg import DDPGLearner, preset
+
+        changes = {"seed": args.seed}
+        if args.episodes is not None:
+            changes["episodes"] = args.episodes
+        config = preset(args.preset, **changes)
+
+        def make_env():
+            return make(scenario, **config.env)
+
+        probe = make_env()
+        learner = DDPGLearner(probe, config)
+        probe.close()
+    else:
+        from agents.maddpg import MADDPGLearner
+        from agents.maddpg import preset as maddpg_preset
+
+        changes = {"seed": args.seed}
+        if args.episodes is not None:
+            changes["episodes"] = args.episodes
+        if args.heading is not None:
+            changes["heading"] = args.heading
+        config = maddpg_preset(args.preset, **changes)
+
+        def make_env():
+            return make(scenario, **config.env)
+
+        probe = make_env()
+        learner = MADDPGLearner(probe, config)
+        probe.close()
+    meta = {"algo": args.algo, "preset": args.preset, "scenario": scenario.name, "scenario_path": str(scenario.path),
+            "sets": sets, "seed": args.seed, "hyperparameters": config.to_json(), **learner.describe(),
+            "command": "seaair " + shlex.join(args.argv)}
+    t0 = time.monotonic()
+    result = train(make_env, learner, episodes=config.episodes, out=out, seed=args.seed, eval_every=config.eval_every,
+                   eval_episodes=config.eval_episodes, config=meta, resume=args.resume, progress=not args.quiet)
+    print(f"trained {args.algo} ({args.preset}) on {scenario.name} for {config.episodes} episodes in "
+          f"{time.monotonic() - t0:.0f} s; policy in {out}/policy.pt, training trace in {out}/")
+    print(format_metrics(result.final_eval))
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from agents.evaluate import evaluate
+    from agents.policy import load_policy, policy_env_overrides
+
+    from .envs import make
+    from .scenario import load_scenario, parse_sets
+
+    scenario = load_scenario(args.scenario, parse_sets(args.sets))
+    env = make(scenario, **policy_env_overrides(args.policy))
+    policy = load_policy(args.policy, env)
+    result = evaluate(env, policy, episodes=args.episodes, seed=args.seed)
+    env.close()
+    if args.json:
+        print(json.dumps(result, sort_keys=False))
+    else:
+        print(f"{scenario.name}, policy {args.policy}, {args.episodes} episodes from seed {args.seed}:")
+        print(format_metrics(result))
+    return 0
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -170,6 +247,37 @@ def build_parser() -> argparse.ArgumentParser:
     _sets(p)
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser("train", help="train DDPG (mission 1) or MADDPG (mission 2) on a scenario",
+                       description="Train a controller with a progress bar, periodic evaluation, checkpoints "
+                                   "(OUT/policy.pt + config.json, loadable with weights_only=True), --resume, and a "
+                                   "training trace (OUT/training.mcap: per-episode return, length, losses, Q values).")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
+    p.add_argument("--algo", choices=("ddpg", "maddpg"), required=True, help="ddpg for mission 1, maddpg for mission 2")
+    p.add_argument("--episodes", type=int, default=None, help="training episodes (default: the preset's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of networks, exploration and episodes (default 0)")
+    p.add_argument("--preset", choices=("default", "paper"), default="default",
+                   help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
+                        "default = our tuned settings")
+    p.add_argument("--heading", default=None, metavar="POLICY",
+                   help="maddpg: each USV's heading controller (contour or a DDPG policy; default contour)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/training_state.pt")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _sets(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("eval", help="evaluate a policy on a scenario (metrics from ground truth)",
+                       description="Run a policy for some episodes and print aggregated metrics; --json prints one "
+                                   "JSON object (episodes, cross_track_mean_m, ... / success_rate, ...).")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
+    p.add_argument("--policy", required=True, metavar="DIR_OR_NAME",
+                   help="contour, planner, random, or a trained policy folder / name in agents/pretrained/")
+    p.add_argument("--episodes", type=int, default=5, help="episodes (default 5)")
+    p.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    _sets(p)
+    p.set_defaults(func=cmd_eval)
+
     p = sub.add_parser("check", help="check an FMU against a role contract (eddy, usv, uav)",
                        description="Print what an FMU offers against what the role needs; exits non-zero when "
                                    "something required is missing or wrong.")
@@ -191,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0

@@ -153,6 +153,7 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
             error = str(exc)
             fields = {"component": exc.component, "call": exc.call} if isinstance(exc, FmuError) else {}
             trace.event(env.master.time, "fmu_error", error, level="error", **fields)
+            trace.close(error, record=False)  # so that the trace's run status says "error", not "ok"
         finally:
             env.close()
     return RunResult(trace_path, "failed" if error else "ok", env.master.tick, env.master.time, error, metrics)

@@ -124,7 +124,8 @@ def test_simulate_a_system_needs_a_step_size(tmp_path, capsys):
     ssd = ROOT / "scenarios" / "systems" / "isotherm.ssd"
     assert cli.main(["simulate", str(ssd), "-o", str(tmp_path / "x.csv")]) == 2
     assert "a system needs --step-size" in capsys.readouterr().err
-    assert cli.main(["simulate", str(ssd), "--step-size", "1", "--set", "boat.x0=1", "-o", str(tmp_path / "x.csv")]) == 2
+    argv = ["simulate", str(ssd), "--step-size", "1", "--set", "boat.x0=1", "-o", str(tmp_path / "x.csv")]
+    assert cli.main(argv) == 2
     assert "the system has no component 'boat'" in capsys.readouterr().err
 
 

@@ -166,19 +166,24 @@ def test_algorithm_moves_values_exactly_as_its_definition(algorithm, order, extr
     np.testing.assert_array_equal(got, expected)
 
 
-def field_oracle(positions: np.ndarray) -> np.ndarray:
-    """The eddy's (u, v) at given points, from a separate instance (the field is steady: no drift)."""
-    with Master([ComponentSpec("eddy", built_fmu("Eddy"), dict(EDDY_PARAMS))], step_size=H) as m:
-        m.start()
+def field_oracle(positions: np.ndarray, extracted: dict) -> np.ndarray:
+    """The eddy's (u, v) at given points, from a separate fmpy instance (the field is steady: no drift)."""
+    eddy = RawFmu(built_fmu("Eddy"), "oracle", extracted["Eddy"])
+    try:
+        eddy.set(EDDY_PARAMS)
+        eddy.slave.setupExperiment(startTime=0.0)
+        eddy.slave.enterInitializationMode()
+        eddy.slave.exitInitializationMode()
         out = []
         for x, y in positions:
-            m.set({"eddy.probe[1].x": x, "eddy.probe[1].y": y})
-            g = m.get(["eddy.probe[1].u", "eddy.probe[1].v"])
-            out.append([g["eddy.probe[1].u"], g["eddy.probe[1].v"]])
+            eddy.set({"probe[1].x": x, "probe[1].y": y})
+            out.append([eddy.get("probe[1].u"), eddy.get("probe[1].v")])
         return np.array(out)
+    finally:
+        eddy.free()
 
 
-def test_gauss_seidel_has_one_step_less_delay_than_jacobi():
+def test_gauss_seidel_has_one_step_less_delay_than_jacobi(extracted):
     """With the USV first: in Gauss-Seidel the eddy steps on the USV's position of the same step, so the
     current the USV holds at t_k is the field at its position at t_k; in Jacobi every component steps on
     the values exchanged at the previous point, so it is the field at its position at t_(k-1)."""
@@ -189,7 +194,7 @@ def test_gauss_seidel_has_one_step_less_delay_than_jacobi():
             runs[algorithm] = run_master(m, names, STEPS)
     for algorithm, rows in runs.items():
         pos, current = rows[:, :2], rows[:, 2:]
-        field = field_oracle(pos)
+        field = field_oracle(pos, extracted)
         assert np.abs(np.diff(field, axis=0)).max() > 1e-3  # the current really changes along the path
         if algorithm == "gauss-seidel":
             np.testing.assert_array_equal(current[1:], field[1:])

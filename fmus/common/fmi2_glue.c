@@ -94,7 +94,13 @@ static void set_start_values(Instance *c) {
 
 static void refresh_outputs(Instance *c) {
     if (c->dyn.dirty && (c->dyn.state & (ST_INIT_MODE | ST_STEP_COMPLETE | ST_TERMINATED))) {
-        if (c->dyn.state == ST_INIT_MODE) MODEL.init(c->model, c->dyn.time);
+        if (c->dyn.state == ST_INIT_MODE) {
+            /* Invalid parameters are refused on leaving initialization; until then keep the outputs
+             * as they are rather than hand out values computed from them (NaN, inf). */
+            ModelMsg msg = {{0}};
+            if (MODEL.check(c->model, &msg) != 0) return;
+            MODEL.init(c->model, c->dyn.time);
+        }
         MODEL.outputs(c->model, c->dyn.time);
         c->dyn.dirty = 0;
     }

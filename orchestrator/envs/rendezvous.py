@@ -123,7 +123,7 @@ class RendezvousEnv(MissionEnv):
         self._last_msg_time = -1.0
         self._exchange_messages(usv, uav)
         self.prev_d = self._distances(usv, uav)
-        self.E_start = uav["energy_used"]
+        self.E_start = self._E_prev = uav["energy_used"]  # the shaped reward's energy baseline, per episode
         self.min_distance = dict(self.prev_d)
         obs, infos = {}, {}
         summary = {u: self.filters[u].summary() for u in self.usvs}
@@ -219,7 +219,7 @@ class RendezvousEnv(MissionEnv):
         d = self._distances(usv, uav)
         over = uav["phase"] in (LANDED, EMPTY)
         truncated = self.truncated_now and not over
-        rewards = self._rewards(d, uav, read_now, over or truncated)
+        rewards = {a: float(r) for a, r in self._rewards(d, uav, read_now, over or truncated).items()}
         obs, terms, truncs, infos = {}, {}, {}, {}
         for a in list(self.agents):
             obs[a] = self._observe(a, usv, uav)
@@ -271,7 +271,7 @@ class RendezvousEnv(MissionEnv):
                 out[self.uav] = float(np.mean([local[u] for u in unread])) if unread else 0.0
             return out
         r = 10.0 * len(read_now)
-        r -= 10.0 * (uav["energy_used"] - getattr(self, "_E_prev", self.E_start)) / self.E_bat
+        r -= 10.0 * (uav["energy_used"] - self._E_prev) / self.E_bat
         r -= s.speed_penalty * self.uav_action_change
         self._E_prev = uav["energy_used"]
         if ending:

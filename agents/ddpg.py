@@ -1,0 +1,248 @@
+"""DDPG (Lillicrap et al. 2016) with optional TD3 refinements (Fujimoto et al. 2018), in torch.
+
+One algorithm, read top to bottom: actor and critic with target networks and soft updates (the paper's
+eq. 12), a replay buffer, exploration noise, tanh-bounded actions, observation normalization, and the
+TD target y = r + gamma * (1 - terminated) * Q'(s', mu'(s')): no bootstrap through termination, full
+bootstrap through truncation. TD3 adds twin critics (min of two targets), target policy smoothing and a
+delayed actor update. Hyper-parameters live in DDPGConfig; PRESETS["paper"] is the paper's Table 2.
+Several USVs share one policy (their transitions go to one buffer).
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .networks import Actor, Critic, soft_update
+from .noise import make_noise
+from .normalize import RunningNorm
+from .replay import ReplayBuffer
+
+
+@dataclass
+class DDPGConfig:
+    episodes: int = 150
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    gamma: float = 0.98
+    tau: float = 0.005
+    buffer_size: int = 200_000
+    batch_size: int = 256
+    hidden: tuple[int, ...] = (64, 64)
+    noise: str = "gaussian"
+    noise_sigma: float = 0.2
+    noise_final_sigma: float = 0.05  # linearly decayed over the episodes
+    warmup_steps: int = 2000          # uniform random actions first
+    update_every: int = 1
+    td3: bool = True
+    policy_delay: int = 2
+    target_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    normalize_obs: bool = True
+    eval_every: int = 10
+    eval_episodes: int = 1
+    seed: int = 0
+    env: dict[str, Any] = field(default_factory=dict)  # mission-setting overrides for training
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> DDPGConfig:
+        known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
+        if "hidden" in known:
+            known["hidden"] = tuple(known["hidden"])
+        return cls(**known)
+
+
+PRESETS = {
+    # Table 2 of the paper: 1000 episodes, lr_a 1e-4, lr_c 1e-3, gamma 0.99, replay 10,000, delta 0.01,
+    # reward coefficients w1 = w2 = 0.5, with the paper's observation and reward; plain DDPG, OU noise.
+    "paper": DDPGConfig(episodes=1000, actor_lr=1e-4, critic_lr=1e-3, gamma=0.99, buffer_size=10_000, tau=0.01,
+                        batch_size=64, noise="ou", noise_sigma=0.2, noise_final_sigma=0.2, warmup_steps=0,
+                        td3=False, normalize_obs=False, eval_every=10,
+                        env={"observation": "paper", "reward": "paper", "w1": 0.5, "w2": 0.5}),
+    # Tuned default: TD3 refinements, normalized onboard observations, shaped reward.
+    "default": DDPGConfig(),
+}
+
+
+def preset(name: str, **changes: Any) -> DDPGConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; presets are {', '.join(PRESETS)}")
+    return replace(copy.deepcopy(PRESETS[name]), **changes)
+
+
+class DDPG:
+    def __init__(self, obs_dim: int, act_dim: int, config: DDPGConfig):
+        self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.actor = Actor(obs_dim, act_dim, config.hidden)
+        self.critics = [Critic(obs_dim, act_dim, config.hidden) for _ in range(2 if config.td3 else 1)]
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_targets = [copy.deepcopy(c) for c in self.critics]
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_opt = torch.optim.Adam([p for c in self.critics for p in c.parameters()], lr=config.critic_lr)
+        self.norm = RunningNorm(obs_dim) if config.normalize_obs else None
+        self.buffer = ReplayBuffer(config.buffer_size, {"obs": (obs_dim,), "act": (act_dim,), "rew": (),
+                                                        "next_obs": (obs_dim,), "terminated": ()}, seed=config.seed)
+        self.updates = 0
+
+    # ---- acting ----
+
+    def _prep(self, obs: np.ndarray | torch.Tensor) -> torch.Tensor:
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        return self.norm(x) if self.norm is not None else x
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.actor(self._prep(obs)).numpy()
+
+    def remember(self, obs: np.ndarray, act: np.ndarray, rew: float, next_obs: np.ndarray, terminated: bool) -> None:
+        if self.norm is not None:
+            self.norm.update(np.asarray(obs, dtype=np.float64))
+        self.buffer.add(obs=obs, act=act, rew=rew, next_obs=next_obs, terminated=float(terminated))
+
+    # ---- learning ----
+
+    def td_target(self, rew: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        c = self.config
+        with torch.no_grad():
+            next_act = self.actor_target(next_obs)
+            if c.td3:
+                noise = (torch.randn_like(next_act) * c.target_noise).clamp(-c.target_noise_clip, c.target_noise_clip)
+                next_act = (next_act + noise).clamp(-1.0, 1.0)
+            q_next = torch.min(torch.stack([t(next_obs, next_act) for t in self.critic_targets]), dim=0).values
+            return rew + c.gamma * (1.0 - terminated) * q_next
+
+    def update(self) -> dict[str, float]:
+        c = self.config
+        b = self.buffer.sample(c.batch_size)
+        obs, next_obs = self._prep(b["obs"]), self._prep(b["next_obs"])
+        act, rew, term = (torch.as_tensor(b[k]) for k in ("act", "rew", "terminated"))
+        y = self.td_target(rew, next_obs, term)
+        qs = [critic(obs, act) for critic in self.critics]
+        critic_loss = sum(F.mse_loss(q, y) for q in qs)
+        self.critic_opt.zero_grad()
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.updates += 1
+        out = {"critic_loss": critic_loss.item() / len(qs), "q_mean": qs[0].detach().mean().item()}
+        if not c.td3 or self.updates % c.policy_delay == 0:
+            actor_loss = -self.critics[0](obs, self.actor(obs)).mean()
+            self.actor_opt.zero_grad()
+            actor_loss.backward()
+            self.actor_opt.step()
+            soft_update(self.actor_target, self.actor, c.tau)
+            for t, s in zip(self.critic_targets, self.critics):
+                soft_update(t, s, c.tau)
+            out["actor_loss"] = actor_loss.item()
+        return out
+
+    # ---- checkpoints ----
+
+    def policy_state(self) -> dict[str, Any]:
+        """What acting needs: the actor and the observation normalization (tensors only)."""
+        return {"actor": self.actor.state_dict(), "obs_norm": self.norm.state_dict() if self.norm else {}}
+
+    def training_state(self) -> dict[str, Any]:
+        """Everything to resume training exactly."""
+        return {
+            "actor": self.actor.state_dict(), "actor_target": self.actor_target.state_dict(),
+            "critics": [c.state_dict() for c in self.critics],
+            "critic_targets": [t.state_dict() for t in self.critic_targets],
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "obs_norm": self.norm.state_dict() if self.norm else {}, "updates": self.updates,
+            "buffer": self.buffer.state_dict(), "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def load_training_state(self, s: dict[str, Any]) -> None:
+        self.actor.load_state_dict(s["actor"])
+        self.actor_target.load_state_dict(s["actor_target"])
+        for c, cs in zip(self.critics, s["critics"]):
+            c.load_state_dict(cs)
+        for t, ts in zip(self.critic_targets, s["critic_targets"]):
+            t.load_state_dict(ts)
+        self.actor_opt.load_state_dict(s["actor_opt"])
+        self.critic_opt.load_state_dict(s["critic_opt"])
+        if self.norm is not None and s["obs_norm"]:
+            self.norm.load_state_dict(s["obs_norm"])
+        self.updates = int(s["updates"])
+        self.buffer.load_state_dict(s["buffer"])
+        self.rng.bit_generator.state = s["rng"]
+        torch.set_rng_state(s["torch_rng"])
+
+    def exploration(self, dim: int):
+        return make_noise(self.config.noise, dim, self.config.noise_sigma, self.rng)
+
+
+class DDPGLearner:
+    """DDPG on a PettingZoo env whose agents share one policy (mission 1's USVs)."""
+
+    def __init__(self, env: Any, config: DDPGConfig):
+        agent = env.possible_agents[0]
+        obs_dim = int(np.prod(env.observation_space(agent).shape))
+        act_dim = int(np.prod(env.action_space(agent).shape))
+        self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
+        self.algo = DDPG(obs_dim, act_dim, config)
+        self.noise: dict[str, Any] = {}
+        self.steps = 0
+        self.sigma = config.noise_sigma
+
+    def start_episode(self, episode: int) -> None:
+        c = self.config
+        frac = min(1.0, episode / max(1, c.episodes - 1))
+        self.sigma = c.noise_sigma + (c.noise_final_sigma - c.noise_sigma) * frac
+        self.noise = {}
+
+    def act(self, obs: dict, infos: dict, explore: bool) -> dict[str, np.ndarray]:
+        out = {}
+        for a, o in obs.items():
+            if explore and self.steps < self.config.warmup_steps:
+                out[a] = self.algo.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
+                continue
+            act = self.algo.act(o)
+            if explore:
+                noise = self.noise.setdefault(a, self.algo.exploration(self.act_dim))
+                noise.sigma = self.sigma
+                act = np.clip(act + noise(), -1.0, 1.0)
+            out[a] = act.astype(np.float32)
+        return out
+
+    def observe(self, obs, actions, rewards, next_obs, terms, truncs, infos) -> list[dict[str, float]]:
+        for a, act in actions.items():
+            self.algo.remember(obs[a], act, rewards[a], next_obs[a], terms[a])
+        self.steps += 1
+        stats = []
+        if len(self.algo.buffer) >= self.config.batch_size and self.steps % self.config.update_every == 0:
+            stats.append(self.algo.update())
+        return stats
+
+    def updates_done(self) -> int:
+        return self.algo.updates
+
+    def describe(self) -> dict[str, Any]:
+        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim}
+
+    def policy(self):
+        from .trained import DDPGPolicy
+
+        return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env)
+
+    def policy_state(self) -> dict[str, Any]:
+        return self.algo.policy_state()
+
+    def training_state(self) -> dict[str, Any]:
+        return {**self.algo.training_state(), "steps": self.steps}
+
+    def load_training_state(self, state: dict[str, Any]) -> None:
+        self.algo.load_training_state(state)
+        self.steps = int(state["steps"])

@@ -1,0 +1,53 @@
+"""Evaluation: run a policy for some episodes and aggregate the ground-truth metrics.
+
+The keys are an interface (`seaair eval --json`): `episodes` and, for mission 1, `cross_track_mean_m`,
+`cross_track_rms_m`, `cross_track_max_m`, `acquire_time_s`, `laps`; for mission 2 `success_rate`,
+`usvs_read_mean`, `uav_energy_wh_mean`, `uav_distance_km_mean`. More keys may follow them.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
+    obs, infos = env.reset(seed=seed)
+    policy.reset(env)
+    ret, last = 0.0, infos
+    while env.agents:
+        actions = policy.act({a: obs[a] for a in env.agents}, infos)
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        ret += float(np.mean(list(rewards.values()))) if rewards else 0.0
+        last = infos
+    metrics = next((i["episode_metrics"] for i in last.values() if "episode_metrics" in i), {})
+    return {**metrics, "return": ret}
+
+
+def _agg(values: list[float], how: str = "mean") -> float:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return math.nan
+    return float(np.mean(v) if how == "mean" else np.var(v) if how == "var" else np.max(v))
+
+
+def evaluate(env: Any, policy: Any, episodes: int = 5, seed: int = 10_000) -> dict[str, Any]:
+    runs = [run_episode(env, policy, seed + k) for k in range(episodes)]
+    out: dict[str, Any] = {"episodes": episodes}
+    if runs and "cross_track_mean_m" in runs[0]:
+        for key in ("cross_track_mean_m", "cross_track_rms_m", "acquire_time_s", "laps", "within_tolerance_frac",
+                    "cross_track_var_m2", "energy_wh"):
+            out[key] = _agg([r.get(key) for r in runs])
+        out["cross_track_max_m"] = _agg([r.get("cross_track_max_m") for r in runs], "max")
+        out["acquired_frac"] = float(np.mean([math.isfinite(r.get("acquire_time_s", math.nan)) for r in runs]))
+    elif runs and "usvs_read" in runs[0]:
+        out["success_rate"] = float(np.mean([bool(r["success"]) for r in runs]))
+        out["usvs_read_mean"] = _agg([r["usvs_read"] for r in runs])
+        out["uav_energy_wh_mean"] = _agg([r["uav_energy_wh"] for r in runs])
+        out["uav_distance_km_mean"] = _agg([r["uav_distance_km"] for r in runs])
+        out["uav_energy_left_wh_mean"] = _agg([r["uav_energy_left_wh"] for r in runs])
+        out["mission_time_s_mean"] = _agg([r["mission_time_s"] for r in runs])
+    out["return_mean"] = _agg([r["return"] for r in runs])
+    return out

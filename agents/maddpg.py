@@ -1,0 +1,324 @@
+"""MADDPG (Lowe et al. 2017; the paper's eqs. 20-31) for mission 2's speeds, in torch.
+
+Per-agent actors act on local observations; each agent's centralized critic sees every agent's
+observation and action (and whether each agent is still in the mission). Agents are heterogeneous (the
+UAV observes more than a USV): observations are zero-padded to one width so the agents' networks run as
+one batched computation (stacked weights, torch.baddbmm) instead of a Python loop over agents.
+
+Agents that finish early (a USV whose data is read) are masked: from then on their observation and action
+inputs are zero with alive = 0, their own TD error is not trained, and a finished agent is never revived in
+the buffer. Targets: y_i = r_i + gamma * (1 - terminated_i) * Q'_i(s', mu'(o')): no bootstrap through
+termination, full bootstrap through truncation.
+Policy ensembles (eqs. 30-31): K sub-policies per agent; each episode uses one, k ~ unif(1, K), and
+stores its transitions in that sub-policy's own replay, from which that sub-policy is updated.
+The USVs' headings come from a mission-1 controller (the paper's hybrid); MADDPG sets every agent's speed.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .replay import ReplayBuffer
+
+
+@dataclass
+class MADDPGConfig:
+    episodes: int = 300
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    gamma: float = 0.97
+    tau: float = 0.01
+    buffer_size: int = 100_000
+    batch_size: int = 256
+    hidden: tuple[int, ...] = (64, 64)
+    noise_sigma: float = 0.3
+    noise_final_sigma: float = 0.05
+    warmup_episodes: int = 10
+    updates_per_step: int = 1
+    ensemble: int = 1
+    batched: bool = True
+    heading: str = "contour"
+    eval_every: int = 25
+    eval_episodes: int = 3
+    seed: int = 0
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+
+PRESETS = {
+    # Table 4 of the paper: 20,000 episodes, lr_a 1e-3, lr_c 1e-4, gamma 0.99, replay 1e6, delta 0.01,
+    # lambda1 = lambda2 = 0.5, with the paper's observation (eq. 33) and global reward (eq. 37).
+    "paper": MADDPGConfig(episodes=20_000, actor_lr=1e-3, critic_lr=1e-4, gamma=0.99, buffer_size=1_000_000,
+                          tau=0.01, batch_size=1024, noise_sigma=0.3, noise_final_sigma=0.3,
+                          env={"observation": "paper", "reward": "paper", "lambda1": 0.5, "lambda2": 0.5}),
+    "default": MADDPGConfig(),
+}
+
+
+def preset(name: str, **changes: Any) -> MADDPGConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; presets are {', '.join(PRESETS)}")
+    return replace(copy.deepcopy(PRESETS[name]), **changes)
+
+
+class BatchedMLP(nn.Module):
+    """n independent MLPs of one shape, evaluated together: x [n, batch, in] -> [n, batch, out]."""
+
+    def __init__(self, n: int, sizes: list[int]):
+        super().__init__()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for i in range(len(sizes) - 1):
+            bound = 1.0 / math.sqrt(sizes[i])  # nn.Linear's default initialization, per agent
+            self.weights.append(nn.Parameter(torch.empty(n, sizes[i], sizes[i + 1]).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n, 1, sizes[i + 1]).uniform_(-bound, bound)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < last:
+                x = torch.relu(x)
+        return x
+
+
+class AgentNets(nn.Module):
+    """Actors and critics of all agents, either one batched module or one module per agent."""
+
+    def __init__(self, n: int, obs_dim: int, act_dim: int, joint_dim: int, hidden: tuple[int, ...], batched: bool):
+        super().__init__()
+        self.n, self.batched = n, batched
+        actor_sizes = [obs_dim, *hidden, act_dim]
+        critic_sizes = [joint_dim, *hidden, 1]
+        if batched:
+            self.actor = BatchedMLP(n, actor_sizes)
+            self.critic = BatchedMLP(n, critic_sizes)
+        else:
+            self.actors = nn.ModuleList(BatchedMLP(1, actor_sizes) for _ in range(n))
+            self.critics = nn.ModuleList(BatchedMLP(1, critic_sizes) for _ in range(n))
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:  # [n, B, obs] -> [n, B, act]
+        if self.batched:
+            return torch.tanh(self.actor(obs))
+        return torch.cat([torch.tanh(a(obs[i:i + 1])) for i, a in enumerate(self.actors)])
+
+    def q(self, joint: torch.Tensor) -> torch.Tensor:  # [n, B, joint] -> [n, B]
+        if self.batched:
+            return self.critic(joint).squeeze(-1)
+        return torch.cat([c(joint[i:i + 1]) for i, c in enumerate(self.critics)]).squeeze(-1)
+
+    def actor_parameters(self):
+        return self.actor.parameters() if self.batched else self.actors.parameters()
+
+    def critic_parameters(self):
+        return self.critic.parameters() if self.batched else self.critics.parameters()
+
+
+class MADDPG:
+    def __init__(self, obs_dims: list[int], act_dim: int, config: MADDPGConfig):
+        c = self.config = config
+        torch.manual_seed(c.seed)
+        self.rng = np.random.default_rng(c.seed)
+        self.n, self.obs_dims, self.act_dim = len(obs_dims), obs_dims, act_dim
+        self.obs_dim = max(obs_dims)
+        # critic input: every agent's (padded) observation and action, and its alive flag
+        self.joint_dim = self.n * (self.obs_dim + act_dim + 1)
+        self.nets = [AgentNets(self.n, self.obs_dim, act_dim, self.joint_dim, c.hidden, c.batched)
+                     for _ in range(c.ensemble)]
+        self.targets = [copy.deepcopy(m) for m in self.nets]
+        self.actor_opts = [torch.optim.Adam(m.actor_parameters(), lr=c.actor_lr) for m in self.nets]
+        self.critic_opts = [torch.optim.Adam(m.critic_parameters(), lr=c.critic_lr) for m in self.nets]
+        fields = {"obs": (self.n, self.obs_dim), "act": (self.n, act_dim), "rew": (self.n,),
+                  "next_obs": (self.n, self.obs_dim), "alive": (self.n,), "terminated": (self.n,)}
+        self.buffers = [ReplayBuffer(c.buffer_size, fields, seed=c.seed + k) for k in range(c.ensemble)]
+        self.updates = 0
+
+    def joint(self, obs: torch.Tensor, act: torch.Tensor, alive: torch.Tensor) -> torch.Tensor:
+        """[B, n, obs], [B, n, act], [B, n] -> the critic input of every agent, [n, B, joint]."""
+        m = alive.unsqueeze(-1)
+        x = torch.cat([obs * m, act * m, m], dim=-1).reshape(obs.shape[0], -1)
+        return x.unsqueeze(0).expand(self.n, -1, -1)
+
+    @torch.no_grad()
+    def act(self, k: int, obs: np.ndarray) -> np.ndarray:
+        """obs [n, obs_dim] -> actions [n, act_dim] of sub-policy k."""
+        x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(1)
+        return self.nets[k].act(x).squeeze(1).numpy()
+
+    def update(self, k: int) -> dict[str, float]:
+        c, nets, target = self.config, self.nets[k], self.targets[k]
+        b = {key: torch.as_tensor(v) for key, v in self.buffers[k].sample(c.batch_size).items()}
+        obs, act, rew, nobs, alive, term = b["obs"], b["act"], b["rew"], b["next_obs"], b["alive"], b["terminated"]
+        next_alive = alive * (1.0 - term)
+        with torch.no_grad():
+            next_act = target.act(nobs.transpose(0, 1)).transpose(0, 1)  # [B, n, act]
+            q_next = target.q(self.joint(nobs, next_act, next_alive))     # [n, B]
+            y = rew.T + c.gamma * (1.0 - term.T) * q_next
+        q = nets.q(self.joint(obs, act, alive))
+        mask = alive.T
+        critic_loss = (F.mse_loss(q, y, reduction="none") * mask).sum() / mask.sum().clamp(min=1.0)
+        self.critic_opts[k].zero_grad()
+        critic_loss.backward()
+        self.critic_opts[k].step()
+        # actor: each agent's own action from its current policy, the others' as stored (eq. 26)
+        mine = nets.act(obs.transpose(0, 1)).transpose(0, 1)               # [B, n, act]
+        eye = torch.eye(self.n).unsqueeze(-1)                              # [n, n, 1]
+        acts = act.unsqueeze(0) * (1 - eye).unsqueeze(1) + mine.unsqueeze(0) * eye.unsqueeze(1)  # [n, B, n, act]
+        m = alive.unsqueeze(-1).unsqueeze(0).expand(self.n, -1, -1, -1)
+        obs_e = obs.unsqueeze(0).expand(self.n, -1, -1, -1)
+        joint = torch.cat([obs_e * m, acts * m, m], dim=-1).reshape(self.n, obs.shape[0], -1)
+        q_pi = nets.q(joint)
+        actor_loss = -(q_pi * mask).sum() / mask.sum().clamp(min=1.0)
+        self.actor_opts[k].zero_grad()
+        actor_loss.backward()
+        self.actor_opts[k].step()
+        with torch.no_grad():
+            for t, s in zip(target.parameters(), nets.parameters()):
+                t.mul_(1.0 - c.tau).add_(s, alpha=c.tau)
+        self.updates += 1
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
+                "q_mean": ((q * mask).sum() / mask.sum().clamp(min=1.0)).item()}
+
+    def policy_state(self) -> dict[str, Any]:
+        return {"nets": [m.state_dict() for m in self.nets]}
+
+    def training_state(self) -> dict[str, Any]:
+        return {"nets": [m.state_dict() for m in self.nets], "targets": [t.state_dict() for t in self.targets],
+                "actor_opts": [o.state_dict() for o in self.actor_opts],
+                "critic_opts": [o.state_dict() for o in self.critic_opts],
+                "buffers": [b.state_dict() for b in self.buffers], "updates": self.updates,
+                "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
+
+    def load_training_state(self, s: dict[str, Any]) -> None:
+        for m, ms in zip(self.nets, s["nets"]):
+            m.load_state_dict(ms)
+        for t, ts in zip(self.targets, s["targets"]):
+            t.load_state_dict(ts)
+        for o, os_ in zip(self.actor_opts, s["actor_opts"]):
+            o.load_state_dict(os_)
+        for o, os_ in zip(self.critic_opts, s["critic_opts"]):
+            o.load_state_dict(os_)
+        for b, bs in zip(self.buffers, s["buffers"]):
+            b.load_state_dict(bs)
+        self.updates = int(s["updates"])
+        self.rng.bit_generator.state = s["rng"]
+        torch.set_rng_state(s["torch_rng"])
+
+
+def pad(obs: np.ndarray, width: int) -> np.ndarray:
+    out = np.zeros(width, dtype=np.float32)
+    out[: obs.shape[0]] = obs
+    return out
+
+
+class MADDPGLearner:
+    """MADDPG speeds on the rendezvous env; each USV's heading from a mission-1 controller (hybrid)."""
+
+    def __init__(self, env: Any, config: MADDPGConfig):
+        self.config, self.agents = config, list(env.possible_agents)
+        self.uav = env.uav
+        self.obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in self.agents]
+        self.algo = MADDPG(self.obs_dims, 1, config)
+        self.heading = heading_controller(config.heading)
+        self.steps = 0
+        self.k = 0
+        self.sigma = config.noise_sigma
+        self.episode = 0
+        self.env = env
+
+    def describe(self) -> dict[str, Any]:
+        return {"agents": self.agents, "obs_dims": self.obs_dims, "act_dim": 1, "heading": self.config.heading}
+
+    def start_episode(self, episode: int) -> None:
+        c = self.config
+        self.episode = episode
+        self.k = int(self.algo.rng.integers(0, c.ensemble))
+        frac = min(1.0, episode / max(1, c.episodes - 1))
+        self.sigma = c.noise_sigma + (c.noise_final_sigma - c.noise_sigma) * frac
+        self._heading_ready = False
+
+    def _stack(self, obs: dict) -> np.ndarray:
+        w = self.algo.obs_dim
+        return np.stack([pad(np.asarray(obs[a], np.float32), w) if a in obs else np.zeros(w, np.float32)
+                         for a in self.agents])
+
+    def act(self, obs: dict, infos: dict, explore: bool) -> dict[str, np.ndarray]:
+        if not self._heading_ready:
+            self.heading.reset(self.env)
+            self._heading_ready = True
+        if explore and self.episode < self.config.warmup_episodes:
+            speeds = self.algo.rng.uniform(-1.0, 1.0, (len(self.agents), 1))
+        else:
+            speeds = self.algo.act(self.k, self._stack(obs))
+            if explore:
+                speeds = np.clip(speeds + self.sigma * self.algo.rng.standard_normal(speeds.shape), -1.0, 1.0)
+        usvs = {a: infos[a]["heading_obs"] for a in obs if a != self.uav}
+        heads = self.heading.act(usvs, infos) if usvs else {}
+        out = {}
+        for i, a in enumerate(self.agents):
+            if a not in obs:
+                continue
+            if a == self.uav:
+                out[a] = np.array([speeds[i, 0]], dtype=np.float32)
+            else:
+                out[a] = np.array([float(np.asarray(heads[a]).reshape(-1)[0]), speeds[i, 0]], dtype=np.float32)
+        return out
+
+    def observe(self, obs, actions, rewards, next_obs, terms, truncs, infos) -> list[dict[str, float]]:
+        alive = np.array([1.0 if a in actions else 0.0 for a in self.agents], dtype=np.float32)
+        speed = np.array([[float(np.asarray(actions[a]).reshape(-1)[-1])] if a in actions else [0.0]
+                          for a in self.agents], dtype=np.float32)
+        rew = np.array([rewards.get(a, 0.0) for a in self.agents], dtype=np.float32)
+        term = np.array([1.0 if terms.get(a, False) else 0.0 for a in self.agents], dtype=np.float32)
+        self.algo.buffers[self.k].add(obs=self._stack(obs), act=speed, rew=rew, next_obs=self._stack(next_obs),
+                                      alive=alive, terminated=term)
+        self.steps += 1
+        stats = []
+        if len(self.algo.buffers[self.k]) >= self.config.batch_size and self.episode >= self.config.warmup_episodes:
+            for _ in range(self.config.updates_per_step):
+                stats.append(self.algo.update(self.k))
+        return stats
+
+    def updates_done(self) -> int:
+        return self.algo.updates
+
+    def policy(self):
+        from .trained import MADDPGPolicy
+
+        return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading, k=0)
+
+    def policy_state(self) -> dict[str, Any]:
+        return self.algo.policy_state()
+
+    def training_state(self) -> dict[str, Any]:
+        return {**self.algo.training_state(), "steps": self.steps}
+
+    def load_training_state(self, state: dict[str, Any]) -> None:
+        self.algo.load_training_state(state)
+        self.steps = int(state["steps"])
+
+
+def heading_controller(spec: str) -> Any:
+    """The USVs' mission-1 heading controller: the contour tracker or a trained DDPG policy."""
+    if spec == "contour":
+        from .baselines.contour import ContourTracker
+
+        return ContourTracker()
+    from .checkpoint import load_trained_policy
+    from .policy import resolve_policy_path
+
+    path = resolve_policy_path(spec)
+    if path is None:
+        raise ValueError(f"heading controller {spec!r}: use contour or a trained DDPG policy folder or name")
+    return load_trained_policy(path, None)

@@ -1,0 +1,121 @@
+"""Training infrastructure shared by DDPG and MADDPG: the episode loop over a PettingZoo env, exploration
+schedule, periodic evaluation, checkpoints with resume, a progress bar, and a training trace (MCAP) with
+per-episode return, length, losses and Q values - what the paper's Figures 12-13 and 16-17 show.
+
+A learner implements: start_episode(episode), act(obs, infos, explore) -> actions,
+observe(obs, actions, rewards, next_obs, terms, truncs, infos) -> list of update stats, policy(),
+policy_state(), training_state(), load_training_state(state), description().
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from orchestrator.trace import TraceWriter
+
+from .checkpoint import save_policy
+from .evaluate import evaluate
+
+EPISODE_SCHEMA = {"type": "object", "title": "One training episode",
+                  "properties": {"episode": {"type": "integer"}, "return": {"type": "number"},
+                                 "length": {"type": "integer"}}}
+UPDATE_SCHEMA = {"type": "object", "title": "Learning updates of one episode (means)",
+                 "properties": {"step": {"type": "integer"}, "episode": {"type": "integer"},
+                                "critic_loss": {"type": ["number", "null"]}, "actor_loss": {"type": ["number", "null"]},
+                                "q_mean": {"type": ["number", "null"]}}}
+EVAL_SCHEMA = {"type": "object", "title": "Evaluation of the deterministic policy"}
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    episodes: int
+    wall_s: float
+    final_eval: dict[str, Any]
+
+
+def _mean(stats: list[dict[str, float]], key: str) -> float | None:
+    vals = [s[key] for s in stats if key in s]
+    return float(np.mean(vals)) if vals else None
+
+
+def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path, seed: int, eval_every: int,
+          eval_episodes: int, config: dict[str, Any], resume: bool = False, progress: bool = True,
+          eval_seed: int = 10_000) -> TrainResult:
+    """Train `learner` for `episodes` on envs from `make_env`; writes out/policy.pt, config.json,
+    training_state.pt (for --resume), eval.json and out/training.mcap."""
+    torch.set_num_threads(1)  # small networks: threads cost more than they give, and results stay reproducible
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    state_file = out / "training_state.pt"
+    start_episode, history = 0, []
+    if resume:
+        if not state_file.exists():
+            raise FileNotFoundError(f"--resume: {state_file} not found; train without --resume first")
+        saved = torch.load(state_file, map_location="cpu", weights_only=True)
+        learner.load_training_state(saved["learner"])
+        start_episode = int(saved["episode"])
+        history = json.loads(saved["history"])
+    env = make_env()
+    eval_env = make_env()
+    trace_path = out / ("training.mcap" if start_episode == 0 else f"training-from-{start_episode}.mcap")
+    wall0 = time.monotonic()
+    final_eval: dict[str, Any] = {}
+    metadata = {"seaair.training": {"config": json.dumps(config, sort_keys=True), "algo": config.get("algo", ""),
+                                    "preset": config.get("preset", ""), "scenario": config.get("scenario", "")}}
+    with TraceWriter(trace_path, metadata=metadata) as trace:
+        trace.add_channel("/train/episode", "seaair.TrainEpisode", EPISODE_SCHEMA)
+        trace.add_channel("/train/update", "seaair.TrainUpdate", UPDATE_SCHEMA)
+        trace.add_channel("/train/eval", "seaair.TrainEval", EVAL_SCHEMA)
+        bar = tqdm(range(start_episode, episodes), initial=start_episode, total=episodes, disable=not progress,
+                   desc=f"{config.get('algo', 'train')} {config.get('scenario', '')}", unit="ep", file=sys.stderr)
+        for ep in bar:
+            learner.start_episode(ep)
+            obs, infos = env.reset(seed=seed + ep)
+            ep_return, length, stats = 0.0, 0, []
+            last_infos = infos
+            while env.agents:
+                actions = learner.act(obs, infos, explore=True)
+                next_obs, rewards, terms, truncs, infos = env.step(actions)
+                stats += learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+                ep_return += float(np.mean(list(rewards.values()))) if rewards else 0.0
+                length += 1
+                obs = {a: next_obs[a] for a in env.agents}
+                last_infos = infos
+            metrics = next((i["episode_metrics"] for i in last_infos.values() if "episode_metrics" in i), {})
+            row = {"episode": ep, "return": ep_return, "length": length,
+                   **{k: v for k, v in metrics.items() if isinstance(v, (int, float, bool))}}
+            history.append(row)
+            trace.write("/train/episode", ep, row)
+            trace.write("/train/update", ep, {
+                "step": learner.updates_done(), "episode": ep, "critic_loss": _mean(stats, "critic_loss"),
+                "actor_loss": _mean(stats, "actor_loss"), "q_mean": _mean(stats, "q_mean")})
+            postfix = {"return": f"{ep_return:.2f}"}
+            if "cross_track_mean_m" in metrics and math.isfinite(metrics["cross_track_mean_m"]):
+                postfix["xtrack_m"] = f"{metrics['cross_track_mean_m']:.2f}"
+            if "usvs_read" in metrics:
+                postfix["read"] = metrics["usvs_read"]
+            bar.set_postfix(postfix)
+            if (ep + 1) % eval_every == 0 or ep + 1 == episodes:
+                final_eval = evaluate(eval_env, learner.policy(), episodes=eval_episodes, seed=eval_seed)
+                trace.write("/train/eval", ep, {"episode": ep, **final_eval})
+                save_policy(out, learner.policy_state(), {**config, "episodes_trained": ep + 1, "eval": final_eval})
+                torch.save({"learner": learner.training_state(), "episode": ep + 1,
+                            "history": json.dumps(history)}, out / "training_state.pt.tmp")
+                (out / "training_state.pt.tmp").replace(state_file)
+        bar.close()
+    env.close()
+    eval_env.close()
+    wall = time.monotonic() - wall0
+    (out / "history.json").write_text(json.dumps(history) + "\n")
+    return TrainResult(out, episodes, wall, final_eval)

@@ -1,0 +1,454 @@
+"""Run and training traces read into tidy numpy arrays, metadata and metrics: what the figures draw.
+
+Everything goes through :func:`orchestrator.trace.read_trace`. A trace cut short still loads: whatever
+is missing (a topic, a metadata record, the metrics written at the end) is simply absent here, and the
+figures leave it out.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from orchestrator.trace import Trace
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from .eddy_field import EddyField
+
+TRAINING_METADATA = "seaair.training"
+TRAIN_EPISODE, TRAIN_UPDATE, TRAIN_EVAL = "/train/episode", "/train/update", "/train/eval"
+_UNIT_RE = re.compile(r"\[([^\]]+)\]\s*$")
+_LENGTH_UNITS = {"m": 1.0, "km": 1000.0}
+# The radio range design.md gives mission 2 when the scenario does not set d_max (RendezvousSettings).
+DEFAULT_D_MAX_M = 5000.0
+# A reconstructed field must reproduce what the FMU reported at the vehicles to this accuracy [degC].
+FIELD_CHECK_TOL = 1e-3
+
+
+def trace_kind(trace: Trace) -> str:
+    """"training" for a training trace (its metadata or /train/* topics), else "run"."""
+    if TRAINING_METADATA in trace.metadata or any(t.startswith("/train/") for t in trace.topics):
+        return "training"
+    return "run"
+
+
+def _loads(text: str | None, default: Any) -> Any:
+    if text is None:
+        return default
+    try:
+        return json.loads(text)
+    except ValueError:
+        return default
+
+
+def _columns(payloads: list[tuple[float, dict[str, Any]]]) -> dict[str, np.ndarray]:
+    """Numeric columns of a list of (time, payload): nested dicts flattened with dots, NaN where absent."""
+    flat_rows = []
+    names: dict[str, None] = {}
+    for _, payload in payloads:
+        flat = _flatten(payload)
+        flat_rows.append(flat)
+        for key, value in flat.items():
+            if isinstance(value, (bool, int, float)) or value is None:
+                names[key] = None
+    out: dict[str, np.ndarray] = {"time": np.array([t for t, _ in payloads], dtype=float)}
+    for name in names:
+        values = [row.get(name) for row in flat_rows]
+        if not any(isinstance(v, (bool, int, float)) for v in values):
+            continue
+        out[name] = np.array([float(v) if isinstance(v, (bool, int, float)) else math.nan for v in values])
+    return out
+
+
+def _flatten(payload: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in payload.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name))
+        else:
+            flat[name] = value
+    return flat
+
+
+# --- run traces -----------------------------------------------------------------------------------
+
+
+@dataclass
+class Vehicle:
+    """One vehicle's outputs under our variable names; ``x``/``y`` always in metres."""
+
+    name: str
+    role: str  # "usv" or "uav"
+    data: dict[str, np.ndarray]
+    probe: str | None = None  # its probe on the eddy, e.g. "probe[1]"
+    target_T: float | None = None  # mission 1/2: the isotherm it follows [degC]
+    direction: str | None = None  # "ccw" or "cw"
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data["time"]
+
+    def has(self, name: str) -> bool:
+        return name in self.data and bool(np.isfinite(self.data[name]).any())
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Position [m] at time t (interpolated between recorded steps)."""
+        return float(np.interp(t, self.t, self.data["x"])), float(np.interp(t, self.t, self.data["y"]))
+
+
+@dataclass
+class EddyInfo:
+    name: str
+    data: dict[str, np.ndarray]  # time, centre_x, centre_y, <probe>.T, <probe>.T_true
+    field: EddyField | None  # only for our Eddy model, checked against the trace
+    field_note: str  # why there is no field, or how it was checked
+
+
+@dataclass
+class RunData:
+    path: Path
+    complete: bool
+    problem: str | None
+    scenario_name: str
+    description: str | None
+    resolved: dict[str, Any]
+    fmus: dict[str, dict[str, Any]]
+    versions: dict[str, str]
+    seeds: dict[str, str]
+    invocation: dict[str, str]
+    run_info: dict[str, str]
+    trace_info: dict[str, str]
+    attachments: list[str]
+    eddy: EddyInfo | None
+    usvs: list[Vehicle]
+    uavs: list[Vehicle]
+    others: list[str]  # components with outputs that play no role we draw
+    agents: dict[str, dict[str, np.ndarray]]
+    metrics: dict[str, dict[str, Any]]  # agent name or "all" -> the episode's metrics
+    events: list[dict[str, Any]]
+    t_end: float
+    notes: list[str] = field(default_factory=list)  # what could not be read, said on the title page
+
+    @property
+    def mission(self) -> dict[str, Any]:
+        mission = self.resolved.get("mission")
+        return mission if isinstance(mission, dict) else {}
+
+    @property
+    def kind(self) -> str | None:
+        """"isotherm" (mission 1), "rendezvous" (mission 2) or None for a plain run."""
+        if not self.agents and not self.metrics:
+            return None
+        kind = self.mission.get("kind")
+        if kind in ("isotherm", "rendezvous"):
+            return kind
+        return "rendezvous" if self.uavs else "isotherm"
+
+    @property
+    def policy(self) -> str | None:
+        return self.invocation.get("policy")
+
+    @property
+    def vehicles(self) -> list[Vehicle]:
+        return self.usvs + self.uavs
+
+    def events_named(self, *names: str) -> list[dict[str, Any]]:
+        return [e for e in self.events if e.get("name") in names]
+
+    def link_windows(self) -> dict[str, list[tuple[float, float]]]:
+        """Per USV, the radio link's (start, end) times: link_start to link_end or data_read."""
+        windows: dict[str, list[tuple[float, float]]] = {}
+        open_at: dict[str, float] = {}
+        for e in self.events:
+            agent = str(e.get("fields", {}).get("agent", ""))
+            t = float(e.get("time", 0.0))
+            if e.get("name") == "link_start":
+                open_at[agent] = t
+            elif e.get("name") in ("link_end", "data_read") and agent in open_at:
+                windows.setdefault(agent, []).append((open_at.pop(agent), t))
+        for agent, t0 in open_at.items():
+            windows.setdefault(agent, []).append((t0, self.t_end))
+        return windows
+
+    def read_times(self) -> dict[str, float]:
+        """USV -> the time all its data had been read by the UAV."""
+        out = {}
+        for e in self.events_named("data_read"):
+            agent = str(e.get("fields", {}).get("agent", ""))
+            out.setdefault(agent, float(e.get("time", 0.0)))
+        return out
+
+    def d_max(self) -> float:
+        value = self.mission.get("d_max", DEFAULT_D_MAX_M)
+        return float(value) if isinstance(value, (int, float)) else DEFAULT_D_MAX_M
+
+    def tolerance(self) -> float | None:
+        value = self.mission.get("tolerance_m")
+        return float(value) if isinstance(value, (int, float)) else None
+
+
+def _role(name: str, spec: dict[str, Any]) -> str | None:
+    role = spec.get("role")
+    if role in ("eddy", "usv", "uav"):
+        return role
+    for prefix, r in (("eddy", "eddy"), ("usv_", "usv"), ("uav_", "uav")):
+        if name == prefix or name.startswith(prefix):
+            return r
+    return None
+
+
+def _outputs(trace: Trace, topic: str) -> dict[str, str]:
+    """Output name -> unit, from the topic's JSON Schema (descriptions end in "[unit]")."""
+    try:
+        props = trace.json_schema(topic).get("properties", {})
+    except Exception:  # a schema that is not JSON: take the names from the messages
+        props = {}
+    out = {}
+    for name, spec in props.items():
+        match = _UNIT_RE.search(str(spec.get("description", ""))) if isinstance(spec, dict) else None
+        out[name] = match.group(1) if match else ""
+    return out
+
+
+def _per_usv(value: Any, index: int) -> Any:
+    if isinstance(value, list):
+        return value[index] if index < len(value) else None
+    return value
+
+
+def _probe_of(vehicle: str, aliases: dict[str, str], eddy: str, connections: list[Any]) -> str | None:
+    """The eddy probe a vehicle's position drives, from the system's connections (x -> probe[i].x)."""
+    sources = {f"{vehicle}.x", f"{vehicle}.{aliases.get('x', 'x')}"}
+    for conn in connections:
+        if not (isinstance(conn, list) and len(conn) >= 2):
+            continue
+        src, dst = str(conn[0]), str(conn[1])
+        if src in sources and dst.startswith(f"{eddy}.") and dst.endswith(".x"):
+            return dst[len(eddy) + 1 : -2]
+    return None
+
+
+def _our_eddy(fmu: dict[str, Any], spec: dict[str, Any]) -> bool:
+    # Only our own model's formulas are known; a partner's eddy with the same name would be misdrawn.
+    return (fmu.get("model") == "Eddy" and str(fmu.get("generation_tool", "")).startswith("seaair")
+            and not spec.get("aliases"))
+
+
+def load_run(trace: Trace) -> RunData:
+    """Read a run trace (plain or mission) into :class:`RunData`."""
+    meta = trace.metadata
+    notes: list[str] = []
+    scenario_meta = meta.get("seaair.scenario", {})
+    resolved = _loads(scenario_meta.get("resolved"), {})
+    if not scenario_meta:
+        notes.append("the trace has no scenario record (seaair.scenario)")
+    fmus = {name: _loads(text, {"raw": text}) for name, text in meta.get("seaair.fmus", {}).items()}
+    components = resolved.get("components", {}) if isinstance(resolved.get("components"), dict) else {}
+    description = None
+    for name, data in trace.attachments.items():
+        if name.endswith(".toml"):
+            try:
+                description = tomllib.loads(data.decode("utf-8")).get("description")
+            except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+                pass
+    fmu_topics = [t[len("/fmu/"):] for t in trace.topics if t.startswith("/fmu/")]
+    names = list(dict.fromkeys(list(components) + fmu_topics))
+    roles = {n: _role(n, components.get(n, {})) for n in names}
+    mission = resolved.get("mission") if isinstance(resolved.get("mission"), dict) else {}
+    connections = resolved.get("connections", []) if isinstance(resolved.get("connections"), list) else []
+    eddy_name = next((n for n in names if roles[n] == "eddy"), None)
+
+    usvs: list[Vehicle] = []
+    uavs: list[Vehicle] = []
+    others: list[str] = []
+    for name in fmu_topics:
+        role = roles.get(name)
+        if role not in ("usv", "uav"):
+            if role != "eddy":
+                others.append(name)
+            continue
+        spec = components.get(name, {})
+        aliases = spec.get("aliases", {}) if isinstance(spec.get("aliases"), dict) else {}
+        ours = {fmu_name: our for our, fmu_name in aliases.items()}
+        units = _outputs(trace, f"/fmu/{name}")
+        table = trace.table(f"/fmu/{name}")
+        data = {"time": table["time"]}
+        for col, values in table.items():
+            if col == "time":
+                continue
+            our = ours.get(col, col)
+            values = np.asarray(values, dtype=float)
+            if our in ("x", "y"):
+                values = values * _LENGTH_UNITS.get(units.get(col, "m"), 1.0)
+            data[our] = values
+        if "x" not in data or "y" not in data:
+            notes.append(f"{name} reports no position (x, y)")
+            continue
+        probe = _probe_of(name, aliases, eddy_name, connections) if eddy_name else None
+        vehicle = Vehicle(name, role, data, probe)
+        (usvs if role == "usv" else uavs).append(vehicle)
+
+    eddy = _load_eddy(trace, eddy_name, fmus, components, usvs + uavs, notes) if eddy_name else None
+    for i, usv in enumerate(usvs):
+        usv.direction = _per_usv(mission.get("direction"), i)
+        target = _per_usv(mission.get("T_target"), i)
+        if isinstance(target, (int, float)):
+            usv.target_T = float(target)
+        elif target == "start" and eddy is not None and usv.probe and f"{usv.probe}.T_true" in eddy.data:
+            values = eddy.data[f"{usv.probe}.T_true"]
+            usv.target_T = float(values[0]) if values.size else None
+
+    agents = {}
+    for topic in trace.topics:
+        if topic.startswith("/agents/"):
+            agents[topic[len("/agents/"):]] = trace.table(topic)
+    metrics: dict[str, dict[str, Any]] = {}
+    if "/mission/metrics" in trace.topics:
+        for _, payload in trace.messages("/mission/metrics"):
+            payload = dict(payload)
+            metrics[str(payload.pop("agent", "all"))] = payload
+    events = trace.events()
+    ends = [v.t[-1] for v in usvs + uavs if v.t.size]
+    ends += [float(e.get("time", 0.0)) for e in events]
+    complete, problem = trace.complete, trace.problem
+    if "seaair.run" not in meta:
+        notes.append("the run did not record its end (no seaair.run metadata)")
+    return RunData(
+        path=trace.path, complete=complete, problem=problem,
+        scenario_name=scenario_meta.get("name", resolved.get("name", "(unknown scenario)")),
+        description=description, resolved=resolved, fmus=fmus,
+        versions=dict(meta.get("seaair.versions", {})), seeds=dict(meta.get("seaair.seeds", {})),
+        invocation=dict(meta.get("seaair.invocation", {})), run_info=dict(meta.get("seaair.run", {})),
+        trace_info=dict(meta.get("seaair.trace", {})), attachments=sorted(trace.attachments),
+        eddy=eddy, usvs=usvs, uavs=uavs, others=others, agents=agents, metrics=metrics, events=events,
+        t_end=max(ends) if ends else 0.0, notes=notes,
+    )
+
+
+def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], components: dict[str, Any],
+               vehicles: list[Vehicle], notes: list[str]) -> EddyInfo | None:
+    topic = f"/fmu/{name}"
+    if topic not in trace.topics:
+        return None
+    available = _outputs(trace, topic)
+    spec = components.get(name, {})
+    aliases = spec.get("aliases", {}) if isinstance(spec.get("aliases"), dict) else {}
+    wanted = {our: aliases.get(our, our) for our in ("centre_x", "centre_y")}
+    for v in vehicles:
+        if v.probe:
+            for q in ("T", "T_true"):
+                wanted[f"{v.probe}.{q}"] = aliases.get(f"{v.probe}.{q}", f"{v.probe}.{q}")
+    present = {our: fmu for our, fmu in wanted.items() if fmu in available} if available else wanted
+    try:
+        table = trace.table(topic, list(present.values()))
+    except Exception:  # a partner's schema that does not match its messages: read what is there
+        table = trace.table(topic)
+    data = {"time": table["time"]}
+    for our, fmu_name in present.items():
+        if fmu_name in table:
+            data[our] = np.asarray(table[fmu_name], dtype=float)
+    fld, note = None, ""
+    fmu = fmus.get(name, {})
+    if _our_eddy(fmu, spec):
+        params = spec.get("parameters", {}) if isinstance(spec.get("parameters"), dict) else {}
+        candidate = EddyField.from_parameters(params)
+        fld, note = _check_field(candidate, data, vehicles)
+        if fld is None:
+            notes.append(note)
+    else:
+        model = fmu.get("model", "unknown model")
+        note = (f"{name} is not our Eddy model ({model}), so its field is not reconstructed: "
+                "the maps show the temperature it reported at the vehicles")
+    return EddyInfo(name, data, fld, note)
+
+
+def _check_field(candidate: EddyField, eddy: dict[str, np.ndarray], vehicles: list[Vehicle]
+                 ) -> tuple[EddyField | None, str]:
+    """Keep the reconstruction only if it reproduces the true temperatures the FMU reported."""
+    worst, checked = 0.0, 0
+    t_eddy = eddy["time"]
+    for v in vehicles:
+        column = eddy.get(f"{v.probe}.T_true") if v.probe else None
+        if column is None or not t_eddy.size or not v.t.size:
+            continue
+        # Both are recorded at the same communication points, where the probe sits at the vehicle.
+        idx = np.unique(np.linspace(0, min(t_eddy.size, v.t.size) - 1, 50).astype(int))
+        same = np.isclose(t_eddy[idx], v.t[idx])
+        if not same.any():
+            continue
+        k = idx[same]
+        model = candidate.temperature(v.data["x"][k], v.data["y"][k], t_eddy[k])
+        err = np.nanmax(np.abs(model - column[k]))
+        worst = max(worst, float(err))
+        checked += 1
+    if checked and worst > FIELD_CHECK_TOL:
+        return None, (f"the eddy field reconstructed from the scenario's parameters differs from the trace's "
+                      f"true temperatures by up to {worst:.3g} degC, so it is not drawn")
+    return candidate, "field reconstructed from the scenario's eddy parameters" + (
+        f" (checked at {checked} vehicle probes)" if checked else "")
+
+
+# --- training traces ------------------------------------------------------------------------------
+
+
+@dataclass
+class TrainingData:
+    path: Path
+    complete: bool
+    problem: str | None
+    algo: str
+    preset: str
+    config: dict[str, Any]
+    scenario_name: str | None
+    versions: dict[str, str]
+    run_info: dict[str, str]
+    episodes: dict[str, dict[str, np.ndarray]]  # agent ("" when not per agent) -> episode columns
+    updates: dict[str, dict[str, np.ndarray]]  # agent ("" when not per agent) -> update columns
+    evals: dict[str, np.ndarray]  # "episode" and one column per metric
+    notes: list[str] = field(default_factory=list)
+
+
+def _group_by_agent(trace: Trace, topic: str) -> dict[str, dict[str, np.ndarray]]:
+    if topic not in trace.topics:
+        return {}
+    groups: dict[str, list[tuple[float, dict[str, Any]]]] = {}
+    for t, payload in trace.messages(topic):
+        groups.setdefault(str(payload.get("agent", "")), []).append((t, payload))
+    return {agent: _columns(rows) for agent, rows in sorted(groups.items())}
+
+
+def load_training(trace: Trace) -> TrainingData:
+    """Read a training trace (DDPG / MADDPG) into :class:`TrainingData`."""
+    meta = trace.metadata
+    training = meta.get(TRAINING_METADATA, {})
+    config = _loads(training.get("config"), {})
+    if not isinstance(config, dict):
+        config = {"config": config}
+    notes = [] if training else ["the trace has no training record (seaair.training)"]
+    evals: dict[str, np.ndarray] = {}
+    if TRAIN_EVAL in trace.topics:
+        rows = list(trace.messages(TRAIN_EVAL))
+        cols = _columns(rows)
+        # Eval messages carry their metrics either at the top level or in a "metrics" object.
+        evals = {k[len("metrics."):] if k.startswith("metrics.") else k: v for k, v in cols.items()}
+        evals.pop("time", None)
+    scenario = meta.get("seaair.scenario", {}).get("name") or config.get("scenario")
+    return TrainingData(
+        path=trace.path, complete=trace.complete, problem=trace.problem,
+        algo=str(training.get("algo", config.get("algo", "?"))), preset=str(training.get("preset", "")),
+        config=config, scenario_name=str(scenario) if scenario else None,
+        versions=dict(meta.get("seaair.versions", {})), run_info=dict(meta.get("seaair.run", {})),
+        episodes=_group_by_agent(trace, TRAIN_EPISODE), updates=_group_by_agent(trace, TRAIN_UPDATE),
+        evals=evals, notes=notes,
+    )

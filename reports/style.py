@@ -1,0 +1,180 @@
+"""The look every report shares: page size, fixed rcParams, vehicle colours, units and labels, and the
+small numeric helpers the figures use (decimation, moving averages, length scaling)."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from cycler import cycler
+
+PAGE_SIZE = (11.69, 8.27)  # A4 landscape [in]
+PNG_DPI = 110
+MAX_POINTS = 4000  # per plotted line: more is invisible at page resolution and slows the PDF down
+
+# Fixed so that a report depends on its traces only, never on a user's matplotlibrc, and so that
+# output bytes are reproducible (hash salt, embedded fonts, no rasterization by size).
+RC_PARAMS: dict[str, Any] = {
+    "figure.figsize": PAGE_SIZE,
+    "figure.dpi": 100,
+    "savefig.dpi": PNG_DPI,
+    "font.family": "DejaVu Sans",
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "legend.fontsize": 8,
+    "legend.framealpha": 0.85,
+    "lines.linewidth": 1.2,
+    "image.cmap": "RdYlBu_r",
+    "pdf.fonttype": 42,
+    "pdf.compression": 6,
+    "svg.hashsalt": "seaair-reports",
+    "path.simplify": True,
+    "axes.prop_cycle": cycler(
+        color=["#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f"]),
+}
+
+USV_COLORS = ["#8c510a", "#1f78b4", "#33a02c", "#6a3d9a", "#e31a1c", "#ff7f00", "#b15928", "#a6cee3"]
+UAV_COLORS = ["#000000", "#525252", "#969696"]
+FIELD_CMAP = "RdYlBu_r"
+
+
+def vehicle_color(role: str, index: int) -> str:
+    """The paper's Figure 22 palette: brown, blue, green USVs and a black UAV."""
+    palette = USV_COLORS if role == "usv" else UAV_COLORS
+    return palette[index % len(palette)]
+
+
+def length_scale(values: Sequence[float] | np.ndarray) -> tuple[float, str]:
+    """(divisor, unit) for positions: km once the area spans more than 5 km, else m."""
+    arr = np.asarray(values, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    span = float(arr.max() - arr.min()) if arr.size else 0.0
+    return (1000.0, "km") if span > 5000.0 else (1.0, "m")
+
+
+def time_scale(t_end: float) -> tuple[float, str]:
+    """(divisor, unit) for time axes: h for runs over 3 h, min over 20 min, else s."""
+    if t_end > 3 * 3600:
+        return 3600.0, "h"
+    if t_end > 1200:
+        return 60.0, "min"
+    return 1.0, "s"
+
+
+def decimate(n: int, max_points: int = MAX_POINTS) -> slice | np.ndarray:
+    """Indices that keep at most about max_points of n samples, the first and last included."""
+    if n <= max_points:
+        return slice(None)
+    idx = np.unique(np.r_[np.arange(0, n, int(math.ceil(n / max_points))), n - 1])
+    return idx
+
+
+def binned(x: np.ndarray, y: np.ndarray, bins: int = 1500) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(centre x, mean, min, max) of y in equal-count bins of x: a long noisy series (e.g. a loss per
+    gradient step) drawn as its mean with its spread, instead of a million points."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size <= bins:
+        return x, y, y, y
+    edges = np.linspace(0, x.size, bins + 1).astype(int)
+    xs, mean, lo, hi = (np.empty(bins) for _ in range(4))
+    for i in range(bins):
+        a, b = edges[i], edges[i + 1]
+        xs[i] = x[a:b].mean()
+        seg = y[a:b]
+        mean[i], lo[i], hi[i] = seg.mean(), seg.min(), seg.max()
+    return xs, mean, lo, hi
+
+
+def moving_average(y: np.ndarray, window: int = 50) -> np.ndarray:
+    """Trailing mean over up to ``window`` values (shorter at the start), as the paper's Figure 12."""
+    y = np.asarray(y, dtype=float)
+    if y.size == 0:
+        return y
+    ok = np.isfinite(y)
+    c = np.cumsum(np.where(ok, y, 0.0))
+    n = np.cumsum(ok.astype(float))
+    c = np.r_[0.0, c]
+    n = np.r_[0.0, n]
+    idx = np.arange(1, y.size + 1)
+    lo = np.maximum(idx - window, 0)
+    count = n[idx] - n[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, (c[idx] - c[lo]) / count, np.nan)
+
+
+def break_wraps(angle_deg: np.ndarray, jump: float = 180.0) -> np.ndarray:
+    """An angle in degrees with NaN inserted where it wraps, so a line does not cross the whole axis."""
+    a = np.asarray(angle_deg, dtype=float).copy()
+    if a.size > 1:
+        a[1:][np.abs(np.diff(a)) > jump] = np.nan
+    return a
+
+
+# --- metric names and units -----------------------------------------------------------------------
+
+_SUFFIX_UNITS = [
+    ("_m2", "m²"), ("_km", "km"), ("_wh", "Wh"), ("_s", "s"), ("_m", "m"), ("_rad", "rad"), ("_frac", "—"),
+    ("_rate", "—"), ("_mps", "m/s"),
+]
+METRIC_LABELS = {
+    "cross_track_mean_m": "cross-track error, mean",
+    "cross_track_rms_m": "cross-track error, RMS",
+    "cross_track_max_m": "cross-track error, max",
+    "cross_track_var_m2": "cross-track error, variance",
+    "acquire_time_s": "time to acquire",
+    "within_tolerance_frac": "time within tolerance",
+    "laps": "laps round the centre",
+    "angle_swept_rad": "angle swept",
+    "energy_wh": "energy used",
+    "usvs_read": "USVs read",
+    "usvs_read_mean": "USVs read, mean",
+    "success": "success",
+    "success_rate": "success rate",
+    "uav_distance_km": "UAV distance flown",
+    "uav_energy_wh": "UAV energy used",
+    "uav_energy_left_wh": "UAV energy left",
+    "uav_landed": "UAV landed",
+    "uav_battery_empty": "UAV battery empty",
+    "mission_time_s": "mission time",
+    "read_times_s": "read time",
+    "min_distance_m": "closest approach",
+    "return": "return",
+    "length": "steps",
+}
+
+
+def metric_unit(name: str) -> str:
+    for suffix, unit in _SUFFIX_UNITS:
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+def metric_label(name: str, with_unit: bool = True) -> str:
+    """A metric's name for people: ``cross_track_mean_m`` -> ``cross-track error, mean [m]``."""
+    label = METRIC_LABELS.get(name, name.replace("_", " "))
+    unit = metric_unit(name)
+    return f"{label} [{unit}]" if with_unit and unit and unit != "—" else label
+
+
+def fmt(value: Any, digits: int = 4) -> str:
+    """A value for a table cell: floats to ``digits`` significant figures, NaN/None as a dash."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool) or isinstance(value, np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if not math.isfinite(v):
+            return "—"
+        return f"{v:.{digits}g}"
+    return str(value)
