@@ -23,7 +23,9 @@ def save_policy(folder: Path, state: dict[str, Any], config: dict[str, Any]) -> 
     tmp = folder / "policy.pt.tmp"
     torch.save({"format": FORMAT, **state}, tmp)
     tmp.replace(folder / "policy.pt")
-    (folder / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
+    from .evaluate import json_safe
+
+    (folder / "config.json").write_text(json.dumps(json_safe(config), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -12,6 +12,19 @@ from typing import Any
 import numpy as np
 
 
+def json_safe(obj: Any) -> Any:
+    """NaN and infinities as null, so the output is strict JSON that any parser reads."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return json_safe(obj.item())
+    return obj
+
+
 def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
     obs, infos = env.reset(seed=seed)
     policy.reset(env)

@@ -156,15 +156,23 @@ class MADDPG:
         x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(1)
         return self.nets[k].act(x).squeeze(1).numpy()
 
+    def td_target(self, k: int, rew: torch.Tensor, next_obs: torch.Tensor, alive: torch.Tensor,
+                  terminated: torch.Tensor) -> torch.Tensor:
+        """y_i = r_i + gamma * (1 - terminated_i) * Q'_i(s', mu'(o')) from sub-policy k's target nets:
+        [B, n] rewards, [B, n, obs] next observations, [B, n] alive and terminated flags -> [n, B].
+        An agent that terminates in this transition is dead (masked) in s' for everyone's critic."""
+        target = self.targets[k]
+        next_alive = alive * (1.0 - terminated)
+        with torch.no_grad():
+            next_act = target.act(next_obs.transpose(0, 1)).transpose(0, 1)  # [B, n, act]
+            q_next = target.q(self.joint(next_obs, next_act, next_alive))     # [n, B]
+            return rew.T + self.config.gamma * (1.0 - terminated.T) * q_next
+
     def update(self, k: int) -> dict[str, float]:
         c, nets, target = self.config, self.nets[k], self.targets[k]
         b = {key: torch.as_tensor(v) for key, v in self.buffers[k].sample(c.batch_size).items()}
         obs, act, rew, nobs, alive, term = b["obs"], b["act"], b["rew"], b["next_obs"], b["alive"], b["terminated"]
-        next_alive = alive * (1.0 - term)
-        with torch.no_grad():
-            next_act = target.act(nobs.transpose(0, 1)).transpose(0, 1)  # [B, n, act]
-            q_next = target.q(self.joint(nobs, next_act, next_alive))     # [n, B]
-            y = rew.T + c.gamma * (1.0 - term.T) * q_next
+        y = self.td_target(k, rew, nobs, alive, term)
         q = nets.q(self.joint(obs, act, alive))
         mask = alive.T
         critic_loss = (F.mse_loss(q, y, reduction="none") * mask).sum() / mask.sum().clamp(min=1.0)

@@ -31,7 +31,7 @@ class RunningNorm:
 
     def state_dict(self) -> dict:
         return {"mean": torch.as_tensor(self.mean), "var": torch.as_tensor(self.var),
-                "count": torch.tensor(float(self.count))}
+                "count": torch.tensor(float(self.count), dtype=torch.float64)}  # float32 would round it
 
     def load_state_dict(self, state: dict) -> None:
         self.mean = state["mean"].numpy().astype(float)

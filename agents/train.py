@@ -51,9 +51,10 @@ def _mean(stats: list[dict[str, float]], key: str) -> float | None:
 
 def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path, seed: int, eval_every: int,
           eval_episodes: int, config: dict[str, Any], resume: bool = False, progress: bool = True,
-          eval_seed: int = 10_000) -> TrainResult:
+          eval_seed: int = 10_000, on_episode: Callable[[int, Any], None] | None = None) -> TrainResult:
     """Train `learner` for `episodes` on envs from `make_env`; writes out/policy.pt, config.json,
-    training_state.pt (for --resume), eval.json and out/training.mcap."""
+    training_state.pt (for --resume), eval.json and out/training.mcap. `on_episode(episodes_done, learner)`,
+    if given, is called after each episode (benchmarks evaluate there at chosen episodes)."""
     torch.set_num_threads(1)  # small networks: threads cost more than they give, and results stay reproducible
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,6 +114,8 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
                 torch.save({"learner": learner.training_state(), "episode": ep + 1,
                             "history": json.dumps(history)}, out / "training_state.pt.tmp")
                 (out / "training_state.pt.tmp").replace(state_file)
+            if on_episode is not None:
+                on_episode(ep + 1, learner)
         bar.close()
     env.close()
     eval_env.close()

@@ -8,10 +8,12 @@ A batch is a list of runs; a run is (scenario, overrides, seed, policy). Its id 
 determines it (the resolved scenario, the policy, the seed), so the same command run again into the same
 folder skips every run whose summary row says "ok" and redoes the rest.
 
-Execution goes through a `concurrent.futures` executor: a local process pool, or a Dask cluster's
-executor when a scheduler address is given. Either way every task starts a fresh Python child
-(`python -m orchestrator.batch_worker`) for its run, so an FMU that segfaults, hangs or leaks takes down
-that run only; the task watches the child's exit status and wall clock and reports what happened.
+Execution goes through a `concurrent.futures` executor: a local pool of N slots (`--workers`), or a
+Dask cluster's executor when a scheduler address is given. Either way every task (`run_task`) starts a
+fresh Python child (`python -m orchestrator.batch_worker`) for its run, so an FMU that segfaults, hangs
+or leaks takes down that run only; the task watches the child's exit status and wall clock and reports
+what happened. On Dask the task sends the trace back with its result, so the workers need the repository
+and FMUs at the same paths, but no storage shared with this machine.
 
 Output folder:
     runs/<id>.mcap   one trace per run (a crashed run's trace is cut short; read_trace recovers it)
@@ -316,7 +318,6 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         else:
             out["error"] = (f"process exited with status {rc} without a result"
                             + (f"; last output:\n{_tail(output)}" if output.strip() else ""))
-        out["trace_written"] = trace.exists()
         if ship and trace.exists():
             out["trace_bytes"] = trace.read_bytes()
         out["wall_s"] = time.monotonic() - t0
@@ -607,15 +608,19 @@ def make_batch_report(out: Path, *, quiet: bool = False) -> Path | None:
     """report.pdf from the summary and traces, when reports.make_report exists (imported lazily: reports
     may be absent or still being built, and a batch's results must not depend on it)."""
     try:
-        from reports import make_report  # type: ignore[attr-defined]
-    except ImportError:
+        from reports import make_report
+    except Exception as exc:  # absent, or broken mid-edit: either way the batch's results stand
         if not quiet:
-            print("batch: no PDF report (reports.make_report is not available); the summary is in "
-                  f"{out / 'summary.csv'}")
+            print(f"batch: no PDF report (reports.make_report is not available: {type(exc).__name__}: {exc}); "
+                  f"the summary is in {out / 'summary.csv'}")
         return None
     pdf = out / "report.pdf"
     try:
-        make_report(out / "summary.json", pdf)
+        make_report(out, pdf)  # a folder with summary.json: the batch report
+    except ImportError as exc:  # reports is there, its batch pages not (yet)
+        if not quiet:
+            print(f"batch: no PDF report ({exc}); the summary is in {out / 'summary.csv'}")
+        return None
     except Exception as exc:  # a report problem must not turn a finished batch into a failed one
         print(f"batch: the PDF report failed ({type(exc).__name__}: {exc}); the summary is in "
               f"{out / 'summary.csv'}", file=sys.stderr)

@@ -155,7 +155,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
-    from agents.evaluate import evaluate
+    from agents.evaluate import evaluate, json_safe
     from agents.policy import load_policy, policy_env_overrides
 
     from .envs import make
@@ -167,7 +167,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     result = evaluate(env, policy, episodes=args.episodes, seed=args.seed)
     env.close()
     if args.json:
-        print(json.dumps(result, sort_keys=False))
+        print(json.dumps(json_safe(result), allow_nan=False))
     else:
         print(f"{scenario.name}, policy {args.policy}, {args.episodes} episodes from seed {args.seed}:")
         print(format_metrics(result))
@@ -199,21 +199,46 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .runner import run_plain
+    from agents.policy import PRETRAINED, load_policy, policy_env_overrides
+
+    from .envs import make
+    from .runner import run_mission
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, {"duration": args.duration} if args.duration else None)
-    trace = DEFAULT_OUT / "demo" / f"{scenario.name}.mcap"
-    print(f"demo: co-simulating {scenario.name} ({len(scenario.components)} FMUs: "
-          f"{', '.join(c.name for c in scenario.components)}) for {scenario.duration:g} s of simulated time.")
-    print("      No mission policy is applied yet: every FMU input is held at its start value.")
-    result = run_plain(scenario, trace, progress=True)
-    from .trace import read_trace
-
-    t = read_trace(result.trace)
-    counts = ", ".join(f"{topic} {t.message_count(topic)}" for topic in t.topics)
-    print(f"demo: {result.status}; trace {result.trace} ({counts})")
-    return 0 if result.status == "ok" else 1
+    policy_spec = args.policy
+    if policy_spec is None:
+        shipped = f"{scenario.name}-maddpg"
+        policy_spec = shipped if (PRETRAINED / shipped).exists() else "planner"
+        if policy_spec == "planner":
+            print(f"demo: no pretrained policy {shipped} is shipped; using the classical schedule planner")
+    out = Path(args.out)
+    trace = out / f"{scenario.name}.mcap"
+    mission = scenario.mission
+    print(f"demo: {scenario.name}: {len(scenario.components)} FMUs ({', '.join(c.name for c in scenario.components)}),"
+          f" {scenario.duration / 3600:g} h simulated, comms {mission.get('comms', 'beidou')}, "
+          f"sensor noise {scenario.component('eddy').parameters.get('noise_std', 0.0):g} degC, policy {policy_spec}")
+    env = make(scenario, **policy_env_overrides(policy_spec))
+    policy = load_policy(policy_spec, env)
+    result = run_mission(env, policy, trace, seed=scenario.seed, progress=True, policy_label=policy_spec)
+    m = result.metrics
+    if result.error:
+        print(f"demo: the run failed: {result.error}", file=sys.stderr)
+    else:
+        print(f"demo: USVs read {m.get('usvs_read')}/{len([a for a in env.possible_agents if a != env.uav])}, "
+              f"UAV energy used {m.get('uav_energy_wh', float('nan')):.0f} Wh, left "
+              f"{m.get('uav_energy_left_wh', float('nan')):.0f} Wh, flown {m.get('uav_distance_km', float('nan')):.1f} km, "
+              f"{'landed' if m.get('uav_landed') else 'NOT landed'}")
+    print(f"demo: trace  {trace}")
+    try:
+        from reports import make_report
+    except ImportError:
+        print("demo: no PDF report: the reports package is not available")
+        return 0 if not result.error else 1
+    pdf = out / f"{scenario.name}.pdf"
+    make_report(trace, pdf)
+    print(f"demo: report {pdf}")
+    return 0 if not result.error else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -288,10 +313,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--probes", type=int, default=1, help="eddy role: how many probes it must serve (default 1)")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("demo", help="the demo `make demo` runs",
-                       description="Run the default demo scenario into out/demo/ and say what was run.")
+    p = sub.add_parser("demo", help="the demo `make demo` runs: mission 2 with shipped policies, trace and PDF",
+                       description="Run rendezvous-eddy (noise, BeiDou messages) with the shipped pretrained "
+                                   "policies into out/demo/: an MCAP trace, a PDF report, and a short summary.")
     p.add_argument("--scenario", default="rendezvous-eddy", help="scenario (default rendezvous-eddy)")
+    p.add_argument("--policy", default=None, help="policy (default: the shipped SCENARIO-maddpg)")
     p.add_argument("--duration", type=float, default=None, help="shorten the simulated time [s]")
+    p.add_argument("--out", default=str(DEFAULT_OUT / "demo"), help="output folder (default out/demo)")
     p.set_defaults(func=cmd_demo)
     return parser
 

@@ -51,6 +51,30 @@ def _loads(text: str | None, default: Any) -> Any:
         return default
 
 
+def fast_table(trace: Trace, topic: str, fields: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Like ``Trace.table`` (time + numeric columns, NaN for null or absent) but column-wise: several
+    times faster on the flat payloads of /fmu and /agents topics, which is what keeps a report of a long
+    run quick. Falls back to ``Trace.table`` for nested payloads."""
+    msgs = list(trace.messages(topic))
+    out: dict[str, np.ndarray] = {"time": np.fromiter((t for t, _ in msgs), float, len(msgs))}
+    if fields is None:
+        names: dict[str, None] = {}
+        for _, payload in msgs[:: max(1, len(msgs) // 50)] + msgs[-1:]:
+            names.update(dict.fromkeys(payload))
+        fields = list(names)
+    for name in fields:
+        if name == "time":
+            continue
+        values = [payload.get(name) for _, payload in msgs]
+        try:
+            out[name] = np.array(values, dtype=float)  # None -> NaN, bool -> 0/1
+        except (TypeError, ValueError):
+            if any(isinstance(v, dict) for v in values):
+                return trace.table(topic)
+            continue  # strings and lists are not columns
+    return out
+
+
 def _columns(payloads: list[tuple[float, dict[str, Any]]]) -> dict[str, np.ndarray]:
     """Numeric columns of a list of (time, payload): nested dicts flattened with dots, NaN where absent."""
     flat_rows = []
@@ -245,6 +269,17 @@ def _our_eddy(fmu: dict[str, Any], spec: dict[str, Any]) -> bool:
             and not spec.get("aliases"))
 
 
+def _local(problem: str | None, path: Path) -> str | None:
+    """The reader's sentence with the file's name instead of its full path, so that a report does not
+    depend on where the trace happens to lie (same trace, same bytes)."""
+    return problem.replace(str(path), path.name) if problem else problem
+
+
+def nothing_readable(trace: Trace) -> bool:
+    """True for a trace cut so early that neither metadata nor topics survived."""
+    return not trace.topics and not trace.metadata
+
+
 def load_run(trace: Trace) -> RunData:
     """Read a run trace (plain or mission) into :class:`RunData`."""
     meta = trace.metadata
@@ -282,7 +317,7 @@ def load_run(trace: Trace) -> RunData:
         aliases = spec.get("aliases", {}) if isinstance(spec.get("aliases"), dict) else {}
         ours = {fmu_name: our for our, fmu_name in aliases.items()}
         units = _outputs(trace, f"/fmu/{name}")
-        table = trace.table(f"/fmu/{name}")
+        table = fast_table(trace, f"/fmu/{name}")
         data = {"time": table["time"]}
         for col, values in table.items():
             if col == "time":
@@ -312,7 +347,7 @@ def load_run(trace: Trace) -> RunData:
     agents = {}
     for topic in trace.topics:
         if topic.startswith("/agents/"):
-            agents[topic[len("/agents/"):]] = trace.table(topic)
+            agents[topic[len("/agents/"):]] = fast_table(trace, topic)
     metrics: dict[str, dict[str, Any]] = {}
     if "/mission/metrics" in trace.topics:
         for _, payload in trace.messages("/mission/metrics"):
@@ -321,7 +356,7 @@ def load_run(trace: Trace) -> RunData:
     events = trace.events()
     ends = [v.t[-1] for v in usvs + uavs if v.t.size]
     ends += [float(e.get("time", 0.0)) for e in events]
-    complete, problem = trace.complete, trace.problem
+    complete, problem = trace.complete, _local(trace.problem, trace.path)
     if "seaair.run" not in meta:
         notes.append("the run did not record its end (no seaair.run metadata)")
     return RunData(
@@ -350,10 +385,7 @@ def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], components: dict[s
             for q in ("T", "T_true"):
                 wanted[f"{v.probe}.{q}"] = aliases.get(f"{v.probe}.{q}", f"{v.probe}.{q}")
     present = {our: fmu for our, fmu in wanted.items() if fmu in available} if available else wanted
-    try:
-        table = trace.table(topic, list(present.values()))
-    except Exception:  # a partner's schema that does not match its messages: read what is there
-        table = trace.table(topic)
+    table = fast_table(trace, topic, list(present.values()))
     data = {"time": table["time"]}
     for our, fmu_name in present.items():
         if fmu_name in table:
@@ -396,7 +428,7 @@ def _check_field(candidate: EddyField, eddy: dict[str, np.ndarray], vehicles: li
         return None, (f"the eddy field reconstructed from the scenario's parameters differs from the trace's "
                       f"true temperatures by up to {worst:.3g} degC, so it is not drawn")
     return candidate, "field reconstructed from the scenario's eddy parameters" + (
-        f" (checked at {checked} vehicle probes)" if checked else "")
+        f" (checked against the trace at {checked} vehicle{'s' if checked > 1 else ''})" if checked else "")
 
 
 # --- training traces ------------------------------------------------------------------------------
@@ -445,7 +477,7 @@ def load_training(trace: Trace) -> TrainingData:
         evals.pop("time", None)
     scenario = meta.get("seaair.scenario", {}).get("name") or config.get("scenario")
     return TrainingData(
-        path=trace.path, complete=trace.complete, problem=trace.problem,
+        path=trace.path, complete=trace.complete, problem=_local(trace.problem, trace.path),
         algo=str(training.get("algo", config.get("algo", "?"))), preset=str(training.get("preset", "")),
         config=config, scenario_name=str(scenario) if scenario else None,
         versions=dict(meta.get("seaair.versions", {})), run_info=dict(meta.get("seaair.run", {})),

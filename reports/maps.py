@@ -8,95 +8,144 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Rectangle
+from matplotlib.patheffects import withStroke
 from matplotlib.ticker import MaxNLocator
 
 from .data import RunData, Vehicle
 from .pages import new_page, no_data
 from .style import FIELD_CMAP, decimate, length_scale, time_scale, vehicle_color
 
+Extent = tuple[float, float, float, float]  # xmin, xmax, ymin, ymax [m]
 GRID_MAP = 260
 GRID_SNAPSHOT = 120
+SNAPSHOT_EVENTS = ("acquired", "launched", "data_read", "turned_back", "landed", "battery_empty")
+
+
+def _bbox(xs: list[np.ndarray], ys: list[np.ndarray], pad_frac: float = 0.06, min_pad: float = 25.0) -> Extent:
+    x = np.concatenate(xs) if xs else np.zeros(1)
+    y = np.concatenate(ys) if ys else np.zeros(1)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = (x[ok], y[ok]) if ok.any() else (np.zeros(1), np.zeros(1))
+    span = max(float(x.max() - x.min()), float(y.max() - y.min()))
+    pad = max(pad_frac * span, min_pad)
+    return float(x.min()) - pad, float(x.max()) + pad, float(y.min()) - pad, float(y.max()) + pad
+
+
+def fit_aspect(ext: Extent, aspect: float) -> Extent:
+    """Grow the extent (never shrink it) to width / height = aspect, so a map fills its panel."""
+    x0, x1, y0, y1 = ext
+    w, h = x1 - x0, y1 - y0
+    if w / h < aspect:
+        grow = (aspect * h - w) / 2
+        return x0 - grow, x1 + grow, y0, y1
+    grow = (w / aspect - h) / 2
+    return x0, x1, y0 - grow, y1 + grow
+
+
+def slot_aspect(fig: Figure, ax: Axes) -> float:
+    pos = ax.get_position()
+    return (pos.width * fig.get_figwidth()) / (pos.height * fig.get_figheight())
 
 
 class MapFrame:
-    """The shared geometry of a run's maps: extent [m], display unit, colours and field levels."""
+    """The shared geometry of a run's maps: extents [m], display unit, colours and field levels."""
 
     def __init__(self, run: RunData):
         self.run = run
-        xs, ys = [], []
-        for v in run.vehicles:
-            xs.append(v.data["x"][np.isfinite(v.data["x"])])
-            ys.append(v.data["y"][np.isfinite(v.data["y"])])
+        xs = [v.data["x"] for v in run.vehicles]
+        ys = [v.data["y"] for v in run.vehicles]
         if run.eddy is not None and "centre_x" in run.eddy.data:
             xs.append(run.eddy.data["centre_x"])
             ys.append(run.eddy.data["centre_y"])
-        x = np.concatenate(xs) if xs else np.zeros(1)
-        y = np.concatenate(ys) if ys else np.zeros(1)
-        if not x.size:
-            x, y = np.zeros(1), np.zeros(1)
-        span = max(float(x.max() - x.min()), float(y.max() - y.min()), 50.0)
-        pad = 0.08 * span
-        self.extent = (float(x.min()) - pad, float(x.max()) + pad, float(y.min()) - pad, float(y.max()) + pad)
-        self.scale, self.unit = length_scale(np.r_[self.extent[0], self.extent[1], self.extent[2], self.extent[3]])
+        self.bbox = _bbox(xs, ys)
+        self.scale, self.unit = length_scale(np.r_[self.bbox])
         self.colors = {v.name: vehicle_color(v.role, i) for i, v in enumerate(run.usvs)}
         self.colors.update({v.name: vehicle_color(v.role, i) for i, v in enumerate(run.uavs)})
+        self.zoom = self._zoom_bbox()
         self.field = run.eddy.field if run.eddy is not None else None
-        self.levels: np.ndarray | None = None
-        if self.field is not None:
-            lo, hi = np.inf, -np.inf
-            for t in (0.0, run.t_end / 2, run.t_end):
-                _, _, temp = self.field.grid(self.extent, t, 80)
-                lo, hi = min(lo, float(np.nanmin(temp))), max(hi, float(np.nanmax(temp)))
-            self.levels = MaxNLocator(nbins=18).tick_values(lo, hi)
+        self._grids: dict[tuple[Extent, float, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _zoom_bbox(self) -> Extent | None:
+        """Around the USVs (and where they were read) when that is much smaller than the whole map, as
+        when a UAV flies 100 km out from a group of USVs a few km apart."""
+        if not self.run.usvs or not self.run.uavs:
+            return None
+        xs = [u.data["x"] for u in self.run.usvs]
+        ys = [u.data["y"] for u in self.run.usvs]
+        uav = self.run.uavs[0]
+        xs.append(uav.data["x"][:1])
+        ys.append(uav.data["y"][:1])
+        box = _bbox(xs, ys, pad_frac=0.04, min_pad=0.6 * self.run.d_max())
+        full = (self.bbox[1] - self.bbox[0]) * (self.bbox[3] - self.bbox[2])
+        area = (box[1] - box[0]) * (box[3] - box[2])
+        return box if area < 0.3 * full else None
+
+    def levels(self, boxes: list[Extent], times: list[float]) -> np.ndarray | None:
+        """Colour levels shared by a page's panels: the 1st to 99th percentile of the field they show (a
+        linear cone keeps falling far from the eddy; the water round the vehicles should set the scale)."""
+        if self.field is None:
+            return None
+        temps = np.concatenate([self.grid(b, t, 60)[2].ravel() for b in boxes for t in times])
+        lo, hi = np.nanpercentile(temps, [1, 99])
+        for usv in self.run.usvs:  # keep every target isotherm inside the colour scale
+            if usv.target_T is not None:
+                lo, hi = min(lo, usv.target_T), max(hi, usv.target_T)
+        if not hi > lo:
+            hi = lo + 1.0
+        return MaxNLocator(nbins=16).tick_values(lo, hi)
+
+    def grid(self, ext: Extent, t: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        key = (ext, float(t), n)
+        if key not in self._grids:
+            assert self.field is not None
+            self._grids[key] = self.field.grid(ext, t, n)
+        return self._grids[key]
 
     @property
     def steady(self) -> bool:
         f = self.field
         return f is None or (f.drift_u == 0 and f.drift_v == 0 and (f.wiggle_amp == 0 or f.wiggle_omega == 0))
 
-    def setup(self, ax: Axes, labels: bool = True) -> None:
+    def setup(self, ax: Axes, ext: Extent, labels: bool = True) -> None:
         s = self.scale
-        ax.set_xlim(self.extent[0] / s, self.extent[1] / s)
-        ax.set_ylim(self.extent[2] / s, self.extent[3] / s)
+        ax.set_xlim(ext[0] / s, ext[1] / s)
+        ax.set_ylim(ext[2] / s, ext[3] / s)
         ax.set_aspect("equal", adjustable="box")
         if labels:
             ax.set_xlabel(f"x (east) [{self.unit}]")
             ax.set_ylabel(f"y (north) [{self.unit}]")
 
-    def draw_field(self, ax: Axes, t: float, n: int = GRID_MAP, alpha: float = 1.0):
+    def draw_field(self, ax: Axes, ext: Extent, t: float, levels: np.ndarray | None, n: int = GRID_MAP,
+                   alpha: float = 1.0):
         """Filled temperature contours at time t; returns the mappable for a colour bar (or None)."""
-        if self.field is None or self.levels is None:
+        if self.field is None or levels is None:
             return None
-        gx, gy, temp = self.field.grid(self.extent, t, n)
+        gx, gy, temp = self.grid(ext, t, n)
         s = self.scale
-        cs = ax.contourf(gx / s, gy / s, temp, levels=self.levels, cmap=FIELD_CMAP, alpha=alpha, extend="both")
-        return cs
+        return ax.contourf(gx / s, gy / s, temp, levels=levels, cmap=FIELD_CMAP, alpha=alpha, extend="both")
 
-    def draw_targets(self, ax: Axes, t: float, n: int = GRID_MAP, lw: float = 1.6) -> list[Line2D]:
-        """Each USV's target isotherm at time t, dashed in its colour; returns legend handles."""
+    def draw_targets(self, ax: Axes, ext: Extent, t: float, n: int = GRID_MAP, lw: float = 1.6) -> list[Line2D]:
+        """Each USV's target isotherm at time t, dashed (in its colour when there are several)."""
         handles: list[Line2D] = []
         if self.field is None:
             return handles
-        gx, gy, temp = self.field.grid(self.extent, t, n)
+        gx, gy, temp = self.grid(ext, t, n)
         s = self.scale
-        seen: set[float] = set()
         lo, hi = float(np.nanmin(temp)), float(np.nanmax(temp))
+        several = len({u.target_T for u in self.run.usvs if u.target_T is not None}) > 1
+        drawn: set[float] = set()
         for usv in self.run.usvs:
             target = usv.target_T
-            if target is None or not lo < target < hi:
+            if target is None or not lo < target < hi or (not several and target in drawn):
                 continue
-            color = self.colors[usv.name] if len(self.run.usvs) > 1 else "black"
-            key = round(target, 6)
-            if key in seen and len(self.run.usvs) == 1:
-                continue
-            seen.add(key)
+            drawn.add(target)
+            color = self.colors[usv.name] if several else "black"
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 ax.contour(gx / s, gy / s, temp, levels=[target], colors=[color], linestyles="--", linewidths=lw)
-            handles.append(Line2D([], [], color=color, ls="--", lw=lw,
-                                  label=f"target isotherm {target:.2f} °C" + (f" ({usv.name})" if len(self.run.usvs) > 1
-                                                                             else "")))
+            handles.append(Line2D([], [], color=color, ls="--", lw=lw, label=f"target isotherm {target:.2f} °C"
+                                  + (f" ({usv.name})" if several else "")))
         return handles
 
     def draw_centre(self, ax: Axes, upto: float | None = None, marker_size: float = 9) -> list[Line2D]:
@@ -107,7 +156,8 @@ class MapFrame:
         k = t.size if upto is None else max(1, int(np.searchsorted(t, upto, side="right")))
         cx, cy = eddy.data["centre_x"][:k] / self.scale, eddy.data["centre_y"][:k] / self.scale
         idx = decimate(cx.size, 1000)
-        moved = np.hypot(cx[-1] - cx[0], cy[-1] - cy[0]) > 1e-9
+        full = eddy.data["centre_x"]
+        moved = bool(np.ptp(full) > 0 or np.ptp(eddy.data["centre_y"]) > 0)
         if moved:
             ax.plot(cx[idx], cy[idx], color="0.15", lw=1.2, ls="-.")
         ax.plot(cx[-1], cy[-1], marker="+", color="0.1", ms=marker_size, mew=2, ls="none")
@@ -115,7 +165,7 @@ class MapFrame:
                        label="eddy centre" + (" and its path" if moved else ""))]
 
     def draw_track(self, ax: Axes, v: Vehicle, upto: float | None = None, lw: float = 1.4, ends: bool = True,
-                   label: bool = True, faint_rest: bool = False) -> None:
+                   faint_rest: bool = False) -> None:
         t = v.t
         k = t.size if upto is None else max(1, int(np.searchsorted(t, upto, side="right")))
         x, y = v.data["x"] / self.scale, v.data["y"] / self.scale
@@ -123,13 +173,13 @@ class MapFrame:
         ls = "--" if v.role == "uav" else "-"
         if faint_rest and k < t.size:
             idx = decimate(t.size, 1500)
-            ax.plot(x[idx], y[idx], color=color, lw=0.6, alpha=0.25, ls=ls)
+            ax.plot(x[idx], y[idx], color=color, lw=0.7, alpha=0.3, ls=ls)
         idx = decimate(k, 3000)
-        ax.plot(x[:k][idx], y[:k][idx], color=color, lw=lw, ls=ls, label=v.name if label else None)
+        ax.plot(x[:k][idx], y[:k][idx], color=color, lw=lw, ls=ls)
         if ends:
-            ax.plot(x[0], y[0], marker="o", mfc="white", mec=color, mew=1.5, ms=6, ls="none")
+            ax.plot(x[0], y[0], marker="o", mfc="white", mec=color, mew=1.5, ms=6, ls="none", zorder=4)
             ax.plot(x[k - 1], y[k - 1], marker="s" if v.role == "usv" else "^", color=color, ms=6, ls="none",
-                    mec="white", mew=0.6)
+                    mec="white", mew=0.6, zorder=4)
 
     def draw_probe_points(self, ax: Axes):
         """For an eddy we cannot reconstruct: the temperature each vehicle measured, as coloured points."""
@@ -138,9 +188,9 @@ class MapFrame:
             return None
         xs, ys, temps = [], [], []
         for v in self.run.vehicles:
-            col = eddy.data.get(f"{v.probe}.T") if v.probe else None
-            if col is None:
-                col = eddy.data.get(f"{v.probe}.T_true") if v.probe else None
+            col = None
+            if v.probe:
+                col = eddy.data.get(f"{v.probe}.T", eddy.data.get(f"{v.probe}.T_true"))
             if col is None:
                 continue
             n = min(col.size, v.t.size)
@@ -153,55 +203,68 @@ class MapFrame:
         return ax.scatter(np.concatenate(xs) / self.scale, np.concatenate(ys) / self.scale, c=np.concatenate(temps),
                           cmap=FIELD_CMAP, s=7, zorder=3, linewidths=0)
 
+    def vehicle_handles(self) -> list[Line2D]:
+        return [Line2D([], [], color=self.colors[v.name], ls="--" if v.role == "uav" else "-", label=v.name)
+                for v in self.run.vehicles]
 
-def _endpoint_handles() -> list[Line2D]:
-    return [Line2D([], [], marker="o", mfc="white", mec="0.3", ls="none", label="start"),
-            Line2D([], [], marker="s", color="0.3", ls="none", label="end (USV)"),
-            ]
+
+def endpoint_handles(uav: bool) -> list[Line2D]:
+    out = [Line2D([], [], marker="o", mfc="white", mec="0.3", ls="none", label="start"),
+           Line2D([], [], marker="s", color="0.3", ls="none", label="end (USV)")]
+    if uav:
+        out.append(Line2D([], [], marker="^", color="0.3", ls="none", label="end (UAV)"))
+    return out
+
+
+def _zoom_box(ax: Axes, frame: MapFrame, ext: Extent) -> None:
+    s = frame.scale
+    ax.add_patch(Rectangle((ext[0] / s, ext[2] / s), (ext[1] - ext[0]) / s, (ext[3] - ext[2]) / s, fill=False,
+                           ec="black", lw=0.9, ls=":", zorder=6))
 
 
 def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
-    """Trajectories over the temperature field: at start and end (one panel if the field is steady)."""
+    """Trajectories over the temperature field: at start and end when the eddy moves, else the steady
+    field with a zoom on the USVs when the whole map is much larger."""
     ts, tu = time_scale(run.t_end)
-    two = frame.field is not None and not frame.steady
-    subtitle = (run.eddy.field_note if run.eddy is not None else "no eddy component in this run")
+    subtitle = run.eddy.field_note if run.eddy is not None else "no eddy component in this run"
     fig = new_page("Trajectories over the temperature field", subtitle, banner)
-    if two:
-        axes = [fig.add_axes((0.06, 0.12, 0.38, 0.72)), fig.add_axes((0.50, 0.12, 0.38, 0.72))]
-        times = [0.0, run.t_end]
-        titles = ["field at t = 0", f"field at t = {run.t_end / ts:.3g} {tu} (end)"]
+    moving = frame.field is not None and not frame.steady
+    panels: list[tuple[float, Extent | None, str]]  # (field time, extent or None for the whole map, title)
+    if moving:
+        panels = [(0.0, None, "field at t = 0"), (run.t_end, None, f"field at the end, t = {run.t_end / ts:.4g} {tu}")]
+    elif frame.zoom is not None:
+        panels = [(run.t_end, None, "whole run"), (run.t_end, frame.zoom, "zoom on the USVs")]
     else:
-        axes = [fig.add_axes((0.08, 0.10, 0.62, 0.76))]
-        times = [run.t_end]
-        titles = ["steady field" if frame.field is not None else "measured temperature along the tracks"]
+        panels = [(run.t_end, None, "steady field" if frame.field is not None else
+                   "temperature measured along the tracks")]
+    gs = fig.add_gridspec(1, len(panels), left=0.07, right=0.86, top=0.86, bottom=0.2, wspace=0.22)
+    axes = [fig.add_subplot(gs[0, i]) for i in range(len(panels))]
+    boxes = [fit_aspect(ext if ext is not None else frame.bbox, slot_aspect(fig, ax))
+             for ax, (_, ext, _) in zip(axes, panels)]
+    levels = frame.levels(boxes, [t for t, _, _ in panels])
     mappable = None
     handles: list[Line2D] = []
-    for ax, t, title in zip(axes, times, titles):
+    centre: list[Line2D] = []
+    for ax, box, (t, ext, title) in zip(axes, boxes, panels):
         if frame.field is not None:
-            mappable = frame.draw_field(ax, t)
-            handles = frame.draw_targets(ax, t)
+            mappable = frame.draw_field(ax, box, t, levels)
+            handles = frame.draw_targets(ax, box, t)
         else:
-            for v in run.vehicles:
-                frame.draw_track(ax, v, lw=0.6, ends=False, label=False)
             mappable = frame.draw_probe_points(ax)
         centre = frame.draw_centre(ax, upto=t)
         for v in run.vehicles:
-            frame.draw_track(ax, v, upto=None if frame.field is not None else None)
-        frame.setup(ax)
+            frame.draw_track(ax, v, lw=1.4 if frame.field is not None else 0.8)
+        if ext is None and len(panels) == 2 and not moving:
+            _zoom_box(ax, frame, boxes[1])
+        frame.setup(ax, box)
         ax.set_title(title)
         ax.grid(alpha=0.25)
-    legend_ax = axes[-1]
-    veh = [Line2D([], [], color=frame.colors[v.name], ls="--" if v.role == "uav" else "-", label=v.name)
-           for v in run.vehicles]
-    extra = _endpoint_handles() + ([Line2D([], [], marker="^", color="0.3", ls="none", label="end (UAV)")]
-                                   if run.uavs else [])
-    legend_ax.legend(handles=veh + handles + centre + extra, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-                     borderaxespad=0.0, fontsize=8)
+    fig.legend(handles=frame.vehicle_handles() + handles + centre + endpoint_handles(bool(run.uavs)),
+               loc="lower center", bbox_to_anchor=(0.46, 0.015), ncol=5, fontsize=8)
     if mappable is not None:
-        x0 = 0.90 if two else 0.72
-        cax = fig.add_axes((x0 + (0.0 if two else 0.0), 0.12, 0.012, 0.35))
-        cb = fig.colorbar(mappable, cax=cax)
-        cb.set_label("temperature [°C]" if frame.field is not None else "measured temperature [°C]")
+        cax = fig.add_axes((0.9, 0.25, 0.013, 0.55))
+        fig.colorbar(mappable, cax=cax).set_label(
+            "temperature [°C]" if frame.field is not None else "measured temperature [°C]")
     if not run.vehicles:
         no_data(axes[0], "no vehicle positions in this trace")
     return fig
@@ -210,73 +273,103 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
 def geometry_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
     """Mission 2: the UAV's round trip and the USVs' paths, with where each USV was read (paper Fig. 22)."""
     ts, tu = time_scale(run.t_end)
-    fig = new_page("UAV and USV paths, read positions (cf. the paper's Figure 22)",
-                   "filled dots: USV at the moment its data was read; dashed circle: radio range d_max there; "
+    fig = new_page("UAV and USV paths with the read positions (cf. the paper's Figure 22)",
+                   "big dots: USV when all its data had been read; dotted circle: radio range d_max around it; "
                    "thin line: to the UAV at that moment", banner)
-    ax = fig.add_axes((0.07, 0.09, 0.62, 0.78))
-    handles = frame.draw_targets(ax, run.t_end, lw=0.9) if frame.field is not None else []
-    centre = frame.draw_centre(ax)
-    for v in run.vehicles:
-        frame.draw_track(ax, v, lw=1.6 if v.role == "uav" else 1.4)
+    exts: list[Extent | None] = [None] + ([frame.zoom] if frame.zoom is not None else [])
+    gs = fig.add_gridspec(1, len(exts), left=0.07, right=0.97, top=0.86, bottom=0.2, wspace=0.22,
+                          width_ratios=[1.0] + ([1.6] if len(exts) == 2 else []))
     s = frame.scale
     d_max = run.d_max()
     reads = run.read_times()
     uav = run.uavs[0] if run.uavs else None
+    axes = [fig.add_subplot(gs[0, i]) for i in range(len(exts))]
+    boxes = [fit_aspect(ext if ext is not None else frame.bbox, slot_aspect(fig, ax)) for ax, ext in zip(axes, exts)]
+    handles: list[Line2D] = []
+    centre: list[Line2D] = []
     marks: list[Line2D] = []
-    for usv in run.usvs:
-        t_read = reads.get(usv.name)
-        if t_read is None:
-            continue
-        x, y = usv.at(t_read)
-        color = frame.colors[usv.name]
-        ax.add_patch(Circle((x / s, y / s), d_max / s, fill=False, ls=":", color=color, lw=1.0))
-        ax.plot(x / s, y / s, "o", color=color, ms=9, mec="black", mew=0.8, zorder=5)
+    for ax, box, ext in zip(axes, boxes, exts):
+        handles = frame.draw_targets(ax, box, run.t_end, lw=0.9) if frame.field is not None else []
+        centre = frame.draw_centre(ax)
+        for v in run.vehicles:
+            frame.draw_track(ax, v, lw=1.6 if v.role == "uav" else 1.4)
+        marks = []
+        for usv in run.usvs:
+            t_read = reads.get(usv.name)
+            if t_read is None:
+                continue
+            x, y = usv.at(t_read)
+            color = frame.colors[usv.name]
+            ax.add_patch(Circle((x / s, y / s), d_max / s, fill=False, ls=":", color=color, lw=1.0))
+            ax.plot(x / s, y / s, "o", color=color, ms=9, mec="black", mew=0.8, zorder=5)
+            if uav is not None:
+                ux, uy = uav.at(t_read)
+                ax.plot([x / s, ux / s], [y / s, uy / s], color=color, lw=0.9)
+            if ext is not None or len(exts) == 1:
+                ax.annotate(f"{usv.name} read at {t_read / ts:.4g} {tu}", (x / s, y / s), textcoords="offset points",
+                            xytext=(9, -12), fontsize=7.5, color=color, fontweight="bold", zorder=7,
+                            path_effects=[withStroke(linewidth=2.5, foreground="white")])
+        if reads:
+            marks.append(Line2D([], [], marker="o", color="0.6", mec="black", ls="none", ms=8, label="data read"))
         if uav is not None:
-            ux, uy = uav.at(t_read)
-            ax.plot([x / s, ux / s], [y / s, uy / s], color=color, lw=0.8)
-        ax.annotate(f"{usv.name} read\nt = {t_read / ts:.3g} {tu}", (x / s, y / s), textcoords="offset points",
-                    xytext=(8, 8), fontsize=7, color=color)
-    if reads:
-        marks.append(Line2D([], [], marker="o", color="0.5", mec="black", ls="none", ms=8, label="data read"))
-    if uav is not None:
-        ax.plot(uav.data["x"][0] / s, uav.data["y"][0] / s, marker="*", color="gold", mec="black", ms=16, ls="none",
-                zorder=6)
-        marks.append(Line2D([], [], marker="*", color="gold", mec="black", ls="none", ms=12, label="mother ship"))
-        for e in run.events_named("turned_back"):
-            f = e.get("fields", {})
-            if "x" in f and "y" in f:
-                ax.plot(f["x"] / s, f["y"] / s, marker="X", color="black", ms=9, ls="none", zorder=6)
-                marks.append(Line2D([], [], marker="X", color="black", ls="none", label="UAV turned back"))
-    frame.setup(ax)
-    veh = [Line2D([], [], color=frame.colors[v.name], ls="--" if v.role == "uav" else "-", label=v.name)
-           for v in run.vehicles]
-    ax.legend(handles=veh + marks + handles + centre + _endpoint_handles(), loc="upper left",
-              bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
+            ax.plot(uav.data["x"][0] / s, uav.data["y"][0] / s, marker="*", color="gold", mec="black", ms=15,
+                    ls="none", zorder=6)
+            marks.append(Line2D([], [], marker="*", color="gold", mec="black", ls="none", ms=12, label="mother ship"))
+            for e in run.events_named("turned_back"):
+                f = e.get("fields", {})
+                if "x" in f and "y" in f:
+                    ax.plot(f["x"] / s, f["y"] / s, marker="X", color="black", ms=9, ls="none", zorder=6)
+                    marks.append(Line2D([], [], marker="X", color="black", ls="none", label="UAV turned back"))
+        if ext is None and len(exts) == 2:
+            _zoom_box(ax, frame, boxes[1])
+        frame.setup(ax, box)
+        ax.set_title("whole round trip" if ext is None else "zoom on the USVs")
+    fig.legend(handles=frame.vehicle_handles() + marks + handles + centre + endpoint_handles(bool(uav)),
+               loc="lower center", bbox_to_anchor=(0.5, 0.015), ncol=5, fontsize=8)
     return fig
 
 
-def snapshot_times(t_end: float, n: int = 9) -> np.ndarray:
-    return np.linspace(0.0, t_end, n)
+def snapshot_times(run: RunData, n: int = 9) -> list[tuple[float, str]]:
+    """n times to show: start and end, the run's key events (acquisition, launch, each read, turn back,
+    landing), and evenly spread times filling the largest gaps. Each with the event it shows, if any."""
+    t_end = max(run.t_end, 0.0)
+    chosen: dict[float, str] = {0.0: "start", t_end: "end"}
+    close = 0.01 * t_end
+    for e in run.events:
+        if e.get("name") not in SNAPSHOT_EVENTS or len(chosen) >= n:
+            continue
+        t = float(e.get("time", 0.0))
+        if all(abs(t - c) > close for c in chosen):
+            agent = e.get("fields", {}).get("agent", "")
+            chosen[t] = f"{agent} {e['name'].replace('_', ' ')}".strip()
+    while len(chosen) < n and t_end > 0:
+        times = sorted(chosen)
+        gaps = np.diff(times)
+        k = int(np.argmax(gaps))
+        chosen[float(times[k] + gaps[k] / 2)] = ""
+    return sorted(chosen.items())[:n]
 
 
 def snapshots_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
     """Small multiples of everyone's position at nine times (the paper's Appendix A)."""
     ts, tu = time_scale(run.t_end)
     fig = new_page("Snapshots of the run (cf. the paper's Appendix A)",
-                   "positions at nine evenly spaced times; solid: track so far; faint: the rest of the run"
-                   + ("; black line: radio link active" if run.uavs else ""), banner)
-    times = snapshot_times(run.t_end)
+                   "positions at nine times: start, key events, end and evenly between; solid: track so far, faint: "
+                   "the rest" + ("; black line: radio link active" if run.uavs else ""), banner)
     windows = run.link_windows()
-    gs = fig.add_gridspec(3, 3, left=0.05, right=0.88, top=0.88, bottom=0.06, wspace=0.12, hspace=0.28)
+    gs = fig.add_gridspec(3, 3, left=0.05, right=0.86, top=0.88, bottom=0.06, wspace=0.14, hspace=0.3)
     mappable = None
-    for i, t in enumerate(times):
-        ax = fig.add_subplot(gs[i // 3, i % 3])
+    snaps = snapshot_times(run)
+    axes = [fig.add_subplot(gs[i // 3, i % 3]) for i in range(len(snaps))]
+    box = fit_aspect(frame.bbox, slot_aspect(fig, axes[0]))
+    levels = frame.levels([box], [t for t, _ in snaps])
+    for i, ((t, what), ax) in enumerate(zip(snaps, axes)):
         if frame.field is not None:
-            mappable = frame.draw_field(ax, t, n=GRID_SNAPSHOT, alpha=0.85)
-            frame.draw_targets(ax, t, n=GRID_SNAPSHOT, lw=1.0)
+            mappable = frame.draw_field(ax, box, t, levels, n=GRID_SNAPSHOT, alpha=0.85)
+            frame.draw_targets(ax, box, t, n=GRID_SNAPSHOT, lw=1.0)
         frame.draw_centre(ax, upto=t, marker_size=6)
         for v in run.vehicles:
-            frame.draw_track(ax, v, upto=t, lw=1.0, ends=False, label=False, faint_rest=True)
+            frame.draw_track(ax, v, upto=t, lw=1.0, ends=False, faint_rest=True)
             x, y = v.at(t)
             ax.plot(x / frame.scale, y / frame.scale, marker="s" if v.role == "usv" else "^",
                     color=frame.colors[v.name], mec="black", mew=0.5, ms=5, ls="none", zorder=5)
@@ -286,9 +379,9 @@ def snapshots_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
                 if any(a <= t <= b for a, b in windows.get(usv.name, [])):
                     x, y = usv.at(t)
                     ax.plot([x / frame.scale, ux / frame.scale], [y / frame.scale, uy / frame.scale], color="black",
-                            lw=1.0)
-        frame.setup(ax, labels=False)
-        ax.set_title(f"({chr(97 + i)}) t = {t / ts:.3g} {tu}", fontsize=9)
+                            lw=1.2, zorder=6)
+        frame.setup(ax, box, labels=False)
+        ax.set_title(f"({chr(97 + i)}) t = {t / ts:.4g} {tu}" + (f": {what}" if what else ""), fontsize=8.5)
         ax.tick_params(labelsize=7)
         if i % 3 == 0:
             ax.set_ylabel(f"y [{frame.unit}]", fontsize=8)
@@ -296,8 +389,8 @@ def snapshots_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
             ax.set_xlabel(f"x [{frame.unit}]", fontsize=8)
     handles = [Line2D([], [], color=frame.colors[v.name], marker="s" if v.role == "usv" else "^",
                       ls="--" if v.role == "uav" else "-", label=v.name) for v in run.vehicles]
-    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.895, 0.88), fontsize=8)
+    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.875, 0.88), fontsize=8)
     if mappable is not None:
-        cax = fig.add_axes((0.90, 0.10, 0.012, 0.4))
+        cax = fig.add_axes((0.885, 0.10, 0.013, 0.45))
         fig.colorbar(mappable, cax=cax).set_label("temperature [°C]")
     return fig

@@ -35,6 +35,7 @@ class Page:
     name: str  # short slug, used for the PNG file names
     title: str
     draw: Callable[[], Figure | Sequence[Figure]]
+    footer: str | None = None  # overrides the report's footer (a folder report names each page's trace)
 
 
 @dataclass
@@ -66,7 +67,7 @@ def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: 
                 for j, fig in enumerate(_draw(page, written)):
                     written.pages += 1
                     written.titles.append(page.title)
-                    fig.text(0.96, 0.012, f"{footer}   page {written.pages}".strip(), ha="right", va="bottom",
+                    fig.text(0.96, 0.012, f"{page.footer or footer}   page {written.pages}".strip(), ha="right", va="bottom",
                              fontsize=7, color="0.45")
                     pdf.savefig(fig)
                     if png_dir is not None:

@@ -177,16 +177,16 @@ def test_truncation_only_at_the_duration(duration, decisions):
 
 
 def test_a_lost_usv_terminates_and_is_not_truncated():
-    """lost_m: sailing straight through the isotherm towards the centre, the USV ends its episode by
-    termination once it is 20 m past the isotherm, long before the duration."""
-    env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0}), lost_m=20.0)
+    """lost_m: from the isotherm straight towards the centre, the USV ends its episode by termination once
+    it is 20 m inside, long before the duration."""
+    env = make(load_scenario("isotherm-paper", on_the_ellipse("ccw", **{"usv_0.psi0": math.pi})), lost_m=20.0)
     env.reset(seed=0)
     flags = []
     while env.agents:
         _, _, term, trunc, infos = env.step(act(0.0))
         flags.append((term["usv_0"], trunc["usv_0"]))
     assert flags[-1] == (True, False) and set(flags[:-1]) == {(False, False)}
-    assert env.master.time < 100.0
+    assert 10.0 < env.master.time < 30.0
     assert abs(infos["usv_0"]["cross_track_m"]) > 20.0
     assert [e[1] for e in env.pop_events()].count("lost") == 1
     assert env.agents == [] and "metrics" in infos["usv_0"]
@@ -203,7 +203,7 @@ def test_back_steers_to_the_last_arrival_and_hands_control_back():
 
     def run(action_while_backing: float):
         env = make(load_scenario("isotherm-paper", {"duration": 40.0, **over}), reward="shaped", back=True,
-                   back_patience=8)
+                   back_patience=10, K_goal=0.02)
         env.reset(seed=0)
         log = []
         while env.agents:

@@ -29,7 +29,7 @@ from ..scenario import Scenario
 from .base import MissionEnv
 from .geometry import cross_track, los_heading, tangent_heading, wrap
 from .metrics import TrackingMetrics, mean_over
-from .sensing import onboard_observation, sensor_info
+from .sensing import ONBOARD_DIM, onboard_observation, sensor_info
 from .settings import IsothermSettings
 
 
@@ -40,7 +40,7 @@ class IsothermEnv(MissionEnv):
         super().__init__(scenario, settings, render_mode)
         self.possible_agents = list(self.usvs)
         self.agents: list[str] = []
-        self.obs_dim = 5 if settings.observation == "onboard" else 2
+        self.obs_dim = ONBOARD_DIM if settings.observation == "onboard" else 2
         self.lookahead = settings.lookahead_m or 5.0 * settings.tolerance_m
         self.horizon = 10.0 * settings.control_period
         self.r_max = {u: float(scenario.component(u).parameters.get("r_max", 0.17453292519943295)) for u in self.usvs}
@@ -158,7 +158,7 @@ class IsothermEnv(MissionEnv):
         if s.observation == "paper":
             return np.array([truth["theta"], self._K(u, summary.mean)], dtype=np.float32)
         return onboard_observation(summary, self.T_target[u], self.pol, self.direction[u], state["r"],
-                                   self.r_max[u], self.last_action[u], s.T_scale, self.horizon)
+                                   self.r_max[u], self.last_action[u], s.T_scale, self.horizon, s.fine_T)
 
     def _info(self, u: str, summary, state: dict, truth: dict) -> dict[str, Any]:
         return {
@@ -181,9 +181,12 @@ class IsothermEnv(MissionEnv):
         dx, dy = state["x"] - prev["x"], state["y"] - prev["y"]
         along = dx * math.cos(prev["tangent"]) + dy * math.sin(prev["tangent"])
         nominal = max(prev["U"], 0.1) * s.control_period
-        e0 = s.tolerance_m
+        e, e0 = truth["e"], s.tolerance_m
         prev["theta"] = truth["theta"]
-        return along / nominal * math.exp(-((truth["e"] / e0) ** 2)) - 0.05 * min(abs(truth["e"]) / e0, 10.0)
+        weight = math.exp(-((e / e0) ** 2))
+        if s.precision < 1.0:
+            weight = 0.5 * (weight + math.exp(-((e / (s.precision * e0)) ** 2)))
+        return along / nominal * weight - 0.05 * min(abs(e) / e0, 10.0)
 
     def _update_back(self, u: str, reward: float, summary, state: dict) -> None:
         s = self.settings

@@ -125,6 +125,7 @@ class RendezvousEnv(MissionEnv):
         self.prev_d = self._distances(usv, uav)
         self.E_start = self._E_prev = uav["energy_used"]  # the shaped reward's energy baseline, per episode
         self.min_distance = dict(self.prev_d)
+        self.lower_bound_m = self._distance_lower_bound()
         obs, infos = {}, {}
         summary = {u: self.filters[u].summary() for u in self.usvs}
         for a in self.agents:
@@ -133,6 +134,26 @@ class RendezvousEnv(MissionEnv):
         for u in self.usvs:
             self.paths[u].append((usv[u]["x"], usv[u]["y"]))
         return obs, infos
+
+    def _distance_lower_bound(self, spacing: float = 100.0) -> float:
+        """The paper's objective, as a bound: twice the along-course distance of the nearest point from
+        which every USV's (true, initial) isotherm is within radio range of the course. NaN when the eddy
+        FMU has no spare probe to read the field along the course, or an isotherm never nears it."""
+        p = self.scenario.component(self.uav).parameters
+        s_along = np.arange(0.0, float(p.get("range_out", 100e3)) + spacing, spacing)
+        x0, y0 = self.course_origin
+        xs, ys = x0 + s_along * math.cos(self.course), y0 + s_along * math.sin(self.course)
+        T = self.true_field(xs, ys)
+        if T is None:
+            return math.nan
+        needed = 0.0
+        for u in self.usvs:
+            side = np.sign(T - self.T_target[u])
+            cross = np.nonzero(side[1:] != side[:-1])[0]
+            if cross.size == 0:
+                return math.nan
+            needed = max(needed, float(s_along[cross[0]]) - self.settings.d_max)
+        return 2.0 * max(needed, 0.0)
 
     def _distances(self, usv: dict, uav: dict) -> dict[str, float]:
         return {u: math.hypot(usv[u]["x"] - uav["x"], usv[u]["y"] - uav["y"]) for u in self.usvs}
@@ -351,6 +372,8 @@ class RendezvousEnv(MissionEnv):
             "usvs_read": n_read,
             "success": bool(n_read == len(self.usvs) and landed),
             "uav_distance_km": uav["distance"] / 1000.0,
+            "uav_distance_lower_bound_km": self.lower_bound_m / 1000.0,
+            "uav_distance_ratio": (uav["distance"] / self.lower_bound_m if self.lower_bound_m > 0 else math.nan),
             "uav_energy_wh": uav["energy_used"],
             "uav_energy_left_wh": max(0.0, self.E_bat - uav["energy_used"]),
             "uav_landed": landed,

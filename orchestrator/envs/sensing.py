@@ -52,15 +52,32 @@ class TemperatureFilter:
         return SensorSummary(self.level, self.trend, float(s.mean()), float(s.std()), len(s))
 
 
+ONBOARD_DIM = 8
+
+
 def onboard_observation(summary: SensorSummary, T_target: float, polarity: int, direction: int, r: float,
-                        r_max: float, last_action: float, T_scale: float, horizon: float) -> np.ndarray:
-    """Mission 1's onboard observation in the canonical frame (counter-clockwise round a warm core):
-    [tanh(filtered error / T_scale), tanh(trend * horizon / T_scale), tanh(spread / T_scale), r / r_max,
-    last action]. Other directions and polarities are mirrored, so one policy serves them all."""
+                        r_max: float, last_action: float, T_scale: float, horizon: float,
+                        fine: float = 0.05) -> np.ndarray:
+    """Mission 1's onboard observation in the canonical frame (counter-clockwise round a warm core), 8 values
+    in [-1, 1]:
+
+        [tanh(err / T_scale), tanh(err / (fine T_scale)),
+         tanh(trend horizon / T_scale), tanh(trend horizon / (fine T_scale)),
+         tanh(spread / T_scale), r / r_max, tanh(r horizon), last action]
+
+    err is the filtered temperature error, trend its rate of change, spread the std of the decision's raw
+    samples, r the own yaw rate. Each temperature quantity comes twice: at T_scale (to find the isotherm
+    from afar) and at fine * T_scale (default 1/20: about 2 m of cross-track on the paper replica), so that
+    sub-metre errors are not lost in the first digits of a coarse tanh. The yaw rate comes as a fraction of
+    the vehicle's limit and as the heading turned over the horizon at that rate [rad, squashed]: tracking a
+    curved isotherm needs a small, steady turn that r / r_max alone would show only in its third digit.
+    Other directions and polarities are mirrored, so one policy serves them all."""
     err = polarity * (summary.filtered - T_target) / T_scale
     trend = polarity * summary.trend * horizon / T_scale
-    return np.array([math.tanh(err), math.tanh(trend), math.tanh(summary.spread / T_scale),
-                     float(np.clip(direction * r / r_max, -1.0, 1.0)), last_action], dtype=np.float32)
+    rc = direction * r
+    return np.array([math.tanh(err), math.tanh(err / fine), math.tanh(trend), math.tanh(trend / fine),
+                     math.tanh(summary.spread / T_scale), float(np.clip(rc / r_max, -1.0, 1.0)),
+                     math.tanh(rc * horizon), last_action], dtype=np.float32)
 
 
 def sensor_info(summary: SensorSummary, T_target: float, polarity: int, direction: int, state: dict) -> dict:

@@ -81,6 +81,11 @@ class IsothermSettings(CommonSettings):
     back_patience: int = setting(10, _int_pos, "decisions below back_threshold before steering back")
     back_threshold: float = setting(0.0, _num, "reward below which a decision counts towards `back`")
     lost_m: float = setting(0.0, _nonneg, "end the episode for a USV farther than this from its isotherm (0: never)")
+    precision: float = setting(1.0, lambda v: _num(v) and 0 < v <= 1,
+                               "shaped reward: the fine cross-track scale as a fraction of tolerance_m, in (0, 1] "
+                               "(1: one scale, tolerance_m)")
+    fine_T: float = setting(0.05, lambda v: _num(v) and 0 < v <= 1,
+                            "onboard observation: the fine temperature scale as a fraction of T_scale, in (0, 1]")
 
 
 @dataclass
@@ -108,7 +113,7 @@ def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = Non
     """The scenario's mission block (plus overrides) as validated settings of the mission's kind."""
     raw = {**scenario.mission, **(overrides or {})}
     kind = raw.get("kind", "isotherm")
-    cls = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings}.get(kind)
+    cls = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings}.get(kind) if isinstance(kind, str) else None
     where = str(scenario.path) if scenario.path else "<scenario>"
     if cls is None:
         raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\" or \"rendezvous\", got {kind!r}")

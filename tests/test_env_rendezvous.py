@@ -1,0 +1,319 @@
+"""Mission 2 (orchestrator.envs.rendezvous): the paper's rewards (eqs. 35-37) against a hand computation,
+read USVs leaving `agents` for good, termination versus truncation, BeiDou short messages (observations
+change only at message times, reports fit their bytes and decode within quantization) against ideal comms."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import orchestrator.envs.rendezvous as rendezvous
+from orchestrator.envs import make
+from orchestrator.envs.comms import REPORT, BeidouSchedule, Report, decode, encode
+from orchestrator.scenario import load_scenario
+
+UAV = "uav_0"
+USVS = ["usv_0", "usv_1", "usv_2"]
+LANDED = 4
+# a USV's "full" observation with three USVs: distances, own along / cross, then these
+UAV_ALONG, UAV_PHASE, UAV_SOC, AGE = 5, 8, 9, 11
+
+
+def rdv(duration: float, **mission):
+    return make(load_scenario("rendezvous-paper", {"duration": duration}), **mission)
+
+
+def scripted(k: int, agents) -> dict[str, np.ndarray]:
+    """Fixed actions: USVs hold their heading at a speed that cycles, the UAV's speed changes often."""
+    uav_script = [0.0, 0.5, 0.5, -0.4, 1.0, 0.0]
+    return {a: np.array([uav_script[k % 6]], np.float32) if a == UAV
+            else np.array([0.0, 0.2 * (k % 3 - 1)], np.float32) for a in agents}
+
+
+def distance(infos, u: str) -> float:
+    s, v = infos[u]["state"], infos[UAV]["state"]
+    return math.hypot(s["x"] - v["x"], s["y"] - v["y"])
+
+
+def contour_episode(env, seed: int):
+    """A whole episode under the paper's hybrid (contour heading + nominal speeds); per step the live agents
+    before it, its (obs, rewards, terms, truncs, infos), the agents after it, and the events."""
+    from agents.policy import load_policy
+
+    policy = load_policy("contour", env)
+    policy.reset(env)
+    obs, infos = env.reset(seed=seed)
+    log = []
+    while env.agents:
+        before = list(env.agents)
+        out = env.step(policy.act(obs, infos))
+        obs, infos = out[0], out[4]
+        log.append((before, out, list(env.agents), env.pop_events()))
+    return log
+
+
+# ---- the paper's rewards ----------------------------------------------------------------------------
+
+
+def test_paper_global_reward_matches_eq37():
+    """Eq. 37 as printed: 1 while an unread USV is within d_max (or one was read in this decision), else
+    -lambda1 * sum of the unread USVs' distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; recomputed from
+    infos["state"] positions, shared by every live agent."""
+    lam1, lam2, d_max = 0.3, 0.7, 10000.0
+    env = rdv(14400.0, reward="paper", launch_time=0.0, d_max=d_max, comms="ideal", lambda1=lam1, lambda2=lam2)
+    obs, infos = env.reset(seed=2)
+    V_prev = infos[UAV]["state"]["V"]
+    assert V_prev == 0.0  # on deck
+    branches, k = {"converge": 0, "distance": 0}, 0
+    while env.agents:
+        live = list(env.agents)
+        obs, rew, term, trunc, infos = env.step(scripted(k, live))
+        k += 1
+        assert set(rew) == set(live)
+        present = [u for u in USVS if u in infos]
+        unread = [u for u in present if infos[u]["data_left"] > 0]
+        read_now = [u for u in present if infos[u]["data_left"] == 0]
+        V = infos[UAV]["state"]["V"]
+        if read_now or any(distance(infos, u) <= d_max for u in unread):
+            expected, branch = 1.0, "converge"
+        else:
+            expected = -lam1 * sum(distance(infos, u) / 1000.0 for u in unread) - lam2 * (V - V_prev)
+            branch = "distance"
+        branches[branch] += 1
+        for a in live:
+            assert rew[a] == pytest.approx(expected, rel=1e-12, abs=1e-12), (env.master.time, a, branch)
+        V_prev = V
+    assert branches["converge"] >= 2 and branches["distance"] >= 20, branches
+    env.close()
+
+
+def test_paper_local_reward_matches_eqs35_36():
+    """Eqs. 35-36 per USV: 1 within d_max, else -lambda1 (d_t - d_{t-1}) [km] - lambda2 |V_t - V_{t-1}|;
+    the UAV gets the mean over the unread USVs."""
+    lam1, lam2, d_max = 0.5, 0.5, 10000.0
+    env = rdv(14400.0, reward="paper-local", launch_time=0.0, d_max=d_max, comms="ideal", lambda1=lam1,
+              lambda2=lam2)
+    obs, infos = env.reset(seed=2)
+    d_prev = {u: distance(infos, u) for u in USVS}
+    V_prev = infos[UAV]["state"]["V"]
+    k, converged = 0, 0
+    while env.agents:
+        live = list(env.agents)
+        obs, rew, term, trunc, infos = env.step(scripted(k, live))
+        k += 1
+        V = infos[UAV]["state"]["V"]
+        local = {}
+        for u in [u for u in USVS if u in live]:
+            d = distance(infos, u)
+            local[u] = 1.0 if d <= d_max else -lam1 * (d - d_prev[u]) / 1000.0 - lam2 * abs(V - V_prev)
+            converged += local[u] == 1.0
+            assert rew[u] == pytest.approx(local[u], rel=1e-12, abs=1e-12), (env.master.time, u)
+            d_prev[u] = d
+        unread = [u for u in local if infos[u]["data_left"] > 0]
+        expected_uav = float(np.mean([local[u] for u in unread])) if unread else 0.0
+        assert rew[UAV] == pytest.approx(expected_uav, rel=1e-12, abs=1e-12), env.master.time
+        V_prev = V
+    assert converged >= 2
+    env.close()
+
+
+# ---- agents leave for good; termination versus truncation -------------------------------------------
+
+
+def test_read_usvs_leave_and_never_return():
+    """The paper's hybrid on rendezvous-paper with a 10 km radio: the USVs are read one by one (two on the
+    way out, the third on the way back), each leaves `agents` at the decision it is read, terminated, and
+    never comes back; the UAV lands before the duration, so nobody is ever truncated."""
+    env = rdv(28800.0, d_max=10000.0)
+    log = contour_episode(env, seed=3)
+    gone: dict[str, int] = {}
+    for i, (before, (obs, rew, term, trunc, infos), after, events) in enumerate(log):
+        assert not any(trunc.values())
+        assert set(obs) == set(rew) == set(term) == set(infos) == set(before)
+        assert not (set(before) & set(gone)), f"a finished agent is back at decision {i}"
+        read = {e[3]["agent"] for e in events if e[1] == "data_read"}
+        landed = infos[UAV]["state"]["phase"] == LANDED
+        for a in before:
+            if a != UAV and not landed:
+                assert term[a] == (a in read) == (infos[a]["data_left"] == 0.0)
+        assert set(after) == {a for a in before if not term[a]}
+        gone.update({a: i for a in before if term[a]})
+    assert set(gone) == set(env.possible_agents)
+    assert len({gone[u] for u in USVS}) == 3  # read at three different decisions
+    assert max(gone[u] for u in USVS) < gone[UAV] == len(log) - 1
+    m = log[-1][1][4][UAV]["episode_metrics"]
+    assert m["success"] and m["usvs_read"] == 3 and m["uav_landed"]
+    assert m["mission_time_s"] < env.scenario.duration
+    env.close()
+
+
+def test_uav_turns_back_once_all_are_read():
+    env = rdv(28800.0, d_max=20000.0)
+    log = contour_episode(env, seed=3)
+    events = [e for *_, evs in log for e in evs]
+    last_read = max(t for t, name, *_ in events if name == "data_read")
+    turned = next(t for t, name, *_ in events if name == "turned_back")
+    landed = next(t for t, name, *_ in events if name == "landed")
+    assert last_read < turned <= last_read + 5.0 < landed
+    m = log[-1][1][4][UAV]["episode_metrics"]
+    assert m["success"] and m["uav_distance_km"] < 50.0  # a quarter of the round trip to range_out (100 km)
+    env.close()
+
+
+def test_truncation_only_at_the_duration():
+    """An hour with the UAV still on deck: nothing ends before the last decision, which truncates all."""
+    env = rdv(3600.0)
+    env.reset(seed=0)
+    flags = []
+    while env.agents:
+        live = list(env.agents)
+        _, _, term, trunc, infos = env.step(scripted(0, live))
+        flags.append((any(term.values()), [a for a in live if trunc[a]]))
+    assert flags == [(False, [])] * 11 + [(False, env.possible_agents)]
+    assert env.master.time == 3600.0 and infos[UAV]["state"]["phase"] == 0
+    assert not infos[UAV]["episode_metrics"]["success"]
+    env.close()
+
+
+def test_read_then_truncated():
+    """Read USVs terminate mid-episode; the rest are truncated at the duration, not terminated."""
+    env = make(load_scenario("rendezvous-paper", {"duration": 3600.0}), control_period=120.0, launch_time=0.0,
+               d_max=20000.0)
+    log = contour_episode(env, seed=1)
+    *middle, last = log
+    terminated_mid = {a for _, (_, _, term, trunc, _), _, _ in middle for a in term if term[a]}
+    assert terminated_mid and UAV not in terminated_mid
+    assert not any(v for _, (_, _, _, trunc, _), _, _ in middle for v in trunc.values())
+    _, (_, _, term, trunc, infos), _, _ = last
+    assert not any(term.values()) and all(trunc.values())
+    assert set(trunc) == set(env.possible_agents) - terminated_mid
+    env.close()
+
+
+# ---- communication ----------------------------------------------------------------------------------
+
+
+def comms_run(comms: str, beidou_period: float):
+    """Rendezvous-paper for 100 min with the UAV launched at once and nominal speeds; per decision the
+    time, every agent's observation and infos."""
+    env = rdv(6000.0, comms=comms, beidou_period=beidou_period, beidou_bytes=20, launch_time=0.0)
+    obs, infos = env.reset(seed=4)
+    steps = [(env.master.time, obs, infos)]
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: np.array([0.0], np.float32) if a == UAV
+                                        else np.array([0.0, 0.0], np.float32) for a in env.agents})
+        steps.append((env.master.time, obs, infos))
+    return env, steps
+
+
+@pytest.mark.parametrize("period", [600.0, 1500.0])
+def test_beidou_observations_change_only_at_message_times(period):
+    env, steps = comms_run("beidou", period)
+    schedule = BeidouSchedule(len(env.possible_agents), period)
+    k_uav = env.possible_agents.index(UAV)
+    index = {a: env.possible_agents.index(a) for a in env.possible_agents}
+    changed_after_report = quiet = 0
+    last_uav_report = None
+    for (t0, obs0, _), (t1, obs1, infos1) in zip(steps, steps[1:]):
+        uav_due = schedule.due(k_uav, t0, t1)
+        for u in USVS:
+            if u not in obs1 or u not in obs0:
+                continue
+            o0, o1 = obs0[u], obs1[u]
+            uav_part = [UAV_ALONG, UAV_PHASE, UAV_SOC]
+            if not uav_due:
+                assert np.array_equal(o0[uav_part], o1[uav_part]), (u, t1)
+                quiet += 1
+            elif infos1[UAV]["state"]["phase"] in (2, 3):
+                assert o0[UAV_ALONG] != o1[UAV_ALONG], (u, t1)
+                changed_after_report += 1
+            for j, other in enumerate(USVS):  # distance to another USV: its report and the UAV's
+                if other != u and not uav_due and not schedule.due(index[other], t0, t1):
+                    assert o0[j] == o1[j], (u, other, t1)
+            rep = infos1[u]["knowledge"][UAV]
+            if math.isnan(rep.x):  # nothing heard from the UAV yet: unknown, at the observation's limit
+                assert o1[UAV_ALONG] == o1[AGE] == rendezvous.OBS_LIMIT
+                continue
+            assert rep.time <= t1 and (t1 - rep.time) < period
+            assert o1[AGE] == pytest.approx((t1 - rep.time) / period, rel=1e-6)
+        if uav_due:
+            last_uav_report = infos1[USVS[0]]["knowledge"][UAV]
+            assert schedule.due(k_uav, last_uav_report.time - 1.0, last_uav_report.time)
+        elif last_uav_report is not None:
+            assert infos1[USVS[0]]["knowledge"][UAV] == last_uav_report  # nothing new arrived
+    assert quiet > 10 and changed_after_report > 5
+    env.close()
+
+
+def test_ideal_comms_change_every_decision_once_the_uav_flies():
+    env, steps = comms_run("ideal", 600.0)
+    flying = 0
+    for (_, obs0, infos0), (t1, obs1, infos1) in zip(steps, steps[1:]):
+        for u in USVS:
+            if u not in obs1:
+                continue
+            assert obs1[u][AGE] == 0.0
+            rep = infos1[u]["knowledge"][UAV]
+            assert (rep.x, rep.y, rep.time) == (infos1[UAV]["state"]["x"], infos1[UAV]["state"]["y"], t1)
+            if infos0[UAV]["state"]["phase"] in (2, 3):
+                assert obs0[u][UAV_ALONG] != obs1[u][UAV_ALONG], (u, t1)
+                flying += 1
+    assert flying >= 3 * 15
+    env.close()
+
+
+def test_beidou_reports_fit_their_bytes_and_decode_within_quantization(monkeypatch):
+    sent: list[tuple[Report, bytes, int]] = []
+
+    def recording_encode(report, limit=70):
+        data = encode(report, limit)
+        sent.append((report, data, limit))
+        return data
+
+    monkeypatch.setattr(rendezvous, "encode", recording_encode)
+    env, steps = comms_run("beidou", 600.0)
+    assert len(sent) >= len(env.possible_agents) * 6000.0 / 600.0 - 4
+    for report, data, limit in sent:
+        assert limit == 20 and len(data) <= 20
+        assert_decodes_within_quantization(report, decode(data))
+    # what the receivers hold is exactly the decoded last report, never the sender's true state
+    decoded = {}
+    for report, data, _ in sent:
+        decoded[report.agent] = decode(data)
+    t_end, _, infos = steps[-1]
+    for receiver in infos:
+        for other, rep in infos[receiver]["knowledge"].items():
+            if other != receiver:
+                assert rep == decoded[env.possible_agents.index(other)]
+    env.close()
+
+
+def assert_decodes_within_quantization(r: Report, d: Report) -> None:
+    assert d.agent == r.agent and d.phase == r.phase
+    assert abs(d.time - r.time) <= 0.5
+    for a, b in ((d.x, r.x), (d.y, r.y)):  # float32
+        assert abs(a - b) <= abs(b) * 2.0**-23 + 1e-30
+    assert abs(d.speed - r.speed) <= 0.005 + 1e-9  # cm/s
+    assert abs(d.soc - r.soc) <= 0.005 + 1e-9  # percent
+    assert abs(d.data_left - r.data_left) <= 0.005 + 1e-9
+
+
+def test_encode_decode_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        r = Report(int(rng.integers(0, 4)), float(rng.uniform(0, 1e6)), float(rng.uniform(-2e5, 2e5)),
+                   float(rng.uniform(-2e5, 2e5)), float(rng.uniform(0, 30)), int(rng.integers(0, 6)),
+                   float(rng.uniform(0, 1)), float(rng.uniform(0, 1)))
+        data = encode(r, 20)
+        assert len(data) == REPORT.size <= 20
+        assert_decodes_within_quantization(r, decode(data))
+    with pytest.raises(ValueError, match="does not fit"):
+        encode(Report(0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0), REPORT.size - 1)
+
+
+def test_beidou_schedule_staggers_the_agents():
+    s = BeidouSchedule(4, 600.0)
+    sends = {k: [t for t in range(0, 1800) if s.due(k, t - 1 if t else -1.0, float(t))] for k in range(4)}
+    assert sends == {0: [0, 600, 1200], 1: [150, 750, 1350], 2: [300, 900, 1500], 3: [450, 1050, 1650]}
+    assert not s.due(3, 0.0, 449.0) and s.due(3, 0.0, 450.0) and not s.due(3, 450.0, 1049.0)

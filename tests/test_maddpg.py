@@ -1,0 +1,352 @@
+"""MADDPG (agents/maddpg.py) as a specification: centralized critics over every agent's observation and
+action, finished agents masked and never revived, no bootstrap through termination and full bootstrap
+through truncation, policy ensembles with their own replay, batched = per-agent loop, checkpoints that
+act identically after loading, and seeded first updates."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from agents.maddpg import MADDPG, AgentNets, MADDPGConfig, MADDPGLearner
+from agents.policy import load_policy
+from agents.train import train
+from orchestrator.envs import make
+from orchestrator.scenario import load_scenario
+
+torch.set_num_threads(1)
+
+# Mission 2 made quick: the UAV takes off at once, its radio reaches every USV, a USV's data takes 20 s,
+# decisions every 20 s. The UAV reads the USVs one after another (decisions 5, 6, 7) and lands at 12.
+READ_FAST = {"d_max": 1.0e7, "launch_time": 0.0, "control_period": 20.0, "data_volume": 5.0e6}
+
+
+def rendezvous(duration: float = 400.0):
+    return make(load_scenario("rendezvous-paper", {"duration": duration}), **READ_FAST)
+
+
+def config(**changes) -> MADDPGConfig:
+    base = dict(hidden=(32, 32), batch_size=8, buffer_size=2000, warmup_episodes=1, episodes=4, seed=0,
+                eval_every=100, eval_episodes=1, env=dict(READ_FAST))
+    return MADDPGConfig(**{**base, **changes})
+
+
+def run_episode(env, learner, episode: int, seed: int) -> None:
+    """The training loop of agents.train, one episode."""
+    learner.start_episode(episode)
+    obs, infos = env.reset(seed=seed)
+    while env.agents:
+        actions = learner.act(obs, infos, explore=True)
+        next_obs, rewards, terms, truncs, infos = env.step(actions)
+        learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+        obs = {a: next_obs[a] for a in env.agents}
+
+
+def params(module: torch.nn.Module) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
+    return len(a) == len(b) and all(torch.equal(x, y) for x, y in zip(a, b))
+
+
+def fill(algo: MADDPG, k: int = 0, n: int = 64, seed: int = 0) -> None:
+    """Random transitions with some finished agents (alive 0, zero inputs) and some terminations."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        alive = (rng.random(algo.n) < 0.8).astype(np.float32)
+        term = ((rng.random(algo.n) < 0.2) & (alive > 0)).astype(np.float32)
+        m = alive[:, None]
+        algo.buffers[k].add(obs=rng.standard_normal((algo.n, algo.obs_dim)) * m,
+                            act=rng.uniform(-1, 1, (algo.n, algo.act_dim)) * m,
+                            rew=rng.standard_normal(algo.n) * alive,
+                            next_obs=rng.standard_normal((algo.n, algo.obs_dim)) * m, alive=alive, terminated=term)
+
+
+# ---- the centralized critic ----
+
+def test_joint_input_holds_every_agents_observation_action_and_alive_flag():
+    algo = MADDPG([3, 5], 1, config())
+    assert algo.obs_dim == 5 and algo.joint_dim == 2 * (5 + 1 + 1)
+    g = torch.Generator().manual_seed(0)
+    obs, act = torch.randn(4, 2, 5, generator=g), torch.rand(4, 2, 1, generator=g) * 2 - 1
+    alive = torch.ones(4, 2)
+    j = algo.joint(obs, act, alive)
+    assert j.shape == (2, 4, 14)
+    layout = torch.cat([obs[:, 0], act[:, 0], alive[:, :1], obs[:, 1], act[:, 1], alive[:, 1:]], dim=-1)
+    assert torch.equal(j[0], layout) and torch.equal(j[1], layout)  # every critic sees the same joint input
+    # a finished agent: zero observation and action, alive 0
+    alive[:, 1] = 0.0
+    j = algo.joint(obs, act, alive)
+    assert torch.equal(j[0, :, :7], layout[:, :7])
+    assert torch.equal(j[0, :, 7:], torch.zeros(4, 7))
+
+
+def test_each_critic_depends_on_the_other_agents_observation_and_action():
+    algo = MADDPG([3, 5], 1, config())
+    nets = algo.nets[0]
+    g = torch.Generator().manual_seed(1)
+    obs, act, alive = torch.randn(8, 2, 5, generator=g), torch.rand(8, 2, 1, generator=g) * 2 - 1, torch.ones(8, 2)
+    with torch.no_grad():
+        q = nets.q(algo.joint(obs, act, alive))
+        for other, me in ((1, 0), (0, 1)):
+            act2 = act.clone()
+            act2[:, other] = -act2[:, other]
+            obs2 = obs.clone()
+            obs2[:, other] += 1.0
+            q_act = nets.q(algo.joint(obs, act2, alive))
+            q_obs = nets.q(algo.joint(obs2, act, alive))
+            assert (q_act[me] - q[me]).abs().min() > 0, "critic ignores another agent's action"
+            assert (q_obs[me] - q[me]).abs().min() > 0, "critic ignores another agent's observation"
+
+
+# ---- targets ----
+
+def test_td_target_by_hand_no_bootstrap_through_termination_full_through_truncation():
+    algo = MADDPG([3, 5], 1, config(gamma=0.9))
+    g = torch.Generator().manual_seed(2)
+    B = 6
+    rew, nobs = torch.randn(B, 2, generator=g), torch.randn(B, 2, 5, generator=g)
+    alive = torch.ones(B, 2)
+    # rows: none terminated (a truncated last step or a middle one), agent 0 terminated, agent 1, both
+    term = torch.tensor([[0, 0], [1, 0], [0, 1], [1, 1], [0, 0], [1, 0]], dtype=torch.float32)
+    y = algo.td_target(0, rew, nobs, alive, term)
+    assert y.shape == (2, B)
+    t = algo.targets[0]
+    with torch.no_grad():
+        for b in range(B):
+            for i in range(2):
+                if term[b, i]:
+                    assert y[i, b] == rew[b, i]  # exactly the reward
+                    continue
+                nxt_alive = alive[b] * (1 - term[b])  # who is still in the mission in s'
+                a_next = [torch.tanh(t.actor(nobs[b, j].reshape(1, 1, 5).expand(2, 1, 5)))[j, 0] for j in range(2)]
+                x = torch.cat([torch.cat([nobs[b, j] * nxt_alive[j], a_next[j] * nxt_alive[j], nxt_alive[j:j + 1]])
+                               for j in range(2)])
+                q = t.critic(x.reshape(1, 1, -1).expand(2, 1, -1))[i, 0, 0]
+                torch.testing.assert_close(y[i, b], rew[b, i] + 0.9 * q, rtol=0, atol=1e-6)
+
+
+def test_update_trains_on_the_td_target_and_only_live_agents_errors():
+    algo = MADDPG([3, 5], 1, config(batch_size=32))
+    fill(algo, n=100)
+    rng_state = copy.deepcopy(algo.buffers[0].rng.bit_generator.state)
+    b = {k: torch.as_tensor(v) for k, v in algo.buffers[0].sample(32).items()}
+    algo.buffers[0].rng.bit_generator.state = rng_state
+    with torch.no_grad():
+        y = algo.td_target(0, b["rew"], b["next_obs"], b["alive"], b["terminated"])
+        q = algo.nets[0].q(algo.joint(b["obs"], b["act"], b["alive"]))
+    mask = b["alive"].T
+    assert 0 < mask.sum() < mask.numel()  # the batch holds finished agents
+    expected = float(((q - y) ** 2 * mask).sum() / mask.sum())
+    out = algo.update(0)
+    assert out["critic_loss"] == pytest.approx(expected, rel=1e-5)
+
+
+# ---- finished agents in the replay ----
+
+def test_finished_agents_are_masked_and_never_revived_in_the_buffer():
+    env = rendezvous()
+    learner = MADDPGLearner(env, config())
+    starts = []
+    for ep in range(2):
+        starts.append(len(learner.algo.buffers[0]))
+        run_episode(env, learner, ep, seed=ep)
+    starts.append(len(learner.algo.buffers[0]))
+    env.close()
+    data = learner.algo.buffers[0].data
+    assert learner.updates_done() > 0  # the second episode trained
+    for lo, hi in zip(starts, starts[1:]):
+        alive, term = data["alive"][lo:hi], data["terminated"][lo:hi]
+        assert alive[0].tolist() == [1.0] * 4
+        assert (np.diff(alive, axis=0) <= 0).all(), "an agent came back after it finished"
+        assert (alive[-1, :3] == 0.0).all() and alive[-1, 3] == 1.0  # the USVs left before the UAV's last step
+        assert ((term > 0) <= (alive > 0)).all()
+        # an agent terminates on its last live transition and is dead from the next one on
+        for i in range(4):
+            last = int(np.nonzero(alive[:, i])[0].max())
+            assert term[last, i] == 1.0
+            assert (term[:last, i] == 0.0).all()
+        dead = alive == 0
+        for key in ("obs", "act", "next_obs"):
+            assert (data[key][lo:hi][dead] == 0).all(), key
+        assert (data["rew"][lo:hi][dead] == 0).all()
+        assert (data["obs"][lo:hi][~dead].any(axis=-1)).all()
+
+
+def test_truncated_agents_are_stored_as_not_terminated():
+    env = rendezvous(duration=60.0)  # three decisions, nobody read, the UAV still flying
+    learner = MADDPGLearner(env, config())
+    run_episode(env, learner, 0, seed=0)
+    env.close()
+    buf = learner.algo.buffers[0]
+    assert len(buf) == 3
+    np.testing.assert_array_equal(buf.data["alive"][:3], 1.0)
+    np.testing.assert_array_equal(buf.data["terminated"][:3], 0.0)
+
+
+# ---- ensembles ----
+
+def test_ensemble_episodes_use_one_sub_policy_its_own_replay_and_update_only_it():
+    env = rendezvous()
+    learner = MADDPGLearner(env, config(ensemble=3, warmup_episodes=0, batch_size=4))
+    algo = learner.algo
+    assert len(algo.nets) == len(algo.buffers) == len(algo.targets) == 3
+    picked = []
+    for ep in range(6):
+        sizes = [len(b) for b in algo.buffers]
+        before = [params(m) for m in algo.nets]
+        before_t = [params(m) for m in algo.targets]
+        learner.start_episode(ep)
+        k = learner.k
+        picked.append(k)
+        assert 0 <= k < 3
+        # the episode: as run_episode, without calling start_episode again
+        obs, infos = env.reset(seed=ep)
+        steps = 0
+        while env.agents:
+            actions = learner.act(obs, infos, explore=True)
+            next_obs, rewards, terms, truncs, infos = env.step(actions)
+            learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+            obs = {a: next_obs[a] for a in env.agents}
+            steps += 1
+        grown = [len(b) - s for b, s in zip(algo.buffers, sizes)]
+        assert grown[k] == steps and sum(grown) == steps, grown  # the episode's transitions, all in buffers[k]
+        for j in range(3):  # updates from the 4th transition on: sub-policy k learnt, the others did not
+            assert same(params(algo.nets[j]), before[j]) == (j != k), (j, k)
+            assert same(params(algo.targets[j]), before_t[j]) == (j != k), (j, k)
+    env.close()
+    assert len(set(picked)) >= 2, picked  # k ~ unif(0, K) per episode
+
+
+def test_update_k_changes_only_sub_policy_k():
+    algo = MADDPG([3, 5], 1, config(ensemble=3))
+    for k in range(3):
+        fill(algo, k=k, seed=k)
+    before = [params(m) for m in algo.nets]
+    before_t = [params(m) for m in algo.targets]
+    algo.update(1)
+    assert same(params(algo.nets[0]), before[0]) and same(params(algo.nets[2]), before[2])
+    assert same(params(algo.targets[0]), before_t[0]) and same(params(algo.targets[2]), before_t[2])
+    assert not same(params(algo.nets[1]), before[1]) and not same(params(algo.targets[1]), before_t[1])
+
+
+# ---- batched networks = a loop over agents ----
+
+def copy_batched_into_loop(batched: AgentNets, loop: AgentNets) -> None:
+    with torch.no_grad():
+        for src, dsts in ((batched.actor, loop.actors), (batched.critic, loop.critics)):
+            for i, dst in enumerate(dsts):
+                for w_s, w_d in zip(src.weights, dst.weights):
+                    w_d.copy_(w_s[i:i + 1])
+                for b_s, b_d in zip(src.biases, dst.biases):
+                    b_d.copy_(b_s[i:i + 1])
+
+
+def test_batched_and_per_agent_nets_compute_the_same():
+    n, obs_dim, joint = 3, 6, 3 * (6 + 1 + 1)
+    torch.manual_seed(0)
+    b = AgentNets(n, obs_dim, 1, joint, (16, 16), batched=True)
+    loop = AgentNets(n, obs_dim, 1, joint, (16, 16), batched=False)
+    copy_batched_into_loop(b, loop)
+    x, j = torch.randn(n, 10, obs_dim), torch.randn(n, 10, joint)
+    with torch.no_grad():
+        torch.testing.assert_close(b.act(x), loop.act(x), rtol=0, atol=1e-6)
+        torch.testing.assert_close(b.q(j), loop.q(j), rtol=0, atol=1e-6)
+        # the batched module holds n independent networks: agent i's output is its own MLP's
+        for i in range(n):
+            h = x[i]
+            for layer, (w, bias) in enumerate(zip(b.actor.weights, b.actor.biases)):
+                h = h @ w[i] + bias[i]
+                if layer < len(b.actor.weights) - 1:
+                    h = torch.relu(h)
+            torch.testing.assert_close(b.act(x)[i], torch.tanh(h), rtol=0, atol=1e-6)
+
+
+def test_batched_and_per_agent_training_agree():
+    batched = MADDPG([3, 5, 4], 1, config(batched=True, batch_size=16))
+    loop = MADDPG([3, 5, 4], 1, config(batched=False, batch_size=16))
+    copy_batched_into_loop(batched.nets[0], loop.nets[0])
+    copy_batched_into_loop(batched.targets[0], loop.targets[0])
+    fill(batched, n=80, seed=4)
+    fill(loop, n=80, seed=4)
+    for _ in range(4):
+        sb, sl = batched.update(0), loop.update(0)
+        for key in sb:
+            assert sb[key] == pytest.approx(sl[key], rel=1e-4, abs=1e-6), key
+    check = copy.deepcopy(loop.nets[0])
+    copy_batched_into_loop(batched.nets[0], check)
+    for p, q in zip(check.parameters(), loop.nets[0].parameters()):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5)
+    obs = np.random.default_rng(0).standard_normal((3, 5)).astype(np.float32)
+    np.testing.assert_allclose(batched.act(0, obs), loop.act(0, obs), rtol=0, atol=1e-5)
+
+
+# ---- checkpoints ----
+
+def test_checkpoint_round_trip_acts_identically(tmp_path):
+    cfg = config(episodes=2, warmup_episodes=1)
+    probe = rendezvous()
+    learner = MADDPGLearner(probe, cfg)
+    probe.close()
+    meta = {"algo": "maddpg", "preset": "test", "scenario": "rendezvous-paper", "hyperparameters": cfg.to_json(),
+            **learner.describe()}
+    result = train(rendezvous, learner, episodes=2, out=tmp_path, seed=0, eval_every=1, eval_episodes=1,
+                   config=meta, progress=False)
+    assert result.episodes == 2 and learner.updates_done() > 0
+    for name in ("policy.pt", "config.json", "training_state.pt", "training.mcap", "history.json"):
+        assert (tmp_path / name).exists(), name
+    env = rendezvous()
+    loaded = load_policy(str(tmp_path), env)
+    mine = learner.policy()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.standard_normal((4, learner.algo.obs_dim)).astype(np.float32)
+        np.testing.assert_array_equal(loaded.algo.act(0, x), mine.algo.act(0, x))
+    obs, infos = env.reset(seed=3)
+    loaded.reset(env)
+    mine.reset(env)
+    for _ in range(3):
+        a, b = loaded.act(obs, infos), mine.act(obs, infos)
+        assert a.keys() == b.keys() == set(obs)
+        for agent in a:
+            np.testing.assert_array_equal(a[agent], b[agent])
+        obs, _, _, _, infos = env.step(a)
+        obs = {x: obs[x] for x in env.agents}
+    env.close()
+
+
+# ---- determinism ----
+
+def updates_for(seed: int, n: int = 6):
+    algo = MADDPG([3, 5, 4], 1, config(seed=seed, batch_size=16))
+    fill(algo, n=80, seed=11)  # the same transitions whatever the seed
+    stats = [algo.update(0) for _ in range(n)]
+    return stats, params(algo.nets[0]) + params(algo.targets[0])
+
+
+def test_first_updates_are_identical_for_a_seed_and_differ_for_another():
+    s1, p1 = updates_for(3)
+    s2, p2 = updates_for(3)
+    assert s1 == s2 and same(p1, p2)
+    s3, p3 = updates_for(4)
+    assert s3 != s1 and not same(p1, p3)
+
+
+def test_learner_episodes_are_reproducible_for_a_seed():
+    def trained(seed: int):
+        env = rendezvous()
+        learner = MADDPGLearner(env, config(seed=seed))
+        for ep in range(2):
+            run_episode(env, learner, ep, seed=ep)
+        env.close()
+        return learner
+
+    a, b, c = trained(0), trained(0), trained(1)
+    assert a.updates_done() == b.updates_done() > 0
+    for key, arr in a.algo.buffers[0].data.items():
+        np.testing.assert_array_equal(arr, b.algo.buffers[0].data[key], err_msg=key)
+    assert same(params(a.algo.nets[0]), params(b.algo.nets[0]))
+    assert not np.array_equal(a.algo.buffers[0].data["act"], c.algo.buffers[0].data["act"])

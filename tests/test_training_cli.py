@@ -1,0 +1,247 @@
+"""Training, checkpoints and evaluation from the outside: a trained policy loads and acts exactly as it did
+in memory, --resume continues where training stopped, a file that is not our checkpoint is refused with a
+message naming it (and never executed), and `seaair eval --json` prints one strict JSON object."""
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT
+
+from agents.checkpoint import CheckpointError, load_policy_files, load_trained_policy
+from agents.ddpg import DDPGConfig, DDPGLearner
+from agents.policy import load_policy
+from agents.train import train
+from orchestrator import cli
+from orchestrator.envs import make
+from orchestrator.scenario import load_scenario
+
+torch.set_num_threads(1)
+
+SHORT = {"duration": 20.0}  # twenty 1 s decisions of mission 1
+
+
+def isotherm(**overrides):
+    return make(load_scenario("isotherm-paper", SHORT), **overrides)
+
+
+def small_ddpg(**changes) -> DDPGConfig:
+    base = dict(episodes=3, hidden=(16, 16), batch_size=16, buffer_size=1000, warmup_steps=5, eval_every=10,
+                eval_episodes=1, seed=0)
+    return DDPGConfig(**{**base, **changes})
+
+
+def train_ddpg(out: Path, cfg: DDPGConfig, episodes: int, resume: bool = False) -> DDPGLearner:
+    probe = isotherm(**cfg.env)
+    learner = DDPGLearner(probe, cfg)
+    probe.close()
+    meta = {"algo": "ddpg", "preset": "test", "scenario": "isotherm-paper", "hyperparameters": cfg.to_json(),
+            **learner.describe()}
+    train(lambda: isotherm(**cfg.env), learner, episodes=episodes, out=out, seed=cfg.seed,
+          eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, config=meta, resume=resume, progress=False)
+    return learner
+
+
+# ---- checkpoint round trip ----
+
+def test_ddpg_checkpoint_round_trip_acts_identically(tmp_path):
+    learner = train_ddpg(tmp_path, small_ddpg(), episodes=2)
+    assert learner.updates_done() > 0 and learner.algo.norm.count > 1  # it trained and normalized
+    for name in ("policy.pt", "config.json", "training_state.pt", "training.mcap", "history.json"):
+        assert (tmp_path / name).exists(), name
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["algo"] == "ddpg" and config["episodes_trained"] == 2 and "eval" in config
+    env = isotherm()
+    loaded = load_policy(str(tmp_path), env)
+    mine = learner.policy()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        o = {"usv_0": rng.uniform(-1, 1, learner.obs_dim).astype(np.float32)}
+        np.testing.assert_array_equal(loaded.act(o, {})["usv_0"], mine.act(o, {})["usv_0"])
+    obs, infos = env.reset(seed=4)  # and on the env's own observations, through an episode
+    loaded.reset(env)
+    while env.agents:
+        a = loaded.act(obs, infos)
+        np.testing.assert_array_equal(a["usv_0"], mine.act(obs, infos)["usv_0"])
+        obs, _, _, _, infos = env.step(a)
+    env.close()
+
+
+# ---- resume ----
+
+def test_resume_reproduces_uninterrupted_training(tmp_path):
+    straight = train_ddpg(tmp_path / "straight", small_ddpg(), episodes=3)
+    train_ddpg(tmp_path / "split", small_ddpg(), episodes=2)
+    resumed = train_ddpg(tmp_path / "split", small_ddpg(), episodes=3, resume=True)
+    assert resumed.steps == straight.steps == 60
+    assert resumed.updates_done() == straight.updates_done()
+    for p, q in zip(straight.algo.actor.parameters(), resumed.algo.actor.parameters()):
+        assert torch.equal(p, q)
+    np.testing.assert_array_equal(straight.algo.buffer.data["obs"], resumed.algo.buffer.data["obs"])
+    h1 = json.loads((tmp_path / "straight" / "history.json").read_text())
+    h2 = json.loads((tmp_path / "split" / "history.json").read_text())
+    assert h1 == h2 and [row["episode"] for row in h2] == [0, 1, 2]
+    assert (tmp_path / "split" / "training-from-2.mcap").exists()
+
+
+def test_cli_train_resume_continues_episodes_and_history(tmp_path, capsys):
+    out = tmp_path / "run"
+    base = ["train", "isotherm-paper", "--algo", "ddpg", "--out", str(out), "--set", "duration=20", "-q"]
+    assert cli.main([*base, "--episodes", "2"]) == 0
+    assert json.loads((out / "config.json").read_text())["episodes_trained"] == 2
+    assert len(json.loads((out / "history.json").read_text())) == 2
+    state = torch.load(out / "training_state.pt", weights_only=True)
+    assert state["episode"] == 2
+    assert cli.main([*base, "--episodes", "3", "--resume"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["episodes_trained"] == 3 and "--resume" in config["command"]
+    history = json.loads((out / "history.json").read_text())
+    assert [row["episode"] for row in history] == [0, 1, 2]
+    assert torch.load(out / "training_state.pt", weights_only=True)["episode"] == 3
+    assert (out / "training.mcap").exists() and (out / "training-from-2.mcap").exists()
+    capsys.readouterr()
+    assert cli.main([*base[:-1], "--out", str(tmp_path / "empty"), "--episodes", "1", "--resume", "-q"]) == 2
+    assert "training_state.pt not found" in capsys.readouterr().err
+
+
+# ---- what is not our checkpoint is refused, by name ----
+
+def _side_effect(path: str) -> None:
+    Path(path).write_text("executed\n")
+
+
+class Payload:
+    """Unpickling this would call _side_effect: what a malicious checkpoint does."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (_side_effect, (self.marker,))
+
+
+def policy_folder(tmp_path: Path, name: str, config: dict | None = None) -> Path:
+    folder = tmp_path / name
+    folder.mkdir()
+    if config is not None:
+        (folder / "config.json").write_text(json.dumps(config))
+    return folder
+
+
+DDPG_CONFIG = {"algo": "ddpg", "obs_dim": 5, "act_dim": 1, "hyperparameters": {"hidden": [16, 16], "env": {}}}
+
+
+def refused(folder: Path, *fragments: str) -> str:
+    with pytest.raises(CheckpointError) as err:
+        load_trained_policy(folder, None)
+    message = str(err.value)
+    for fragment in fragments:
+        assert fragment in message, (fragment, message)
+    return message
+
+
+def test_a_dict_without_our_format_key_is_refused(tmp_path):
+    folder = policy_folder(tmp_path, "foreign", DDPG_CONFIG)
+    torch.save({"actor": {"w": torch.zeros(3)}, "step": 10}, folder / "policy.pt")
+    refused(folder, str(folder / "policy.pt"), "not a seaair checkpoint", "format")
+    torch.save({"format": "someone-else/2", "actor": {}}, folder / "policy.pt")
+    refused(folder, str(folder / "policy.pt"), "someone-else/2")
+    torch.save([torch.zeros(2)], folder / "policy.pt")
+    refused(folder, str(folder / "policy.pt"), "list")
+
+
+def test_a_pickled_object_is_refused_by_weights_only_not_executed(tmp_path):
+    marker = tmp_path / "executed.txt"
+    folder = policy_folder(tmp_path, "evil", DDPG_CONFIG)
+    torch.save(Payload(marker), folder / "policy.pt")
+    refused(folder, str(folder / "policy.pt"), "weights_only")
+    assert not marker.exists()
+    (folder / "policy.pt").write_bytes(pickle.dumps(Payload(marker)))  # a bare pickle, not torch's zip
+    refused(folder, str(folder / "policy.pt"))
+    assert not marker.exists()
+    # the file really is live: without weights_only it would have run
+    torch.load(folder / "policy.pt", weights_only=False)
+    assert marker.read_text() == "executed\n"
+
+
+def test_a_file_that_is_not_a_zip_is_refused(tmp_path):
+    folder = policy_folder(tmp_path, "text", DDPG_CONFIG)
+    (folder / "policy.pt").write_text("these are my weights, honestly\n")
+    refused(folder, str(folder / "policy.pt"), "not a seaair checkpoint")
+    (folder / "policy.pt").write_bytes(b"")
+    refused(folder, str(folder / "policy.pt"))
+
+
+def test_a_missing_or_bad_config_is_refused(tmp_path):
+    folder = policy_folder(tmp_path, "noconfig")
+    torch.save({"format": "seaair.policy/1", "actor": {}}, folder / "policy.pt")
+    refused(folder, str(folder), "config.json")
+    (folder / "config.json").write_text("{not json")
+    refused(folder, str(folder / "config.json"), "JSON")
+    (folder / "config.json").write_text(json.dumps({"algo": "ppo"}))
+    refused(folder, "config.json", "ppo")
+    empty = policy_folder(tmp_path, "empty", DDPG_CONFIG)
+    refused(empty, str(empty), "policy.pt")
+
+
+def test_weights_that_do_not_fit_are_refused(tmp_path):
+    learner = train_ddpg(tmp_path / "run", small_ddpg(), episodes=1)
+    assert learner.obs_dim == 5
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    config["hyperparameters"]["hidden"] = [32, 32]
+    (tmp_path / "run" / "config.json").write_text(json.dumps(config))
+    refused(tmp_path / "run", "does not fit", "hidden [32, 32]")
+
+
+def test_load_policy_and_the_cli_report_a_foreign_checkpoint(tmp_path, capsys):
+    folder = policy_folder(tmp_path, "foreign", DDPG_CONFIG)
+    torch.save({"weights": torch.ones(2)}, folder / "policy.pt")
+    env = isotherm()
+    with pytest.raises(CheckpointError, match="policy.pt is not a seaair checkpoint"):
+        load_policy(str(folder), env)
+    env.close()
+    assert cli.main(["eval", "isotherm-paper", "--policy", str(folder), "--episodes", "1", "--set",
+                     "duration=5"]) == 2
+    err = capsys.readouterr().err
+    assert "seaair eval: error:" in err and str(folder / "policy.pt") in err
+
+
+# ---- seaair eval --json ----
+
+def seaair(*args: str) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("seaair")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "orchestrator.cli"]
+    return subprocess.run([*cmd, *args], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def strict_json(text: str) -> dict:
+    def no_constants(name: str):
+        raise AssertionError(f"not strict JSON: {name}")
+
+    assert text.endswith("\n") and text.count("\n") == 1, repr(text)  # one line: nothing else on stdout
+    obj = json.loads(text, parse_constant=no_constants)
+    assert isinstance(obj, dict)
+    return obj
+
+
+@pytest.mark.parametrize("scenario, duration, keys", [
+    ("isotherm-paper", 30, ["cross_track_mean_m", "cross_track_rms_m", "cross_track_max_m", "acquire_time_s", "laps"]),
+    ("rendezvous-paper", 900, ["success_rate", "usvs_read_mean", "uav_energy_wh_mean", "uav_distance_km_mean"]),
+])
+def test_eval_json_prints_exactly_one_strict_json_object(scenario, duration, keys):
+    done = seaair("eval", scenario, "--policy", "contour", "--episodes", "1", "--set", f"duration={duration}",
+                  "--json")
+    assert done.returncode == 0, done.stderr
+    result = strict_json(done.stdout)
+    assert result["episodes"] == 1
+    for key in keys:
+        assert key in result, key
+        assert result[key] is None or isinstance(result[key], (int, float)), (key, result[key])
