@@ -37,7 +37,7 @@ def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         state = torch.load(pt, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle and zip errors come in many types
         raise CheckpointError(f"{pt} is not a seaair checkpoint (torch.load(weights_only=True) failed: "
-                              f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]})") from None
+                              f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0][:200]})") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         got = state.get("format") if isinstance(state, dict) else type(state).__name__
         raise CheckpointError(f"{pt} is not a seaair checkpoint: format {got!r}, expected {FORMAT!r}")

@@ -82,10 +82,14 @@ def preset(name: str, **changes: Any) -> DDPGConfig:
 class DDPG:
     def __init__(self, obs_dim: int, act_dim: int, config: DDPGConfig):
         self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
-        torch.manual_seed(config.seed)
+        # Networks are initialized from the seed without touching the process's global torch RNG, so that
+        # creating or loading a learner never changes anyone else's random stream.
+        with torch.random.fork_rng():
+            torch.manual_seed(config.seed)
+            self.actor = Actor(obs_dim, act_dim, config.hidden)
+            self.critics = [Critic(obs_dim, act_dim, config.hidden) for _ in range(2 if config.td3 else 1)]
+        self.gen = torch.Generator().manual_seed(config.seed)  # TD3 target smoothing noise
         self.rng = np.random.default_rng(config.seed)
-        self.actor = Actor(obs_dim, act_dim, config.hidden)
-        self.critics = [Critic(obs_dim, act_dim, config.hidden) for _ in range(2 if config.td3 else 1)]
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_targets = [copy.deepcopy(c) for c in self.critics]
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
@@ -117,7 +121,8 @@ class DDPG:
         with torch.no_grad():
             next_act = self.actor_target(next_obs)
             if c.td3:
-                noise = (torch.randn_like(next_act) * c.target_noise).clamp(-c.target_noise_clip, c.target_noise_clip)
+                noise = torch.randn(next_act.shape, generator=self.gen) * c.target_noise
+                noise = noise.clamp(-c.target_noise_clip, c.target_noise_clip)
                 next_act = (next_act + noise).clamp(-1.0, 1.0)
             q_next = torch.min(torch.stack([t(next_obs, next_act) for t in self.critic_targets]), dim=0).values
             return rew + c.gamma * (1.0 - terminated) * q_next
@@ -161,7 +166,7 @@ class DDPG:
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
             "obs_norm": self.norm.state_dict() if self.norm else {}, "updates": self.updates,
             "buffer": self.buffer.state_dict(), "rng": self.rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(),
+            "torch_rng": self.gen.get_state(),
         }
 
     def load_training_state(self, s: dict[str, Any]) -> None:
@@ -178,7 +183,7 @@ class DDPG:
         self.updates = int(s["updates"])
         self.buffer.load_state_dict(s["buffer"])
         self.rng.bit_generator.state = s["rng"]
-        torch.set_rng_state(s["torch_rng"])
+        self.gen.set_state(s["torch_rng"])
 
     def exploration(self, dim: int):
         return make_noise(self.config.noise, dim, self.config.noise_sigma, self.rng)

@@ -126,22 +126,25 @@ class AgentNets(nn.Module):
 
 
 class MADDPG:
-    def __init__(self, obs_dims: list[int], act_dim: int, config: MADDPGConfig):
+    def __init__(self, obs_dims: list[int], act_dim: int, config: MADDPGConfig, buffers: bool = True):
         c = self.config = config
-        torch.manual_seed(c.seed)
         self.rng = np.random.default_rng(c.seed)
         self.n, self.obs_dims, self.act_dim = len(obs_dims), obs_dims, act_dim
         self.obs_dim = max(obs_dims)
         # critic input: every agent's (padded) observation and action, and its alive flag
         self.joint_dim = self.n * (self.obs_dim + act_dim + 1)
-        self.nets = [AgentNets(self.n, self.obs_dim, act_dim, self.joint_dim, c.hidden, c.batched)
-                     for _ in range(c.ensemble)]
+        with torch.random.fork_rng():  # seeded initialization without touching the global torch RNG
+            torch.manual_seed(c.seed)
+            self.nets = [AgentNets(self.n, self.obs_dim, act_dim, self.joint_dim, c.hidden, c.batched)
+                         for _ in range(c.ensemble)]
         self.targets = [copy.deepcopy(m) for m in self.nets]
         self.actor_opts = [torch.optim.Adam(m.actor_parameters(), lr=c.actor_lr) for m in self.nets]
         self.critic_opts = [torch.optim.Adam(m.critic_parameters(), lr=c.critic_lr) for m in self.nets]
         fields = {"obs": (self.n, self.obs_dim), "act": (self.n, act_dim), "rew": (self.n,),
                   "next_obs": (self.n, self.obs_dim), "alive": (self.n,), "terminated": (self.n,)}
-        self.buffers = [ReplayBuffer(c.buffer_size, fields, seed=c.seed + k) for k in range(c.ensemble)]
+        # an acting-only copy (a loaded policy) needs no replay memory
+        self.buffers = [ReplayBuffer(c.buffer_size if buffers else 1, fields, seed=c.seed + k)
+                        for k in range(c.ensemble)]
         self.updates = 0
 
     def joint(self, obs: torch.Tensor, act: torch.Tensor, alive: torch.Tensor) -> torch.Tensor:
@@ -206,7 +209,7 @@ class MADDPG:
                 "actor_opts": [o.state_dict() for o in self.actor_opts],
                 "critic_opts": [o.state_dict() for o in self.critic_opts],
                 "buffers": [b.state_dict() for b in self.buffers], "updates": self.updates,
-                "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
+                "rng": self.rng.bit_generator.state}
 
     def load_training_state(self, s: dict[str, Any]) -> None:
         for m, ms in zip(self.nets, s["nets"]):
@@ -221,7 +224,6 @@ class MADDPG:
             b.load_state_dict(bs)
         self.updates = int(s["updates"])
         self.rng.bit_generator.state = s["rng"]
-        torch.set_rng_state(s["torch_rng"])
 
 
 def pad(obs: np.ndarray, width: int) -> np.ndarray:

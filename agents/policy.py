@@ -84,11 +84,13 @@ def resolve_policy_path(spec: str) -> Path | None:
 
 
 def policy_env_overrides(spec: str) -> dict[str, Any]:
-    """Mission settings a trained policy was trained with (its observation variant must match)."""
+    """Mission settings a trained policy was trained with (its observation variant must match): its preset's
+    and those its training command set with `--set mission.KEY=VALUE` (the preset's win)."""
     import json
 
     path = resolve_policy_path(spec)
     if path is None or not (path / "config.json").exists():
         return {}
     config = json.loads((path / "config.json").read_text())
-    return dict(config.get("hyperparameters", {}).get("env", {}))
+    sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
+    return {**sets, **config.get("hyperparameters", {}).get("env", {})}

@@ -4,7 +4,7 @@ per-episode return, length, losses and Q values - what the paper's Figures 12-13
 
 A learner implements: start_episode(episode), act(obs, infos, explore) -> actions,
 observe(obs, actions, rewards, next_obs, terms, truncs, infos) -> list of update stats, policy(),
-policy_state(), training_state(), load_training_state(state), description().
+policy_state(), training_state(), load_training_state(state), describe().
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from tqdm import tqdm
 from orchestrator.trace import TraceWriter
 
 from .checkpoint import save_policy
-from .evaluate import evaluate
+from .evaluate import evaluate, json_safe
 
 EPISODE_SCHEMA = {"type": "object", "title": "One training episode",
                   "properties": {"episode": {"type": "integer"}, "return": {"type": "number"},
@@ -120,5 +120,5 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
     env.close()
     eval_env.close()
     wall = time.monotonic() - wall0
-    (out / "history.json").write_text(json.dumps(history) + "\n")
+    (out / "history.json").write_text(json.dumps(json_safe(history), allow_nan=False) + "\n")
     return TrainResult(out, episodes, wall, final_eval)

@@ -75,7 +75,7 @@ class MADDPGPolicy:
         agents = list(config["agents"])
         if env is not None and list(env.possible_agents) != agents:
             raise CheckpointError(f"{folder}: trained for agents {agents}, the env has {list(env.possible_agents)}")
-        algo = MADDPG([int(d) for d in config["obs_dims"]], int(config["act_dim"]), cfg)
+        algo = MADDPG([int(d) for d in config["obs_dims"]], int(config["act_dim"]), cfg, buffers=False)
         try:
             for m, ms in zip(algo.nets, state["nets"]):
                 m.load_state_dict(ms)

@@ -45,7 +45,7 @@ def _trace_pages(path: Path, footer: str | None = None) -> tuple[str, str, list[
     try:
         trace = read_trace(path)
         if nothing_readable(trace):
-            raise ReportError(f"cannot report on {path}: nothing in it is readable ({trace.problem})")
+            raise ReportError(trace.problem or f"{path}: nothing in it is readable")
         kind = trace_kind(trace)
         if kind == "training":
             from .figures_training import training_pages

@@ -330,6 +330,9 @@ def load_run(trace: Trace) -> RunData:
         if "x" not in data or "y" not in data:
             notes.append(f"{name} reports no position (x, y)")
             continue
+        if not data["time"].size:
+            notes.append(f"{name} has no recorded outputs")
+            continue
         probe = _probe_of(name, aliases, eddy_name, connections) if eddy_name else None
         vehicle = Vehicle(name, role, data, probe)
         (usvs if role == "usv" else uavs).append(vehicle)

@@ -167,19 +167,25 @@ def distributions_page(batch: BatchData, labels: dict[str, str], metrics: list[s
 
 
 def summary_pages(batch: BatchData, labels: dict[str, str]) -> list[Figure]:
-    metrics = batch.metric_names()[:6]
-    header = ["variant", "runs", "ok"] + [wrap(metric_label(m), 16) for m in metrics]
+    metrics = batch.metric_names()[:5]
+    flags = batch.flag_names()[:2]
+    header = (["variant", "runs", "ok"] + [wrap(metric_label(f, with_unit=False) + " [%]", 14) for f in flags]
+              + [wrap(metric_label(m), 16) for m in metrics])
     rows = []
     for label, runs in batch.variants():
         ok = sum(r.status == "ok" for r in runs)
-        cells = [wrap(labels[label], 28), str(len(runs)), str(ok)]
+        cells = [wrap(label, 34), str(len(runs)), str(ok)]
+        for f in flags:
+            vals = [r.metrics[f] for r in runs if isinstance(r.metrics.get(f), bool)]
+            cells.append(f"{100 * np.mean(vals):.0f}" if vals else "—")
         for m in metrics:
             v = values(runs, m)
             cells.append(f"{fmt(v.mean(), 4)} ± {fmt(v.std(ddof=1) if v.size > 1 else 0.0, 3)}" if v.size else "—")
         rows.append(cells)
-    w = 0.7 / max(len(metrics), 1)
-    return table_pages("Summary per variant (mean ± standard deviation over runs)", rows,
-                       [0.2, 0.05, 0.05] + [w] * len(metrics), header=header, fontsize=8)
+    rest = 0.66 - 0.07 * len(flags)
+    w = rest / max(len(metrics), 1)
+    return table_pages("Summary per variant (mean ± standard deviation over finished runs)", rows,
+                       [0.24, 0.05, 0.05] + [0.07] * len(flags) + [w] * len(metrics), header=header, fontsize=8)
 
 
 def failures_pages(batch: BatchData, labels: dict[str, str]) -> list[Figure]:
@@ -191,5 +197,6 @@ def failures_pages(batch: BatchData, labels: dict[str, str]) -> list[Figure]:
     rows = [[r.id, str(r.seed), wrap(label_of.get(id(r), ""), 30), r.status, wrap(str(r.error or "—"), 66),
              wrap(str(r.trace or "—"), 22)] for r in bad]
     return table_pages(f"Runs that did not finish ({len(bad)} of {len(batch.runs)})", rows,
-                       [0.08, 0.05, 0.2, 0.07, 0.43, 0.17], header=["id", "seed", "variant", "status", "error", "trace"],
-                       empty="every run finished", fontsize=8)
+                       [0.08, 0.05, 0.2, 0.07, 0.43, 0.17],
+                       header=["id", "seed", "variant", "status", "error", "trace"], empty="every run finished",
+                       fontsize=8)

@@ -33,11 +33,17 @@ def run_banner(run: RunData) -> str | None:
 def run_pages(run: RunData) -> list[Page]:
     """Every page of a run report, in order; pages with nothing to show are left out."""
     banner = run_banner(run)
-    frame = MapFrame(run)
+    frames: list[MapFrame] = []
+
+    def frame() -> MapFrame:  # built on first use, inside a page, so that odd data costs one page at most
+        if not frames:
+            frames.append(MapFrame(run))
+        return frames[0]
+
     pages = [Page("title", f"{run.scenario_name}: run", lambda: title_page(run)),
              Page("scenario", "Scenario and mission settings", lambda: scenario_pages(run, banner))]
     if run.vehicles:
-        pages.append(Page("map", "Trajectories over the temperature field", lambda: map_page(run, frame, banner)))
+        pages.append(Page("map", "Trajectories over the temperature field", lambda: map_page(run, frame(), banner)))
     if run.kind == "isotherm" and any(_has_cross_track(run, u) for u in run.usvs):
         pages.append(Page("cross-track", "Cross-track distance", lambda: cross_track_page(run, banner)))
     probed = [u for u in run.usvs if _temperatures(run, u) is not None]
@@ -48,14 +54,14 @@ def run_pages(run: RunData) -> list[Page]:
     if run.usvs:
         pages.append(Page("heading-speed", "Heading and speed", lambda: heading_speed_page(run, banner)))
     if run.uavs and run.usvs:
-        pages.append(Page("rendezvous", "UAV and USV paths", lambda: geometry_page(run, frame, banner)))
+        pages.append(Page("rendezvous", "UAV and USV paths", lambda: geometry_page(run, frame(), banner)))
         pages.append(Page("links", "Distances and radio links", lambda: links_page(run, banner)))
     if run.uavs:
         pages.append(Page("uav", "UAV flight and energy", lambda: uav_page(run, banner)))
     pages.append(Page("metrics", "Episode metrics", lambda: metrics_pages(run, banner)))
     pages.append(Page("events", "Event log", lambda: events_pages(run, banner)))
     if run.vehicles:
-        pages.append(Page("snapshots", "Snapshots", lambda: snapshots_page(run, frame, banner)))
+        pages.append(Page("snapshots", "Snapshots", lambda: snapshots_page(run, frame(), banner)))
     return pages
 
 
@@ -152,17 +158,17 @@ def scenario_pages(run: RunData, banner: str | None) -> list[Figure]:
     for comp, spec in run.resolved.get("components", {}).items():
         params = spec.get("parameters", {}) if isinstance(spec, dict) else {}
         for key, value in params.items():
-            rows.append([f"{comp}.{key}", wrap(_value_text(value), 60)])
+            rows.append([f"{comp}.{key}", wrap(_value_text(value), 34)])
         if isinstance(spec, dict) and spec.get("aliases"):
-            rows.append([f"{comp} (aliases)", wrap(_value_text(spec["aliases"]), 60)])
+            rows.append([f"{comp} (aliases)", wrap(_value_text(spec["aliases"]), 34)])
     for key, value in run.mission.items():
-        rows.append([f"mission.{key}", wrap(_value_text(value), 60)])
+        rows.append([f"mission.{key}", wrap(_value_text(value), 34)])
     for key in ("trace",):
         if run.resolved.get(key):
-            rows.append([key, wrap(_value_text(run.resolved[key]), 60)])
-    return table_pages("Scenario parameters and mission settings", rows, [0.35, 0.65], header=["name", "value"],
+            rows.append([key, wrap(_value_text(run.resolved[key]), 34)])
+    return table_pages("Scenario parameters and mission settings", rows, [0.5, 0.5], header=["name", "value"],
                        subtitle="as resolved for this run (parameters not listed keep the FMU's start values)",
-                       banner=banner, empty="the trace has no resolved scenario")
+                       banner=banner, empty="the trace has no resolved scenario", columns=2)
 
 
 # --- time series helpers --------------------------------------------------------------------------
@@ -217,7 +223,7 @@ def _event_lines(ax: Axes, run: RunData, names: tuple[str, ...], ts: float, labe
 def cross_track_page(run: RunData, banner: str | None) -> Figure:
     fig = new_page("Cross-track distance to the target isotherm",
                    "true signed distance (from ground truth) at each decision; grey band: ± tolerance", banner)
-    gs = fig.add_gridspec(2, 2, width_ratios=[3.2, 1], left=0.07, right=0.97, top=0.86, bottom=0.08,
+    gs = fig.add_gridspec(2, 2, width_ratios=[3.2, 1], left=0.09, right=0.97, top=0.86, bottom=0.08,
                           hspace=0.3, wspace=0.18)
     ax, axh, axa, axt = (fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, 0]),
                          fig.add_subplot(gs[1, 1]))
@@ -230,6 +236,11 @@ def cross_track_page(run: RunData, banner: str | None) -> Figure:
         axa.axhline(tol, color="0.4", lw=1.0, ls="--", label=f"tolerance ({tol:g} m)")
     ax.axhline(0.0, color="black", lw=0.7)
     acquired = {str(e.get("fields", {}).get("agent")): float(e["time"]) for e in run.events_named("acquired")}
+    finite = [run.agents[u.name]["cross_track_m"] for u in run.usvs if "cross_track_m" in run.agents.get(u.name, {})]
+    allv = np.concatenate(finite) if finite else np.zeros(1)
+    allv = allv[np.isfinite(allv)]
+    n_bins = int(np.clip(allv.size / max(len(finite), 1) / 6, 8, 40))
+    edges = np.linspace(allv.min(), allv.max(), n_bins + 1) if allv.size and np.ptp(allv) > 0 else n_bins
     summary = []
     for usv in run.usvs:
         a = run.agents.get(usv.name, {})
@@ -246,12 +257,12 @@ def cross_track_page(run: RunData, banner: str | None) -> Figure:
         after = e[t >= t_acq] if t_acq is not None else e
         after = after[np.isfinite(after)]
         if after.size:
-            axh.hist(after, bins=40, orientation="horizontal", histtype="stepfilled", alpha=0.35, color=c)
-            axh.hist(after, bins=40, orientation="horizontal", histtype="step", color=c)
+            axh.hist(after, bins=edges, orientation="horizontal", histtype="stepfilled", alpha=0.3, color=c)
+            axh.hist(after, bins=edges, orientation="horizontal", histtype="step", color=c)
         m = run.metrics.get(usv.name, run.metrics.get("all", {}) if len(run.usvs) == 1 else {})
-        summary.append([usv.name, fmt(m.get("cross_track_mean_m"), 3), fmt(m.get("cross_track_rms_m"), 3),
-                        fmt(m.get("cross_track_max_m"), 3), fmt(m.get("within_tolerance_frac"), 3),
-                        fmt(t_acq if t_acq is not None else None, 4)])
+        summary.append([usv.name, _short(m.get("cross_track_mean_m")), _short(m.get("cross_track_rms_m")),
+                        _short(m.get("cross_track_max_m")), _short(m.get("within_tolerance_frac")),
+                        _short(t_acq)])
     ax.set_ylabel("cross-track distance [m]\n(+: core side)")
     ax.set_title("signed (dotted: isotherm acquired)")
     ax.legend(loc="upper right", ncol=2)
@@ -268,10 +279,19 @@ def cross_track_page(run: RunData, banner: str | None) -> Figure:
     axt.set_axis_off()
     axt.text(0.0, 1.0, "after acquisition (episode metrics)", fontsize=8, fontweight="bold", va="top",
              transform=axt.transAxes)
-    draw_table(axt, summary, [0.2, 0.15, 0.15, 0.15, 0.15, 0.2],
-               header=["", "mean\n[m]", "RMS\n[m]", "max\n[m]", "in tol.\n[—]", "acquired\nat [s]"], fontsize=7,
+    names = ["mean [m]", "RMS [m]", "max [m]", "within tol. [—]", "acquired at [s]"]
+    table = [[name] + [row[i + 1] for row in summary] for i, name in enumerate(names)]
+    w = 0.62 / max(len(summary), 1)
+    draw_table(axt, table, [0.38] + [w] * len(summary), header=[""] + [row[0] for row in summary], fontsize=7.5,
                top=0.9)
     return fig
+
+
+def _short(value: object) -> str:
+    """Cell text without exponents for the sizes met here (metres to kilometres, seconds to hours)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value):
+        return f"{value:.0f}" if abs(value) >= 100 else f"{value:.3g}"
+    return "—"
 
 
 def temperature_page(run: RunData, usvs: list[Vehicle], banner: str | None) -> Figure:

@@ -104,8 +104,29 @@ class MapFrame:
 
     @property
     def steady(self) -> bool:
+        """True when the field at the end looks like the field at the start: the centre moved less than 3 %
+        of the map and the isotherms' wiggle turned by less than half a radian."""
         f = self.field
-        return f is None or (f.drift_u == 0 and f.drift_v == 0 and (f.wiggle_amp == 0 or f.wiggle_omega == 0))
+        if f is None:
+            return True
+        span = max(self.bbox[1] - self.bbox[0], self.bbox[3] - self.bbox[2])
+        moved = np.hypot(f.drift_u, f.drift_v) * self.run.t_end
+        turned = abs(f.wiggle_omega) * self.run.t_end if f.wiggle_amp else 0.0
+        return moved < 0.03 * span and turned < 0.5
+
+    def usv_zooms(self) -> list[tuple[Vehicle, Extent]]:
+        """A box round each USV's track when the tracks are small on the whole map (mission 1 on a
+        50 km eddy: kilometres of track, metres of cross-track error), else none."""
+        if self.run.uavs or not self.run.usvs or len(self.run.usvs) > 4:
+            return []
+        span = max(self.bbox[1] - self.bbox[0], self.bbox[3] - self.bbox[2])
+        out = []
+        for usv in self.run.usvs:
+            box = _bbox([usv.data["x"]], [usv.data["y"]], pad_frac=0.12, min_pad=0.01 * span)
+            if max(box[1] - box[0], box[3] - box[2]) > 0.35 * span:
+                return []
+            out.append((usv, box))
+        return out
 
     def setup(self, ax: Axes, ext: Extent, labels: bool = True) -> None:
         s = self.scale
@@ -230,13 +251,17 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
     fig = new_page("Trajectories over the temperature field", subtitle, banner)
     moving = frame.field is not None and not frame.steady
     panels: list[tuple[float, Extent | None, str]]  # (field time, extent or None for the whole map, title)
+    zooms = [] if moving else frame.usv_zooms()
     if moving:
         panels = [(0.0, None, "field at t = 0"), (run.t_end, None, f"field at the end, t = {run.t_end / ts:.4g} {tu}")]
     elif frame.zoom is not None:
         panels = [(run.t_end, None, "whole run"), (run.t_end, frame.zoom, "zoom on the USVs")]
     else:
-        panels = [(run.t_end, None, "steady field" if frame.field is not None else
-                   "temperature measured along the tracks")]
+        panels = [(run.t_end, None, ("field at the end" if frame.field is not None and frame.field.drift_u
+                                     or frame.field is not None and frame.field.drift_v else "steady field")
+                   if frame.field is not None else "temperature measured along the tracks")]
+    if zooms:
+        return _map_with_zooms(run, frame, fig, panels[0], zooms)
     gs = fig.add_gridspec(1, len(panels), left=0.07, right=0.86, top=0.86, bottom=0.2, wspace=0.22)
     axes = [fig.add_subplot(gs[0, i]) for i in range(len(panels))]
     boxes = [fit_aspect(ext if ext is not None else frame.bbox, slot_aspect(fig, ax))
@@ -267,6 +292,44 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
             "temperature [°C]" if frame.field is not None else "measured temperature [°C]")
     if not run.vehicles:
         no_data(axes[0], "no vehicle positions in this trace")
+    return fig
+
+
+def _map_with_zooms(run: RunData, frame: MapFrame, fig: Figure, whole: tuple[float, Extent | None, str],
+                    zooms: list[tuple[Vehicle, Extent]]) -> Figure:
+    """The whole map on the left, one zoom per USV on the right (its track against its isotherm)."""
+    t, _, title = whole
+    n = len(zooms)
+    rows, cols = (n, 1) if n <= 3 else (2, 2)
+    outer = fig.add_gridspec(1, 2, left=0.06, right=0.86, top=0.86, bottom=0.2, wspace=0.18, width_ratios=[1.25, 1])
+    ax = fig.add_subplot(outer[0, 0])
+    inner = outer[0, 1].subgridspec(rows, cols, hspace=0.35, wspace=0.3)
+    zaxes = [fig.add_subplot(inner[i // cols, i % cols]) for i in range(n)]
+    box = fit_aspect(frame.bbox, slot_aspect(fig, ax))
+    zboxes = [fit_aspect(z, slot_aspect(fig, a)) for (_, z), a in zip(zooms, zaxes)]
+    levels = frame.levels([box], [t])
+    mappable = frame.draw_field(ax, box, t, levels)
+    handles = frame.draw_targets(ax, box, t)
+    centre = frame.draw_centre(ax, upto=t)
+    for v in run.vehicles:
+        frame.draw_track(ax, v)
+    for zbox in zboxes:
+        _zoom_box(ax, frame, zbox)
+    frame.setup(ax, box)
+    ax.set_title(title)
+    for (usv, _), zax, zbox in zip(zooms, zaxes, zboxes):
+        frame.draw_field(zax, zbox, t, levels, n=160)
+        frame.draw_targets(zax, zbox, t, n=160, lw=1.3)
+        for v in run.usvs:
+            frame.draw_track(zax, v, lw=1.2)
+        frame.setup(zax, zbox, labels=False)
+        zax.set_title(f"zoom on {usv.name}", fontsize=9)
+        zax.tick_params(labelsize=7)
+    fig.legend(handles=frame.vehicle_handles() + handles + centre + endpoint_handles(False),
+               loc="lower center", bbox_to_anchor=(0.46, 0.015), ncol=5, fontsize=8)
+    if mappable is not None:
+        cax = fig.add_axes((0.9, 0.25, 0.013, 0.55))
+        fig.colorbar(mappable, cax=cax).set_label("temperature [°C]")
     return fig
 
 

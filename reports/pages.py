@@ -98,28 +98,35 @@ def table_height(rows: Sequence[Sequence[str]], fontsize: float, ax_height_in: f
 
 def table_pages(title: str, rows: Sequence[Sequence[str]], widths: Sequence[float], header: Sequence[str] | None = None,
                 subtitle: str | None = None, banner: str | None = None, fontsize: float = 8.0,
-                mono: Sequence[int] = (), bold_first: bool = False, empty: str = "(none)") -> list[Figure]:
-    """A table over as many pages as it needs, its header repeated on each."""
+                mono: Sequence[int] = (), bold_first: bool = False, empty: str = "(none)", columns: int = 1
+                ) -> list[Figure]:
+    """A table over as many pages as it needs, its header repeated on each; ``columns`` > 1 sets a
+    narrow table (name, value) side by side in that many columns per page."""
     top, bottom = 0.87, 0.06
     ax_h = (top - bottom) * PAGE_SIZE[1]
-    pages: list[list[Sequence[str]]] = [[]]
+    blocks: list[list[Sequence[str]]] = [[]]
     used = table_height([], fontsize, ax_h, header is not None)
     for row in rows:
         h = table_height([row], fontsize, ax_h, False)
-        if pages[-1] and used + h > 1.0:
-            pages.append([])
+        if blocks[-1] and used + h > 1.0:
+            blocks.append([])
             used = table_height([], fontsize, ax_h, header is not None)
-        pages[-1].append(row)
+        blocks[-1].append(row)
         used += h
+    pages = [blocks[i:i + columns] for i in range(0, len(blocks), columns)]
     figs = []
-    for k, chunk in enumerate(pages):
+    gap = 0.03
+    width = (0.92 - gap * (columns - 1)) / columns
+    for k, page in enumerate(pages):
         suffix = f" (continued, {k + 1}/{len(pages)})" if k else ""
         fig = new_page(title + suffix, subtitle, banner)
-        ax = content_axes(fig, top=top, bottom=bottom)
-        if chunk:
-            draw_table(ax, chunk, widths, header, fontsize, mono, bold_first)
-        else:
-            ax.text(0.0, 1.0, empty, va="top", fontsize=fontsize + 1, color="0.4", transform=ax.transAxes)
+        for c, chunk in enumerate(page):
+            left = 0.04 + c * (width + gap)
+            ax = content_axes(fig, top=top, bottom=bottom, left=left, right=left + width)
+            if chunk:
+                draw_table(ax, chunk, widths, header, fontsize, mono, bold_first)
+            else:
+                ax.text(0.0, 1.0, empty, va="top", fontsize=fontsize + 1, color="0.4", transform=ax.transAxes)
         figs.append(fig)
     return figs
 

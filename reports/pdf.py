@@ -67,8 +67,8 @@ def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: 
                 for j, fig in enumerate(_draw(page, written)):
                     written.pages += 1
                     written.titles.append(page.title)
-                    fig.text(0.96, 0.012, f"{page.footer or footer}   page {written.pages}".strip(), ha="right", va="bottom",
-                             fontsize=7, color="0.45")
+                    label = f"{page.footer or footer}   page {written.pages}".strip()
+                    fig.text(0.96, 0.012, label, ha="right", va="bottom", fontsize=7, color="0.45")
                     pdf.savefig(fig)
                     if png_dir is not None:
                         suffix = f"-{j + 1}" if j else ""

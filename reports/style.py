@@ -138,6 +138,8 @@ METRIC_LABELS = {
     "success": "success",
     "success_rate": "success rate",
     "uav_distance_km": "UAV distance flown",
+    "uav_distance_lower_bound_km": "UAV distance, lower bound",
+    "uav_distance_ratio": "UAV distance / lower bound",
     "uav_energy_wh": "UAV energy used",
     "uav_energy_left_wh": "UAV energy left",
     "uav_landed": "UAV landed",
@@ -159,8 +161,12 @@ def metric_unit(name: str) -> str:
 
 def metric_label(name: str, with_unit: bool = True) -> str:
     """A metric's name for people: ``cross_track_mean_m`` -> ``cross-track error, mean [m]``."""
-    label = METRIC_LABELS.get(name, name.replace("_", " "))
     unit = metric_unit(name)
+    if name in METRIC_LABELS:
+        label = METRIC_LABELS[name]
+    else:  # the unit suffix says the unit, not the name: energy_left_wh -> "energy left [Wh]"
+        suffix = next((s for s, u in _SUFFIX_UNITS if name.endswith(s)), "")
+        label = (name[: -len(suffix)] if suffix else name).replace("_", " ")
     return f"{label} [{unit}]" if with_unit and unit and unit != "—" else label
 
 
@@ -176,5 +182,7 @@ def fmt(value: Any, digits: int = 4) -> str:
         v = float(value)
         if not math.isfinite(v):
             return "—"
+        if 10**digits <= abs(v) < 1e12:  # 21000 s, not 2.1e+04 s
+            return f"{v:.0f}"
         return f"{v:.{digits}g}"
     return str(value)

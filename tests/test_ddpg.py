@@ -10,7 +10,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from agents.ddpg import PRESETS, DDPG, DDPGConfig, DDPGLearner, preset
+from agents.ddpg import DDPG, PRESETS, DDPGConfig, DDPGLearner, preset
 
 torch.set_num_threads(1)
 
@@ -154,12 +154,11 @@ def test_td3_target_smooths_with_clipped_noise():
     """TD3's target policy smoothing: a' = clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1), by hand."""
     algo = DDPG(3, 2, small_config(td3=True, target_noise=10.0, target_noise_clip=0.5, gamma=0.8))
     rew, next_obs = random_batch(3, b=64)
-    torch.manual_seed(11)
+    algo.gen.manual_seed(11)  # the smoothing noise comes from the algorithm's own generator
     y = algo.td_target(rew, next_obs, torch.zeros(64))
-    torch.manual_seed(11)
     with torch.no_grad():
         a = algo.actor_target(next_obs)
-        noise = (torch.randn_like(a) * 10.0).clamp(-0.5, 0.5)
+        noise = (torch.randn(a.shape, generator=torch.Generator().manual_seed(11)) * 10.0).clamp(-0.5, 0.5)
         a_smooth = (a + noise).clamp(-1.0, 1.0)
         q = torch.minimum(algo.critic_targets[0](next_obs, a_smooth), algo.critic_targets[1](next_obs, a_smooth))
     assert (noise.abs() == 0.5).float().mean() > 0.9  # sigma 10 clipped to +-0.5 nearly always
@@ -244,3 +243,11 @@ def test_config_json_round_trip():
     d = cfg.to_json()
     assert d["hidden"] == [16, 8]
     assert DDPGConfig.from_json({**d, "not_a_field": 1}) == cfg
+
+
+def test_creating_a_learner_leaves_the_global_torch_rng_alone():
+    torch.manual_seed(5)
+    expected = torch.rand(3)
+    torch.manual_seed(5)
+    DDPG(3, 1, small_config(seed=123))
+    assert torch.equal(torch.rand(3), expected)

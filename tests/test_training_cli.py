@@ -15,7 +15,7 @@ import pytest
 import torch
 from conftest import ROOT
 
-from agents.checkpoint import CheckpointError, load_policy_files, load_trained_policy
+from agents.checkpoint import CheckpointError, load_trained_policy
 from agents.ddpg import DDPGConfig, DDPGLearner
 from agents.policy import load_policy
 from agents.train import train
@@ -65,6 +65,7 @@ def test_ddpg_checkpoint_round_trip_acts_identically(tmp_path):
     for _ in range(20):
         o = {"usv_0": rng.uniform(-1, 1, learner.obs_dim).astype(np.float32)}
         np.testing.assert_array_equal(loaded.act(o, {})["usv_0"], mine.act(o, {})["usv_0"])
+        np.testing.assert_array_equal(loaded.act(o, {})["usv_0"], learner.algo.act(o["usv_0"]))  # as it trained
     obs, infos = env.reset(seed=4)  # and on the env's own observations, through an episode
     loaded.reset(env)
     while env.agents:
@@ -85,9 +86,8 @@ def test_resume_reproduces_uninterrupted_training(tmp_path):
     for p, q in zip(straight.algo.actor.parameters(), resumed.algo.actor.parameters()):
         assert torch.equal(p, q)
     np.testing.assert_array_equal(straight.algo.buffer.data["obs"], resumed.algo.buffer.data["obs"])
-    h1 = json.loads((tmp_path / "straight" / "history.json").read_text())
-    h2 = json.loads((tmp_path / "split" / "history.json").read_text())
-    assert h1 == h2 and [row["episode"] for row in h2] == [0, 1, 2]
+    h1, h2 = ((tmp_path / run / "history.json").read_text() for run in ("straight", "split"))
+    assert h1 == h2 and [row["episode"] for row in json.loads(h2)] == [0, 1, 2]
     assert (tmp_path / "split" / "training-from-2.mcap").exists()
 
 
@@ -135,7 +135,7 @@ def policy_folder(tmp_path: Path, name: str, config: dict | None = None) -> Path
     return folder
 
 
-DDPG_CONFIG = {"algo": "ddpg", "obs_dim": 5, "act_dim": 1, "hyperparameters": {"hidden": [16, 16], "env": {}}}
+DDPG_CONFIG = {"algo": "ddpg", "obs_dim": 8, "act_dim": 1, "hyperparameters": {"hidden": [16, 16], "env": {}}}
 
 
 def refused(folder: Path, *fragments: str) -> str:
@@ -160,13 +160,16 @@ def test_a_dict_without_our_format_key_is_refused(tmp_path):
 def test_a_pickled_object_is_refused_by_weights_only_not_executed(tmp_path):
     marker = tmp_path / "executed.txt"
     folder = policy_folder(tmp_path, "evil", DDPG_CONFIG)
+    torch.save({"format": "seaair.policy/1", "actor": Payload(marker)}, folder / "policy.pt")
+    live = (folder / "policy.pt").read_bytes()
+    refused(folder, str(folder / "policy.pt"), "weights_only")
     torch.save(Payload(marker), folder / "policy.pt")
     refused(folder, str(folder / "policy.pt"), "weights_only")
-    assert not marker.exists()
-    (folder / "policy.pt").write_bytes(pickle.dumps(Payload(marker)))  # a bare pickle, not torch's zip
+    (folder / "policy.pt").write_bytes(pickle.dumps(Payload(marker), protocol=2))  # a bare pickle, not torch's zip
     refused(folder, str(folder / "policy.pt"))
     assert not marker.exists()
-    # the file really is live: without weights_only it would have run
+    # the payload really is live: a plain torch.load (weights_only=False) would have run it
+    (folder / "policy.pt").write_bytes(live)
     torch.load(folder / "policy.pt", weights_only=False)
     assert marker.read_text() == "executed\n"
 
@@ -192,8 +195,7 @@ def test_a_missing_or_bad_config_is_refused(tmp_path):
 
 
 def test_weights_that_do_not_fit_are_refused(tmp_path):
-    learner = train_ddpg(tmp_path / "run", small_ddpg(), episodes=1)
-    assert learner.obs_dim == 5
+    train_ddpg(tmp_path / "run", small_ddpg(), episodes=1)
     config = json.loads((tmp_path / "run" / "config.json").read_text())
     config["hyperparameters"]["hidden"] = [32, 32]
     (tmp_path / "run" / "config.json").write_text(json.dumps(config))
@@ -245,3 +247,17 @@ def test_eval_json_prints_exactly_one_strict_json_object(scenario, duration, key
     for key in keys:
         assert key in result, key
         assert result[key] is None or isinstance(result[key], (int, float)), (key, result[key])
+
+
+@pytest.mark.parametrize("scenario, algo, duration",
+                         [("isotherm-paper", "ddpg", 20), ("rendezvous-paper", "maddpg", 900)])
+def test_a_policy_trained_by_the_cli_evaluates_by_the_cli(tmp_path, capsys, scenario, algo, duration):
+    out = tmp_path / algo
+    assert cli.main(["train", scenario, "--algo", algo, "--episodes", "1", "--out", str(out), "--set",
+                     f"duration={duration}", "-q"]) == 0
+    capsys.readouterr()
+    assert cli.main(["eval", scenario, "--policy", str(out), "--episodes", "1", "--set", f"duration={duration}",
+                     "--json"]) == 0
+    result = strict_json(capsys.readouterr().out)
+    assert result["episodes"] == 1
+    assert ("cross_track_mean_m" if algo == "ddpg" else "success_rate") in result

@@ -1,33 +1,54 @@
-"""A gradient-free sliding-mode isoline tracker (after Matveev et al.; Dong & You) for mission 1.
+"""A gradient-free sliding-mode isoline tracker (after Matveev et al.; Dong & You) for mission 1, and the
+heading controller of the mission-2 hybrid.
 
-It needs only the thermometer: no gradient, no position. In the canonical frame (counter-clockwise
-round a warm core), with the onboard filter's temperature error e and its trend de/dt, normalized by the
-mission's temperature scale T_scale and trend horizon H (so one set of gains serves eddies of any size):
+It needs only the thermometer - the onboard filter's temperature error and its trend, from
+infos[agent]["sensor"] - and the mission settings: no gradient, no position, no map. In the canonical
+frame (counter-clockwise round a warm core: the core is on the left, a positive action turns left; other
+directions and polarities are mirrored by the sign of the error and by the environment), with the
+mission's temperature scale T_scale and trend horizon H = 10 decisions:
 
-    e_n = e / T_scale,   de_n = H * (de/dt) / T_scale
-    sigma = de_n + chi,  chi = sat(lam * (e_n + ki * sum(e_n)), chi_max)
-    heading change = -turn * tanh(sigma / eps)          (as a fraction of the heading range)
+    e_n   = pol * (T_filtered - T_target) / T_scale          normalized error, > 0 on the core side
+    de_n  = pol * H * dT/dt / T_scale                         normalized trend
+    I    <- I + sat(e_n, 1)                                   integral of the error, one term a decision
+    chi   = sat(lam * (e_n + sat(ki * I, i_max)), chi_max)    the rate of approach the error asks for
+    sigma = de_n + chi                                        the sliding surface
+    a     = -turn * tanh(sigma / eps)                         heading change, as a fraction of the range
 
-Inside the isotherm (e > 0) the vehicle turns outward until the temperature falls fast enough, and the
-reverse outside. chi is bounded below the rate the vehicle can achieve crossing the field, so the sliding
-surface is reachable from anywhere; the integral term removes the steady offset that the isotherm's
-curvature would otherwise leave.
+Inside the isotherm (e_n > 0) the vehicle turns outward until the temperature falls at the rate chi asks
+for, and the reverse outside; on the isotherm chi = 0 and the law holds de_n = 0, i.e. a heading along
+the isotherm. chi_max (below the normalized trend of a crossing at right angles, H G / T_scale with G =
+speed x gradient) bounds the approach angle, so the sliding surface is reachable from anywhere and the
+vehicle arrives at an angle instead of head-on. eps sets the width of the boundary layer: a linear law
+(gain turn / eps) near the surface, saturating at +-turn (turn x heading_range_deg per decision) away from
+it, which keeps the sensor noise from chattering the rudder. The slow, bounded integral ki removes the
+steady offset that the isotherm's curvature would otherwise leave (holding a turn needs sigma != 0).
+
+One set of gains serves every scenario when the scenario keeps the normalized loop similar: T_scale ~ the
+cross-track distance of 20-30 decisions of travel, filter_tau ~ 1-2 decisions (see the scenario files).
+Tuned on the paper replica (isotherm-paper, sigma = 0.707 degC): `bench/baselines.py` has the numbers.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 
 @dataclass
 class ContourGains:
-    lam: float = 0.2
-    chi_max: float = 0.2
-    eps: float = 0.05
-    turn: float = 0.1
-    ki: float = 0.0
+    lam: float = 1.0  # approach rate asked per unit of normalized error
+    chi_max: float = 0.3  # largest approach rate asked (normalized trend)
+    eps: float = 0.4  # boundary-layer width of the sliding surface
+    turn: float = 0.15  # largest heading change per decision (fraction of heading_range_deg)
+    ki: float = 0.01  # integral gain (per decision)
+    i_max: float = 0.1  # bound of the integral's contribution to chi
+    warmup_tau: float = 2.0  # hold the heading for this many filter time constants after the start
+
+
+def _sat(x: float, limit: float) -> float:
+    return max(-limit, min(limit, x))
 
 
 @dataclass
@@ -35,18 +56,25 @@ class ContourTracker:
     gains: ContourGains = field(default_factory=ContourGains)
     name: str = "contour"
 
-    def reset(self, env) -> None:
+    def reset(self, env: Any) -> None:
         self.integral: dict[str, float] = {}
-        self.T_scale = env.settings.T_scale
-        self.horizon = env.horizon
+        self.decisions: dict[str, int] = {}
+        self.T_scale = float(env.settings.T_scale)
+        self.horizon = float(env.horizon)
+        self.warmup = math.ceil(self.gains.warmup_tau * env.settings.filter_tau / env.settings.control_period - 1e-9)
 
     def heading_action(self, agent: str, sensor: dict) -> float:
         g = self.gains
         pol = sensor["polarity"]
         e = pol * (sensor["T_filtered"] - sensor["T_target"]) / self.T_scale
         de = pol * sensor["T_trend"] * self.horizon / self.T_scale
-        self.integral[agent] = self.integral.get(agent, 0.0) + e
-        chi = max(-g.chi_max, min(g.chi_max, g.lam * (e + g.ki * self.integral[agent])))
+        n = self.decisions[agent] = self.decisions.get(agent, 0) + 1
+        if n <= self.warmup or not (math.isfinite(e) and math.isfinite(de)):
+            return 0.0  # hold the heading while the filter settles from its first, noisy sample
+        integral = self.integral.get(agent, 0.0) + _sat(e, 1.0)
+        integral = _sat(integral, g.i_max / g.ki) if g.ki > 0 else 0.0  # anti-windup
+        self.integral[agent] = integral
+        chi = _sat(g.lam * (e + g.ki * integral), g.chi_max)
         return float(-g.turn * math.tanh((de + chi) / g.eps))
 
     def act(self, observations, infos):

@@ -85,8 +85,8 @@ class IsothermEnv(MissionEnv):
         for u in self.agents:
             truth = self._truth(u, usv[u], probe[u])
             self.metrics[u].swept.update(usv[u]["x"], usv[u]["y"], cx, cy)
-            self.prev[u] = {"theta": truth["theta"], "K": self._K(u, summary[u].mean), "x": usv[u]["x"],
-                            "y": usv[u]["y"], "tangent": truth["tangent"], "U": usv[u]["U"]}
+            self.prev[u] = {"theta": truth["theta"], "K": self._K(u, summary[u].mean), "e": truth["e"],
+                            "x": usv[u]["x"], "y": usv[u]["y"], "tangent": truth["tangent"], "U": usv[u]["U"]}
             obs[u] = self._observe(u, summary[u], usv[u], truth)
             infos[u] = self._info(u, summary[u], usv[u], truth)
             self.paths[u].append((usv[u]["x"], usv[u]["y"]))
@@ -186,7 +186,12 @@ class IsothermEnv(MissionEnv):
         weight = math.exp(-((e / e0) ** 2))
         if s.precision < 1.0:
             weight = 0.5 * (weight + math.exp(-((e / (s.precision * e0)) ** 2)))
-        return along / nominal * weight - 0.05 * min(abs(e) / e0, 10.0)
+        r = along / nominal * weight - 0.05 * min(abs(e) / e0, 10.0)
+        if s.approach > 0.0:
+            closer = (abs(prev["e"]) - abs(e)) / nominal
+            r += s.approach * (1.0 - weight) * closer
+        prev["e"] = e
+        return r
 
     def _update_back(self, u: str, reward: float, summary, state: dict) -> None:
         s = self.settings

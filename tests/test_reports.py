@@ -1,0 +1,225 @@
+"""PDF reports from traces: runs of both missions, a training trace, a batch folder, a folder of traces,
+reproducible bytes, and traces that are cut short, damaged or not traces at all."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.trace import TraceWriter, read_trace
+from reports import ReportError, make_report
+from reports.cli import main as report_main
+from reports.data import load_run
+from reports.figures_run import title_page
+from reports.style import moving_average
+
+
+def pdf_pages(path: Path) -> int:
+    """Page count: with pypdf when it is installed, else the PDF's page objects (matplotlib writes no
+    object streams, so every page is a plain '/Type /Page' object)."""
+    try:
+        from pypdf import PdfReader
+    except ImportError:
+        return len(re.findall(rb"/Type\s*/Page\b", path.read_bytes()))
+    return len(PdfReader(str(path)).pages)
+
+
+def _mission_trace(path: Path, scenario: str, sets: dict) -> Path:
+    from agents.policy import load_policy
+    from orchestrator.envs import make
+    from orchestrator.runner import run_mission
+    from orchestrator.scenario import load_scenario
+
+    env = make(load_scenario(scenario, sets))
+    result = run_mission(env, load_policy("contour", env), path)
+    assert result.status == "ok", result.error
+    return path
+
+
+@pytest.fixture(scope="module")
+def traces(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("traces")
+    return {
+        "m1": _mission_trace(folder / "m1.mcap", "isotherm-paper", {"duration": 90.0}),
+        # Coarser steps keep it quick; long enough for the UAV to launch (3 h) and read two USVs.
+        "m2": _mission_trace(folder / "m2.mcap", "rendezvous-paper",
+                             {"duration": 11700.0, "step_size": 5.0, "mission.sample_rate": 0.2}),
+    }
+
+
+def training_trace(path: Path, episodes: int = 120) -> Path:
+    """A small synthetic training trace with exactly the topics and fields the training writes."""
+    rng = np.random.default_rng(0)
+    config = {"episodes": episodes, "lr_actor": 1e-3, "lr_critic": 1e-4, "gamma": 0.99, "tau": 0.01}
+    meta = {"seaair.training": {"algo": "ddpg", "preset": "paper", "config": json.dumps(config)}}
+    with TraceWriter(path, metadata=meta) as trace:
+        for topic in ("/train/episode", "/train/update", "/train/eval"):
+            trace.add_channel(topic, "seaair." + topic.split("/")[-1], {"type": "object"})
+        step = 0
+        for ep in range(episodes):
+            trace.write("/train/episode", ep, {"episode": ep, "return": float(-10 + ep / 10 + rng.normal()),
+                                               "length": 100 + ep % 7, "cross_track_mean_m": float(20 / (1 + ep))})
+            for _ in range(5):
+                step += 1
+                trace.write("/train/update", ep, {"step": step, "episode": ep, "critic_loss": float(1 / step),
+                                                  "actor_loss": float(-step / 600), "q_mean": float(step / 600)})
+            if ep % 20 == 19:
+                trace.write("/train/eval", ep, {"episode": ep, "cross_track_mean_m": 2.0 / (1 + ep / 100),
+                                                "cross_track_var_m2": 0.009 / (1 + ep / 100), "laps": 1.0})
+    return path
+
+
+def batch_folder(folder: Path) -> Path:
+    (folder / "runs").mkdir(parents=True)
+    runs = []
+    for i, (noise, seed) in enumerate((n, s) for n in (0.0, 0.5) for s in range(3)):
+        failed = i == 4
+        runs.append({"id": f"run-{i:03d}", "seed": seed, "params": {"eddy.noise_std": noise, "seed": seed},
+                     "status": "failed" if failed else "ok",
+                     "error": "FmuError: usv_0 fmi2DoStep returned fmi2Error at t = 12 s" if failed else None,
+                     "trace": f"runs/run-{i:03d}.mcap", "wall_s": 1.0 + i,
+                     "metrics": {} if failed else {"cross_track_mean_m": 2.0 + 4 * noise + 0.1 * seed,
+                                                   "laps": 1.0 + 0.1 * seed, "success": seed != 2}})
+    (folder / "summary.json").write_text(json.dumps({"scenario": "isotherm-paper", "runs": runs}))
+    (folder / "summary.csv").write_text("id,status\n")
+    return folder
+
+
+def _check(result, pdf: Path, figures: Path | None = None) -> None:
+    assert pdf.exists() and pdf.read_bytes().startswith(b"%PDF")
+    assert pdf_pages(pdf) == result.pages == len(result.page_titles)
+    assert not result.warnings, result.warnings
+    if figures is not None:
+        assert len(result.figures) == result.pages
+        assert all(p.exists() and p.read_bytes().startswith(b"\x89PNG") for p in result.figures)
+
+
+def test_mission1_report(traces: dict[str, Path], tmp_path: Path) -> None:
+    pdf, figs = tmp_path / "m1.pdf", tmp_path / "figs"
+    result = make_report(traces["m1"], pdf, figures_dir=figs)
+    _check(result, pdf, figs)
+    assert result.kind == "run" and result.complete
+    for title in ("Trajectories over the temperature field", "Cross-track distance", "Measured and true temperature",
+                  "Heading and speed", "Episode metrics", "Event log", "Snapshots"):
+        assert title in result.page_titles
+    assert "UAV flight and energy" not in result.page_titles
+    run = load_run(read_trace(traces["m1"]))
+    assert run.eddy is not None and run.eddy.field is not None  # our Eddy: field reconstructed and checked
+    assert run.usvs[0].target_T == 10.0
+
+
+def test_mission2_report(traces: dict[str, Path], tmp_path: Path) -> None:
+    pdf = tmp_path / "m2.pdf"
+    result = make_report(traces["m2"], pdf)
+    _check(result, pdf)
+    for title in ("UAV and USV paths", "Distances and radio links", "UAV flight and energy", "Snapshots"):
+        assert title in result.page_titles
+    run = load_run(read_trace(traces["m2"]))
+    assert set(run.read_times()) == {"usv_1", "usv_2"}
+    assert all(b >= a for windows in run.link_windows().values() for a, b in windows)
+
+
+def test_same_trace_same_bytes(traces: dict[str, Path], tmp_path: Path) -> None:
+    first, second = tmp_path / "a.pdf", tmp_path / "b.pdf"
+    make_report(traces["m1"], first)
+    make_report(traces["m1"], second)
+    data = first.read_bytes()
+    assert data == second.read_bytes()
+    assert b"CreationDate" not in data and b"ModDate" not in data
+
+
+def test_training_report(tmp_path: Path) -> None:
+    trace = training_trace(tmp_path / "train.mcap")
+    pdf = tmp_path / "train.pdf"
+    result = make_report(trace, pdf, figures_dir=tmp_path / "figs")
+    _check(result, pdf, tmp_path / "figs")
+    assert result.kind == "training"
+    for title in ("Returns and episode lengths", "Q values and losses", "Evaluation at checkpoints"):
+        assert title in result.page_titles
+    from reports.data import load_training
+    from reports.figures_training import eval_rows
+
+    episodes, metrics = eval_rows(load_training(read_trace(trace)))
+    assert episodes == [19, 39, 59, 79, 99, 119]
+    assert [k for k, _ in metrics][:2] == ["cross_track_mean_m", "cross_track_var_m2"]  # Table 3's rows first
+
+
+def test_batch_report(tmp_path: Path) -> None:
+    folder = batch_folder(tmp_path / "batch")
+    pdf = tmp_path / "batch.pdf"
+    result = make_report(folder, pdf)
+    _check(result, pdf)
+    assert result.kind == "batch"
+    for title in ("Completion and success rates", "Metric distributions per variant", "Failed runs"):
+        assert title in result.page_titles
+    from reports.batch import load_batch
+
+    batch = load_batch(folder)
+    assert batch.grid_keys == ["eddy.noise_std"]
+    assert [len(runs) for _, runs in batch.variants()] == [3, 3]
+
+
+def test_folder_of_traces(traces: dict[str, Path], tmp_path: Path) -> None:
+    folder = tmp_path / "many"
+    folder.mkdir()
+    shutil.copy(traces["m1"], folder / "m1.mcap")
+    training_trace(folder / "train.mcap", episodes=30)
+    (folder / "broken.mcap").write_bytes(b"not a trace")
+    pdf = tmp_path / "many.pdf"
+    result = make_report(folder, pdf)
+    _check(result, pdf)
+    assert result.kind == "traces" and len(result.sources) == 3
+    assert result.page_titles[0] == "Contents"
+    assert any("broken.mcap" in p and "not an MCAP trace" in p for p in result.incomplete)
+
+
+def test_truncated_trace_is_reported_incomplete(traces: dict[str, Path], tmp_path: Path) -> None:
+    data = traces["m2"].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    pdf = tmp_path / "cut.pdf"
+    result = make_report(cut, pdf)
+    _check(result, pdf)
+    assert not result.complete and "cut.mcap" in result.incomplete[0]
+    run = load_run(read_trace(cut))
+    texts = " ".join(t.get_text() for t in title_page(run).texts)
+    assert "INCOMPLETE" in texts
+    assert "/tmp" not in (run.problem or "")  # the file's name only: same bytes wherever it lies
+
+
+def test_unreadable_inputs_give_clear_errors(traces: dict[str, Path], tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    with pytest.raises(ReportError, match="not an MCAP trace"):
+        make_report(junk, tmp_path / "junk.pdf")
+    header_only = tmp_path / "header.mcap"
+    header_only.write_bytes(traces["m1"].read_bytes()[:8])
+    with pytest.raises(ReportError, match="nothing in it is readable"):
+        make_report(header_only, tmp_path / "header.pdf")
+    with pytest.raises(ReportError, match="does not exist"):
+        make_report(tmp_path / "missing.mcap", tmp_path / "missing.pdf")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ReportError, match="nothing to report"):
+        make_report(empty, tmp_path / "empty.pdf")
+    assert not (tmp_path / "junk.pdf").exists()
+
+
+def test_cli(traces: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    assert report_main([str(junk)]) == 2
+    err = capsys.readouterr().err
+    assert "seaair report: error:" in err and "not an MCAP trace" in err and "Traceback" not in err
+    out = tmp_path / "r.pdf"
+    assert report_main([str(traces["m1"]), "-o", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out and out.exists()
+
+
+def test_moving_average() -> None:
+    y = np.arange(1.0, 6.0)
+    assert np.allclose(moving_average(y, 2), [1.0, 1.5, 2.5, 3.5, 4.5])
