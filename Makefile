@@ -39,7 +39,9 @@ lint: venv
 demo: fmus
 	$(BIN)/seaair demo
 
+# The benchmarks' extra (Stable-Baselines3 for bench/train.py), pinned like the rest so torch stays the CPU build.
 bench: fmus
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[bench]'
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:

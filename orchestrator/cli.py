@@ -321,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="shorten the simulated time [s]")
     p.add_argument("--out", default=str(DEFAULT_OUT / "demo"), help="output folder (default out/demo)")
     p.set_defaults(func=cmd_demo)
+
+    from reports.cli import register as register_report
+
+    register_report(sub)
     return parser
 
 

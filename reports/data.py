@@ -75,8 +75,10 @@ def fast_table(trace: Trace, topic: str, fields: list[str] | None = None) -> dic
     return out
 
 
-def _columns(payloads: list[tuple[float, dict[str, Any]]]) -> dict[str, np.ndarray]:
-    """Numeric columns of a list of (time, payload): nested dicts flattened with dots, NaN where absent."""
+def _columns(payloads: list[tuple[float, dict[str, Any]]], keep_null: bool = False) -> dict[str, np.ndarray]:
+    """Numeric columns of a list of (time, payload): nested dicts flattened with dots, NaN where absent;
+    ``keep_null`` keeps a field that is null throughout (an evaluation whose USV never acquired its
+    isotherm has no cross-track error, and its table row should say so)."""
     flat_rows = []
     names: dict[str, None] = {}
     for _, payload in payloads:
@@ -88,7 +90,8 @@ def _columns(payloads: list[tuple[float, dict[str, Any]]]) -> dict[str, np.ndarr
     out: dict[str, np.ndarray] = {"time": np.array([t for t, _ in payloads], dtype=float)}
     for name in names:
         values = [row.get(name) for row in flat_rows]
-        if not any(isinstance(v, (bool, int, float)) for v in values):
+        if not any(isinstance(v, (bool, int, float)) for v in values) and not (
+                keep_null and all(v is None for v in values)):
             continue
         out[name] = np.array([float(v) if isinstance(v, (bool, int, float)) else math.nan for v in values])
     return out
@@ -474,11 +477,11 @@ def load_training(trace: Trace) -> TrainingData:
     evals: dict[str, np.ndarray] = {}
     if TRAIN_EVAL in trace.topics:
         rows = list(trace.messages(TRAIN_EVAL))
-        cols = _columns(rows)
+        cols = _columns(rows, keep_null=True)
         # Eval messages carry their metrics either at the top level or in a "metrics" object.
         evals = {k[len("metrics."):] if k.startswith("metrics.") else k: v for k, v in cols.items()}
         evals.pop("time", None)
-    scenario = meta.get("seaair.scenario", {}).get("name") or config.get("scenario")
+    scenario = meta.get("seaair.scenario", {}).get("name") or training.get("scenario") or config.get("scenario")
     return TrainingData(
         path=trace.path, complete=trace.complete, problem=_local(trace.problem, trace.path),
         algo=str(training.get("algo", config.get("algo", "?"))), preset=str(training.get("preset", "")),

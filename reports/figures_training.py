@@ -13,14 +13,15 @@ from matplotlib.figure import Figure
 from .data import TrainingData
 from .pages import content_axes, draw_table, new_page, no_data, table_pages, wrap
 from .pdf import Page
-from .style import binned, decimate, fmt, metric_label, moving_average
+from .style import binned, decimate, fmt, metric_label, metric_unit, moving_average
 
 WINDOW = 50  # episodes in the moving average, as the paper's Figure 12
 EVAL_COLUMNS = 9  # evaluation episodes per block of the Table 3 layout
 # The paper's Table 3 rows first (mean and variance of the tracking error), then the mission-2 ones.
 EVAL_ORDER = ["cross_track_mean_m", "cross_track_var_m2", "cross_track_rms_m", "cross_track_max_m",
-              "within_tolerance_frac", "laps", "success_rate", "usvs_read_mean", "uav_distance_km",
-              "uav_energy_wh", "return", "return_mean", "length"]
+              "within_tolerance_frac", "acquired_frac", "acquire_time_s", "laps", "success_rate", "usvs_read_mean",
+              "uav_distance_km_mean", "uav_energy_wh_mean", "uav_energy_left_wh_mean", "mission_time_s_mean",
+              "return_mean", "return", "length"]
 
 
 def training_banner(data: TrainingData) -> str | None:
@@ -210,7 +211,8 @@ def eval_pages(data: TrainingData, banner: str | None) -> list[Figure]:
         a = fig.add_subplot(gs[0, i])
         a.plot(x, v, "o-", color="#1f77b4", ms=4)
         a.set_xlabel("training episode")
-        a.set_ylabel(metric_label(k))
+        unit = metric_unit(k)
+        a.set_ylabel(f"[{unit}]" if unit and unit != "—" else "")
         a.set_title(metric_label(k, with_unit=False), fontsize=9)
     figs.append(fig)
     shown = blocks * EVAL_COLUMNS

@@ -148,11 +148,15 @@ METRIC_LABELS = {
     "read_times_s": "read time",
     "min_distance_m": "closest approach",
     "return": "return",
+    "episodes": "evaluation episodes",
+    "acquired_frac": "episodes that acquired the isotherm",
     "length": "steps",
 }
 
 
 def metric_unit(name: str) -> str:
+    if name.endswith("_mean"):  # an average over evaluation episodes: the unit of what is averaged
+        name = name[: -len("_mean")]
     for suffix, unit in _SUFFIX_UNITS:
         if name.endswith(suffix):
             return unit
@@ -162,7 +166,9 @@ def metric_unit(name: str) -> str:
 def metric_label(name: str, with_unit: bool = True) -> str:
     """A metric's name for people: ``cross_track_mean_m`` -> ``cross-track error, mean [m]``."""
     unit = metric_unit(name)
-    if name in METRIC_LABELS:
+    if name not in METRIC_LABELS and name.endswith("_mean") and name[: -len("_mean")] in METRIC_LABELS:
+        label = METRIC_LABELS[name[: -len("_mean")]] + ", mean"
+    elif name in METRIC_LABELS:
         label = METRIC_LABELS[name]
     else:  # the unit suffix says the unit, not the name: energy_left_wh -> "energy left [Wh]"
         suffix = next((s for s, u in _SUFFIX_UNITS if name.endswith(s)), "")

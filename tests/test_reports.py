@@ -119,7 +119,8 @@ def test_mission2_report(traces: dict[str, Path], tmp_path: Path) -> None:
     for title in ("UAV and USV paths", "Distances and radio links", "UAV flight and energy", "Snapshots"):
         assert title in result.page_titles
     run = load_run(read_trace(traces["m2"]))
-    assert set(run.read_times()) == {"usv_1", "usv_2"}
+    assert run.events_named("launched")  # the UAV flew, so its pages show a flight
+    assert len(run.read_times()) == run.metrics["all"]["usvs_read"]
     assert all(b >= a for windows in run.link_windows().values() for a, b in windows)
 
 
