@@ -225,10 +225,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if result.error:
         print(f"demo: the run failed: {result.error}", file=sys.stderr)
     else:
-        print(f"demo: USVs read {m.get('usvs_read')}/{len([a for a in env.possible_agents if a != env.uav])}, "
-              f"UAV energy used {m.get('uav_energy_wh', float('nan')):.0f} Wh, left "
-              f"{m.get('uav_energy_left_wh', float('nan')):.0f} Wh, flown {m.get('uav_distance_km', float('nan')):.1f} km, "
-              f"{'landed' if m.get('uav_landed') else 'NOT landed'}")
+        nan = float("nan")
+        print(f"demo: USVs read {m.get('usvs_read')}/{len(env.usvs)}, UAV energy used "
+              f"{m.get('uav_energy_wh', nan):.0f} Wh, left {m.get('uav_energy_left_wh', nan):.0f} Wh, flown "
+              f"{m.get('uav_distance_km', nan):.1f} km, {'landed' if m.get('uav_landed') else 'NOT landed'}")
     print(f"demo: trace  {trace}")
     try:
         from reports import make_report
