@@ -68,8 +68,11 @@ PRESETS = {
                         batch_size=64, noise="ou", noise_sigma=0.2, noise_final_sigma=0.2, warmup_steps=0,
                         td3=False, normalize_obs=False, eval_every=10,
                         env={"observation": "paper", "reward": "paper", "w1": 0.5, "w2": 0.5}),
-    # Tuned default: TD3 refinements, normalized onboard observations, shaped reward.
-    "default": DDPGConfig(),
+    # Tuned default: TD3 refinements, normalized onboard observations from the compass filter, shaped reward
+    # with a fine precision term and an approach term, heading changes of at most 15 degrees per decision.
+    "default": DDPGConfig(episodes=100, env={"observation": "onboard", "reward": "shaped", "estimator": "compass",
+                                             "ekf_q": 0.1, "heading_range_deg": 15.0, "precision": 0.2,
+                                             "approach": 1.0}),
 }
 
 

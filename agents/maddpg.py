@@ -12,6 +12,9 @@ termination, full bootstrap through truncation.
 Policy ensembles (eqs. 30-31): K sub-policies per agent; each episode uses one, k ~ unif(1, K), and
 stores its transitions in that sub-policy's own replay, from which that sub-policy is updated.
 The USVs' headings come from a mission-1 controller (the paper's hybrid); MADDPG sets every agent's speed.
+Options (MADDPGConfig; the field defaults are the plain algorithm, PRESETS["default"] is what trains best on
+mission 2): TD3's refinements per agent (twin critics, target policy smoothing, delayed actor updates) and
+temporally correlated (Ornstein-Uhlenbeck) exploration noise.
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 
 
@@ -40,10 +44,18 @@ class MADDPGConfig:
     hidden: tuple[int, ...] = (64, 64)
     noise_sigma: float = 0.3
     noise_final_sigma: float = 0.05
+    noise: str = "gaussian"  # exploration noise on the speed actions: "gaussian" or "ou" (temporally correlated)
+    noise_theta: float = 0.15  # OU: mean reversion per decision
     warmup_episodes: int = 10
     updates_per_step: int = 1
     ensemble: int = 1
     batched: bool = True
+    # TD3's refinements (Fujimoto et al. 2018), per agent: twin critics (the min of their targets), target policy
+    # smoothing and a delayed actor update. Off here (the plain MADDPG of the paper); on in the default preset.
+    td3: bool = False
+    policy_delay: int = 2
+    target_noise: float = 0.2
+    target_noise_clip: float = 0.5
     heading: str = "contour"
     eval_every: int = 25
     eval_episodes: int = 3
@@ -96,33 +108,41 @@ class BatchedMLP(nn.Module):
 class AgentNets(nn.Module):
     """Actors and critics of all agents, either one batched module or one module per agent."""
 
-    def __init__(self, n: int, obs_dim: int, act_dim: int, joint_dim: int, hidden: tuple[int, ...], batched: bool):
+    def __init__(self, n: int, obs_dim: int, act_dim: int, joint_dim: int, hidden: tuple[int, ...], batched: bool,
+                 twin: bool = False):
         super().__init__()
-        self.n, self.batched = n, batched
+        self.n, self.batched, self.twin = n, batched, twin
         actor_sizes = [obs_dim, *hidden, act_dim]
         critic_sizes = [joint_dim, *hidden, 1]
         if batched:
             self.actor = BatchedMLP(n, actor_sizes)
             self.critic = BatchedMLP(n, critic_sizes)
+            if twin:
+                self.critic2 = BatchedMLP(n, critic_sizes)
         else:
             self.actors = nn.ModuleList(BatchedMLP(1, actor_sizes) for _ in range(n))
             self.critics = nn.ModuleList(BatchedMLP(1, critic_sizes) for _ in range(n))
+            if twin:
+                self.critics2 = nn.ModuleList(BatchedMLP(1, critic_sizes) for _ in range(n))
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:  # [n, B, obs] -> [n, B, act]
         if self.batched:
             return torch.tanh(self.actor(obs))
         return torch.cat([torch.tanh(a(obs[i:i + 1])) for i, a in enumerate(self.actors)])
 
-    def q(self, joint: torch.Tensor) -> torch.Tensor:  # [n, B, joint] -> [n, B]
+    def q(self, joint: torch.Tensor, second: bool = False) -> torch.Tensor:  # [n, B, joint] -> [n, B]
         if self.batched:
-            return self.critic(joint).squeeze(-1)
-        return torch.cat([c(joint[i:i + 1]) for i, c in enumerate(self.critics)]).squeeze(-1)
+            return (self.critic2 if second else self.critic)(joint).squeeze(-1)
+        critics = self.critics2 if second else self.critics
+        return torch.cat([c(joint[i:i + 1]) for i, c in enumerate(critics)]).squeeze(-1)
 
     def actor_parameters(self):
         return self.actor.parameters() if self.batched else self.actors.parameters()
 
     def critic_parameters(self):
-        return self.critic.parameters() if self.batched else self.critics.parameters()
+        if self.batched:
+            return [*self.critic.parameters(), *(self.critic2.parameters() if self.twin else [])]
+        return [*self.critics.parameters(), *(self.critics2.parameters() if self.twin else [])]
 
 
 class MADDPG:
@@ -135,8 +155,9 @@ class MADDPG:
         self.joint_dim = self.n * (self.obs_dim + act_dim + 1)
         with torch.random.fork_rng():  # seeded initialization without touching the global torch RNG
             torch.manual_seed(c.seed)
-            self.nets = [AgentNets(self.n, self.obs_dim, act_dim, self.joint_dim, c.hidden, c.batched)
+            self.nets = [AgentNets(self.n, self.obs_dim, act_dim, self.joint_dim, c.hidden, c.batched, c.td3)
                          for _ in range(c.ensemble)]
+        self.gen = torch.Generator().manual_seed(c.seed)  # TD3's target policy smoothing
         self.targets = [copy.deepcopy(m) for m in self.nets]
         self.actor_opts = [torch.optim.Adam(m.actor_parameters(), lr=c.actor_lr) for m in self.nets]
         self.critic_opts = [torch.optim.Adam(m.critic_parameters(), lr=c.critic_lr) for m in self.nets]
@@ -166,22 +187,38 @@ class MADDPG:
         An agent that terminates in this transition is dead (masked) in s' for everyone's critic."""
         target = self.targets[k]
         next_alive = alive * (1.0 - terminated)
+        c = self.config
         with torch.no_grad():
             next_act = target.act(next_obs.transpose(0, 1)).transpose(0, 1)  # [B, n, act]
-            q_next = target.q(self.joint(next_obs, next_act, next_alive))     # [n, B]
-            return rew.T + self.config.gamma * (1.0 - terminated.T) * q_next
+            if c.td3:
+                noise = torch.randn(next_act.shape, generator=self.gen) * c.target_noise
+                next_act = (next_act + noise.clamp(-c.target_noise_clip, c.target_noise_clip)).clamp(-1.0, 1.0)
+            joint = self.joint(next_obs, next_act, next_alive)
+            q_next = target.q(joint)                                            # [n, B]
+            if c.td3:
+                q_next = torch.min(q_next, target.q(joint, second=True))
+            return rew.T + c.gamma * (1.0 - terminated.T) * q_next
 
     def update(self, k: int) -> dict[str, float]:
         c, nets, target = self.config, self.nets[k], self.targets[k]
         b = {key: torch.as_tensor(v) for key, v in self.buffers[k].sample(c.batch_size).items()}
         obs, act, rew, nobs, alive, term = b["obs"], b["act"], b["rew"], b["next_obs"], b["alive"], b["terminated"]
         y = self.td_target(k, rew, nobs, alive, term)
-        q = nets.q(self.joint(obs, act, alive))
+        joint_now = self.joint(obs, act, alive)
+        q = nets.q(joint_now)
         mask = alive.T
         critic_loss = (F.mse_loss(q, y, reduction="none") * mask).sum() / mask.sum().clamp(min=1.0)
+        if c.td3:
+            q2 = nets.q(joint_now, second=True)
+            critic_loss = critic_loss + (F.mse_loss(q2, y, reduction="none") * mask).sum() / mask.sum().clamp(min=1.0)
         self.critic_opts[k].zero_grad()
         critic_loss.backward()
         self.critic_opts[k].step()
+        self.updates += 1
+        stats = {"critic_loss": critic_loss.item() / (2 if c.td3 else 1),
+                 "q_mean": ((q * mask).sum() / mask.sum().clamp(min=1.0)).item()}
+        if c.td3 and self.updates % c.policy_delay != 0:
+            return stats
         # actor: each agent's own action from its current policy, the others' as stored (eq. 26)
         mine = nets.act(obs.transpose(0, 1)).transpose(0, 1)               # [B, n, act]
         eye = torch.eye(self.n).unsqueeze(-1)                              # [n, n, 1]
@@ -197,9 +234,7 @@ class MADDPG:
         with torch.no_grad():
             for t, s in zip(target.parameters(), nets.parameters()):
                 t.mul_(1.0 - c.tau).add_(s, alpha=c.tau)
-        self.updates += 1
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
-                "q_mean": ((q * mask).sum() / mask.sum().clamp(min=1.0)).item()}
+        return {**stats, "actor_loss": actor_loss.item()}
 
     def policy_state(self) -> dict[str, Any]:
         return {"nets": [m.state_dict() for m in self.nets]}
@@ -209,7 +244,7 @@ class MADDPG:
                 "actor_opts": [o.state_dict() for o in self.actor_opts],
                 "critic_opts": [o.state_dict() for o in self.critic_opts],
                 "buffers": [b.state_dict() for b in self.buffers], "updates": self.updates,
-                "rng": self.rng.bit_generator.state}
+                "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state()}
 
     def load_training_state(self, s: dict[str, Any]) -> None:
         for m, ms in zip(self.nets, s["nets"]):
@@ -224,6 +259,8 @@ class MADDPG:
             b.load_state_dict(bs)
         self.updates = int(s["updates"])
         self.rng.bit_generator.state = s["rng"]
+        if "torch_rng" in s:
+            self.gen.set_state(s["torch_rng"])
 
 
 def pad(obs: np.ndarray, width: int) -> np.ndarray:
@@ -244,6 +281,7 @@ class MADDPGLearner:
         self.steps = 0
         self.k = 0
         self.sigma = config.noise_sigma
+        self.noise = make_noise(config.noise, len(self.agents), self.sigma, self.algo.rng)
         self.episode = 0
         self.env = env
 
@@ -256,6 +294,9 @@ class MADDPGLearner:
         self.k = int(self.algo.rng.integers(0, c.ensemble))
         frac = min(1.0, episode / max(1, c.episodes - 1))
         self.sigma = c.noise_sigma + (c.noise_final_sigma - c.noise_sigma) * frac
+        self.noise = make_noise(c.noise, len(self.agents), self.sigma, self.algo.rng)
+        if isinstance(self.noise, OUNoise):
+            self.noise.theta = c.noise_theta
         self._heading_ready = False
 
     def _stack(self, obs: dict) -> np.ndarray:
@@ -272,7 +313,7 @@ class MADDPGLearner:
         else:
             speeds = self.algo.act(self.k, self._stack(obs))
             if explore:
-                speeds = np.clip(speeds + self.sigma * self.algo.rng.standard_normal(speeds.shape), -1.0, 1.0)
+                speeds = np.clip(speeds + self.noise().reshape(speeds.shape), -1.0, 1.0)
         usvs = {a: infos[a]["heading_obs"] for a in obs if a != self.uav}
         heads = self.heading.act(usvs, infos) if usvs else {}
         out = {}

@@ -85,7 +85,8 @@ def resolve_policy_path(spec: str) -> Path | None:
 
 def policy_env_overrides(spec: str) -> dict[str, Any]:
     """Mission settings a trained policy was trained with (its observation variant must match): its preset's
-    and those its training command set with `--set mission.KEY=VALUE` (the preset's win)."""
+    (`seaair train` adds those its command set with `--set mission.KEY=VALUE`; older configs may hold them
+    only in `sets`)."""
     import json
 
     path = resolve_policy_path(spec)

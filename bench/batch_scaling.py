@@ -4,7 +4,9 @@ Batch: isotherm-paper with the contour tracker, 8 seeds, duration shortened so o
 process: start, imports, scenario, co-simulation, trace) takes about 1-2 s. Each repeat runs the whole
 batch into a fresh folder (nothing skipped), through orchestrator.batch.run_batch exactly as
 `seaair batch` does; the worker counts alternate between repeats so that a drift in machine load hits
-both. Medians over the repeats. Target: 2 workers >= 1.7x the runs/s of 1 (on 2 cores).
+both. Medians over the repeats. Target: 2 workers >= 1.7x the runs/s of 1 (on 2 cores). Each
+configuration also reports the CPU seconds its batch got per wall second ("cores_used"), which shows
+when other load on the machine, not the batch, set the numbers.
 Prints JSON and writes it to bench/results/batch_scaling.json.
 
     .venv/bin/python bench/batch_scaling.py [--seeds 8] [--duration 900] [--repeats 3]
@@ -15,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import sys
@@ -34,17 +37,24 @@ WORKERS = (1, 2)
 RESULT = ROOT / "bench" / "results" / "batch_scaling.json"
 
 
-def one_batch(workers: int, seeds: int, duration: float) -> tuple[float, list[float]]:
+def _cpu_s() -> float:
+    # This process and every finished child (the runs are waited for here, so they are counted).
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def one_batch(workers: int, seeds: int, duration: float) -> tuple[float, float, list[float]]:
+    """(wall s, CPU s, per-run wall s) of one whole batch into a fresh folder."""
     out = Path(tempfile.mkdtemp(prefix="seaair-bench-batch-"))
     try:
-        t0 = time.perf_counter()
+        c0, t0 = _cpu_s(), time.perf_counter()
         result = run_batch(SCENARIO, out=out, seeds=range(seeds), sets={"duration": duration}, policy=POLICY,
                            workers=workers, progress=False, report=False)
-        elapsed = time.perf_counter() - t0
+        elapsed, cpu = time.perf_counter() - t0, _cpu_s() - c0
         bad = [r for r in result.rows if r["status"] != "ok"]
         if bad:
             raise SystemExit(f"benchmark batch had failing runs: {bad[0]['status']}: {bad[0]['error']}")
-        return elapsed, [r["wall_s"] for r in result.rows]
+        return elapsed, cpu, [r["wall_s"] for r in result.rows]
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
@@ -59,11 +69,13 @@ def main() -> None:
     load_before = os.getloadavg()
     one_batch(1, 1, args.duration)  # warm-up: FMU extraction cache, page cache
     elapsed: dict[int, list[float]] = {w: [] for w in WORKERS}
+    cpu: dict[int, list[float]] = {w: [] for w in WORKERS}
     run_walls: dict[int, list[float]] = {w: [] for w in WORKERS}
     for _ in range(args.repeats):
         for w in WORKERS:
-            e, walls = one_batch(w, args.seeds, args.duration)
+            e, c, walls = one_batch(w, args.seeds, args.duration)
             elapsed[w].append(e)
+            cpu[w].append(c)
             run_walls[w] += walls
     per_workers = {
         str(w): {
@@ -71,6 +83,10 @@ def main() -> None:
             "batch_s_median": statistics.median(elapsed[w]),
             "batch_s_repeats": elapsed[w],
             "run_wall_s_median": statistics.median(run_walls[w]),
+            # CPU seconds per wall second: ~workers when the machine gave the batch that many cores; less
+            # means other load took them, and the runs/s say more about that load than about the batch.
+            "cores_used_median": statistics.median(c / e for c, e in zip(cpu[w], elapsed[w])),
+            "cpu_s_per_run_median": statistics.median(cpu[w]) / args.seeds,
         }
         for w in WORKERS
     }

@@ -45,6 +45,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
+import hashlib  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
@@ -147,34 +148,40 @@ def run_ddpg(preset_name: str, condition: str, episodes: int, duration: float, m
     probe = make_env()
     learner = DDPGLearner(probe, config)
     probe.close()
-    rows, eval_wall = [], 0.0
+    rows, eval_wall, eval_cpu = [], 0.0, 0.0
 
     def on_episode(done: int, lrn: Any) -> None:
-        nonlocal eval_wall
+        nonlocal eval_wall, eval_cpu
         bar.update(1)
         if done in milestones:
-            t = time.monotonic()
+            t, c = time.monotonic(), time.process_time()
             rows.append({"episode": done, "env_steps": lrn.steps,
                          **evaluate_policy(lrn.policy(), condition, config.env)})
             eval_wall += time.monotonic() - t
+            eval_cpu += time.process_time() - c
             bar.set_postfix(run=f"{preset_name}/{condition}", ep=done,
                             xtrack=f"{rows[-1]['cross_track_mean_m'] or math.nan:.2f}")
 
-    load0, t0 = os.getloadavg(), time.monotonic()
+    load0, t0, c0 = os.getloadavg(), time.monotonic(), time.process_time()
     with tempfile.TemporaryDirectory(prefix="seaair-bench-") as tmp:
         meta = {"algo": "ddpg", "preset": preset_name, "scenario": SCENARIO, "seed": seed,
                 "hyperparameters": config.to_json(), **learner.describe()}
         train(make_env, learner, episodes=episodes, out=Path(tmp), seed=seed, eval_every=config.eval_every,
               eval_episodes=config.eval_episodes, config=meta, progress=False, on_episode=on_episode)
-    wall = time.monotonic() - t0
+        wall, cpu = time.monotonic() - t0, time.process_time() - c0
+        digest = hashlib.sha256((Path(tmp) / "policy.pt").read_bytes()).hexdigest()
+    other = "noisy" if condition == "noise-free" else "noise-free"
+    cross = evaluate_policy(learner.policy(), other, config.env)
     return {"algo": "ddpg", "preset": preset_name, "condition": condition,
             "noise_std": load_scenario(SCENARIO, CONDITIONS[condition]).component("eddy").parameters.get(
                 "noise_std", None),
             "episodes": episodes, "episode_duration_s": duration, "env_steps": learner.steps,
             "updates": learner.updates_done(), "seed": seed, "train_wall_s": round(wall - eval_wall, 1),
-            "milestone_eval_wall_s": round(eval_wall, 1), "load_avg_before": load0, "load_avg_after": os.getloadavg(),
+            "train_cpu_s": round(cpu - eval_cpu, 1), "milestone_eval_wall_s": round(eval_wall, 1),
+            "load_avg_before": load0, "load_avg_after": os.getloadavg(),
             "command": command(preset_name, condition, episodes, duration, seed),
-            "hyperparameters": config.to_json(), "milestones": rows, "final": rows[-1] if rows else None}
+            "hyperparameters": config.to_json(), "policy_sha256": digest, "milestones": rows,
+            "final": rows[-1] if rows else None, f"final_evaluated_{other}": cross}
 
 
 class SB3Policy:
@@ -210,17 +217,17 @@ def run_sb3(condition: str, steps: int, duration: float, seed: int, bar: tqdm) -
     torch.set_num_threads(1)
     kwargs = {"policy_kwargs": {"net_arch": [64, 64]},
               "action_noise": NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))}
-    load0, t0 = os.getloadavg(), time.monotonic()
+    load0, t0, c0 = os.getloadavg(), time.monotonic(), time.process_time()
     model = TD3("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     model.learn(total_timesteps=steps, callback=Progress())
-    wall = time.monotonic() - t0
+    wall, cpu = time.monotonic() - t0, time.process_time() - c0
     env.close()
     ev = evaluate_policy(SB3Policy(model), condition, env_overrides)
     import stable_baselines3
 
     return {"algo": "sb3-td3", "stable_baselines3": stable_baselines3.__version__, "condition": condition,
             "env_steps": steps, "episode_duration_s": duration, "seed": seed, "train_wall_s": round(wall, 1),
-            "load_avg_before": load0, "load_avg_after": os.getloadavg(),
+            "train_cpu_s": round(cpu, 1), "load_avg_before": load0, "load_avg_after": os.getloadavg(),
             "settings": "TD3('MlpPolicy', make_gym('isotherm-paper', **default preset env), seed, net_arch [64, 64], "
                         "NormalActionNoise(0, 0.1)); SB3 defaults otherwise (lr 1e-3, batch 256, gamma 0.99, "
                         "tau 0.005, learning_starts 100, train_freq 1, policy_delay 2)",
@@ -244,7 +251,20 @@ def scaled_milestones(episodes: int) -> list[int]:
     return ms
 
 
+def load_runs(out: Path, quick: bool) -> dict[str, Any]:
+    runs: dict[str, Any] = {}
+    for name in ("ddpg_table3.json", "ddpg_vs_baselines.json"):
+        if (out / name).exists():
+            old = json.loads((out / name).read_text())
+            if old.get("quick") == quick:
+                runs.update(old.get("runs", {}))
+    return runs
+
+
 def write(out: Path, runs: dict[str, Any], args: argparse.Namespace) -> tuple[dict, dict]:
+    """Write both files with these runs plus those already on disk (another process may be running other
+    runs into the same folder)."""
+    runs = {**load_runs(out, args.quick), **runs}
     stamp = {"generated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
              "git": git_rev(), "machine": machine(), "quick": args.quick, "scenario": SCENARIO,
              "eval": {"episode_duration_s": load_scenario(SCENARIO).duration, "seed": EVAL_SEED,
@@ -259,10 +279,15 @@ def write(out: Path, runs: dict[str, Any], args: argparse.Namespace) -> tuple[di
         if k.split("/")[0] in ("default", "contour", "sb3") and k in runs:
             r = runs[k]
             name = NAMES[k.split("/")[0]]
-            versus["rows"].append({"controller": name, "condition": r["condition"], "env_steps": r["env_steps"],
-                                   "train_wall_s": r["train_wall_s"], **(r["final"] or {}),
-                                   "command": r.get("command") or r.get("settings")})
-    versus["training"] = {k: {"train_wall_s": runs[k]["train_wall_s"], "env_steps": runs[k]["env_steps"],
+            versus["rows"].append({"controller": name, "condition": r["condition"], "trained": r["condition"],
+                                   "env_steps": r["env_steps"], "train_wall_s": r["train_wall_s"],
+                                   **(r["final"] or {}), "command": r.get("command") or r.get("settings")})
+            if k == "default/noise-free" and r.get("final_evaluated_noisy"):
+                versus["rows"].append({"controller": name, "condition": "noisy", "trained": "noise-free",
+                                       "env_steps": r["env_steps"], "train_wall_s": r["train_wall_s"],
+                                       **r["final_evaluated_noisy"], "command": r.get("command")})
+    versus["training"] = {k: {"train_wall_s": runs[k]["train_wall_s"], "train_cpu_s": runs[k].get("train_cpu_s"),
+                              "env_steps": runs[k]["env_steps"],
                               "load_avg_before": runs[k].get("load_avg_before"),
                               "load_avg_after": runs[k].get("load_avg_after")}
                           for k in RUNS if k in runs and k.split("/")[0] != "contour"}
@@ -288,12 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         p.error(f"unknown runs {unknown}; choose from {', '.join(RUNS)}")
     out = args.out or (Path(tempfile.mkdtemp(prefix="seaair-bench-quick-")) if args.quick else ROOT / "bench/results")
+    if args.fresh:
+        for name in ("ddpg_table3.json", "ddpg_vs_baselines.json"):
+            (out / name).unlink(missing_ok=True)
     runs: dict[str, Any] = {}
-    for name in ("ddpg_table3.json", "ddpg_vs_baselines.json"):
-        if not args.fresh and (out / name).exists():
-            old = json.loads((out / name).read_text())
-            if old.get("quick") == args.quick:
-                runs.update(old.get("runs", {}))
     plan = QUICK if args.quick else FULL
     d_eps, d_dur = plan["default"]
     d_steps = d_eps * int(round(d_dur / load_scenario(SCENARIO).mission.get("control_period", 1.0)))

@@ -17,7 +17,8 @@ and FMUs at the same paths, but no storage shared with this machine.
 
 Output folder:
     runs/<id>.mcap   one trace per run (a crashed run's trace is cut short; read_trace recovers it)
-    summary.json     {"batch": {...}, "runs": [row, ...]}, rewritten atomically after each finished run
+    summary.json     {"scenario": name, "batch": {...}, "runs": [row, ...]}, rewritten atomically after
+                     each finished run
     summary.csv      the same rows, params.* and metrics.* flattened into columns
     report.pdf       at the end, when reports.make_report is available
 """
@@ -402,7 +403,8 @@ def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def write_summary(out: Path, header: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> None:
-    doc = {"batch": dict(header), "runs": list(rows)}
+    # "scenario" on top as well: reports.batch reads it from there for the report's title.
+    doc = {"scenario": header.get("scenario"), "batch": dict(header), "runs": list(rows)}
     _atomic_write(out / "summary.json", json.dumps(_json_safe(doc), indent=1, sort_keys=False).encode())
     _atomic_write(out / "summary.csv", summary_csv(rows).encode())
 

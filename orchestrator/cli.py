@@ -116,6 +116,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.episodes is not None:
             changes["episodes"] = args.episodes
         config = preset(args.preset, **changes)
+        # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
+        config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
 
         def make_env():
             return make(scenario, **config.env)
@@ -324,7 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     from reports.cli import register as register_report
 
+    from .batch_cli import register as register_batch
+
     register_report(sub)
+    register_batch(sub)
     return parser
 
 

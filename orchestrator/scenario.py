@@ -104,6 +104,15 @@ class Scenario:
                 return c
         raise KeyError(name)
 
+    def parameter(self, component: str, name: str, fallback: Any = None) -> Any:
+        """A component's parameter as the run will see it: the scenario's value, else the FMU's start value
+        (through the component's aliases), else `fallback` (for a partner FMU without that parameter)."""
+        spec = self.component(component)
+        if name in spec.parameters:
+            return spec.parameters[name]
+        var = describe(spec.path).variables.get(spec.aliases.get(name, name))
+        return var.start if var is not None and var.start is not None else fallback
+
     def master(self, **kwargs: Any) -> Master:
         return Master(self.components, self.connections, step_size=self.step_size,
                       stop_time=self.duration, algorithm=self.algorithm, **kwargs)

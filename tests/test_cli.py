@@ -164,9 +164,13 @@ def test_check_accepts_a_fitting_fmu_and_refuses_another(capsys):
 
 def test_demo_runs(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["demo", "--duration", "10"]) == 0
-    assert (tmp_path / "out" / "demo" / "rendezvous-eddy.mcap").exists()
-    assert "demo: ok" in capsys.readouterr().out
+    assert cli.main(["demo", "--duration", "600"]) == 0
+    demo = tmp_path / "out" / "demo"
+    assert (demo / "rendezvous-eddy.mcap").exists()
+    assert (demo / "rendezvous-eddy.pdf").read_bytes().startswith(b"%PDF")
+    out = capsys.readouterr().out
+    assert "demo: USVs read" in out and "UAV energy used" in out
+    assert f"demo: report {Path('out') / 'demo' / 'rendezvous-eddy.pdf'}" in out
 
 
 def subcommands() -> list[str]:

@@ -22,10 +22,16 @@ vehicle arrives at an angle instead of head-on. eps sets the width of the bounda
 (gain turn / eps) near the surface, saturating at +-turn (turn x heading_range_deg per decision) away from
 it, which keeps the sensor noise from chattering the rudder. The slow, bounded integral ki removes the
 steady offset that the isotherm's curvature would otherwise leave (holding a turn needs sigma != 0).
+For the first warmup_tau x filter_tau seconds the tracker holds its heading (a = 0): the onboard filter
+starts from one raw sample, and with a noisy thermometer its trend is a transient, not the water, until
+it has settled.
 
 One set of gains serves every scenario when the scenario keeps the normalized loop similar: T_scale ~ the
-cross-track distance of 20-30 decisions of travel, filter_tau ~ 1-2 decisions (see the scenario files).
-Tuned on the paper replica (isotherm-paper, sigma = 0.707 degC): `bench/baselines.py` has the numbers.
+temperature change over the cross-track distance of 5-30 decisions of travel, filter_tau ~ 1-2 decisions
+(see the comments in the scenario files).
+Tuned on the paper replica (isotherm-paper, sigma = 0.707 degC) and checked on the other three shipped
+scenarios; `bench/baselines.py` has the numbers (isotherm-paper over 16 seeds: mean cross-track 3.3 m with
+the noise, 0.64 m without, 1.2 laps in 1200 s; isotherm-eddy: ~110 m with a 250 m tolerance).
 """
 from __future__ import annotations
 

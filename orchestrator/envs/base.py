@@ -14,7 +14,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from ..scenario import Scenario, ScenarioError
-from .sensing import TemperatureFilter
+from .sensing import CompassFilter, TemperatureFilter
 from .settings import per_agent
 
 USV_OUTPUTS = ("x", "y", "psi", "r", "U", "energy_used", "soc")
@@ -117,7 +117,8 @@ class MissionEnv(ParallelEnv):
         self.usv_reader = self.master.reader([f"{u}.{v}" for u in self.usvs for v in USV_OUTPUTS])
         self.probe_reader = self.master.reader(
             [f"{e}.probe[{self.probe[u]}].{v}" for u in self.usvs for v in PROBE_OUTPUTS])
-        self.sample_reader = self.master.reader([f"{e}.probe[{self.probe[u]}].T" for u in self.usvs])
+        self.sample_reader = self.master.reader([f"{e}.probe[{self.probe[u]}].T" for u in self.usvs]
+                                                + [f"{u}.psi" for u in self.usvs])
         centre = [f"{e}.centre_x", f"{e}.centre_y"]
         comp = self.master.components[e]
         self.centre_reader = self.master.reader(centre) if all(
@@ -145,19 +146,25 @@ class MissionEnv(ParallelEnv):
         p = self.scenario.component(self.eddy).parameters
         return float(p.get("x0", 0.0)), float(p.get("y0", 0.0))
 
-    def new_filters(self) -> dict[str, TemperatureFilter]:
+    def new_filters(self) -> dict[str, TemperatureFilter | CompassFilter]:
+        s = self.settings
         dt = self.sample_every * self.scenario.step_size
-        return {u: TemperatureFilter(self.settings.filter_tau, dt) for u in self.usvs}
+        if s.estimator == "compass":
+            horizon = 10.0 * s.control_period
+            return {u: CompassFilter(dt, s.T_scale, horizon, s.ekf_q, s.ekf_q_omega) for u in self.usvs}
+        return {u: TemperatureFilter(s.filter_tau, dt) for u in self.usvs}
 
-    def advance(self, filters: dict[str, TemperatureFilter], on_step: Callable[[], None] | None = None) -> None:
+    def advance(self, filters: dict[str, Any], on_step: Callable[[], None] | None = None) -> None:
         """One decision: steps_per_decision co-simulation steps, sampling the thermometers on the way."""
         for _ in range(self.steps_per_decision):
             if self.master.tick >= self.max_ticks:
                 break
             self.master.step()
             if self.master.tick % self.sample_every == 0:
-                for u, T in zip(self.usvs, self.sample_reader.read()):
-                    filters[u].add(float(T))
+                vals = self.sample_reader.read()
+                n = len(self.usvs)
+                for i, u in enumerate(self.usvs):
+                    filters[u].add(float(vals[i]), float(vals[n + i]))
             if on_step is not None:
                 on_step()
             for observer in self.observers:

@@ -29,7 +29,7 @@ from ..scenario import Scenario
 from .base import MissionEnv
 from .geometry import cross_track, los_heading, tangent_heading, wrap
 from .metrics import TrackingMetrics, mean_over
-from .sensing import ONBOARD_DIM, onboard_observation, sensor_info
+from .sensing import COMPASS_EXTRA, ONBOARD_DIM, onboard_observation, sensor_info
 from .settings import IsothermSettings
 
 
@@ -40,7 +40,8 @@ class IsothermEnv(MissionEnv):
         super().__init__(scenario, settings, render_mode)
         self.possible_agents = list(self.usvs)
         self.agents: list[str] = []
-        self.obs_dim = ONBOARD_DIM if settings.observation == "onboard" else 2
+        self.obs_dim = 2 if settings.observation == "paper" else ONBOARD_DIM + (
+            COMPASS_EXTRA if settings.estimator == "compass" else 0)
         self.lookahead = settings.lookahead_m or 5.0 * settings.tolerance_m
         self.horizon = 10.0 * settings.control_period
         self.r_max = {u: float(scenario.component(u).parameters.get("r_max", 0.17453292519943295)) for u in self.usvs}
@@ -158,7 +159,8 @@ class IsothermEnv(MissionEnv):
         if s.observation == "paper":
             return np.array([truth["theta"], self._K(u, summary.mean)], dtype=np.float32)
         return onboard_observation(summary, self.T_target[u], self.pol, self.direction[u], state["r"],
-                                   self.r_max[u], self.last_action[u], s.T_scale, self.horizon, s.fine_T)
+                                   self.r_max[u], self.last_action[u], s.T_scale, self.horizon, s.fine_T,
+                                   state["U"], s.tolerance_m)
 
     def _info(self, u: str, summary, state: dict, truth: dict) -> dict[str, Any]:
         return {

@@ -16,8 +16,13 @@ its along- and cross-course position, the UAV's along-course position, own speed
 charge, own data left and the age of what it knows; for the UAV the same over all USVs.
 Rewards: "paper" = eq. 37 (shared): 1 while an unread USV is within d_max, else -lambda1 * sum of unread
 distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; "paper-local" = eqs. 35-36 per agent; "shaped"
-(default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end, minus
-10 x the fraction of the UAV battery used and speed_penalty x the change of the UAV's speed action.
+(default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end,
+-crash_penalty if the battery empties, minus 10 x the change of the UAV's energy account over the battery
+capacity and speed_penalty x the change of the UAV's speed action. The energy account (home_energy, default)
+is the energy used plus what the way home from where the UAV is takes at best-range speed: a potential that
+is zero on deck and after landing, so an episode's sum is the same as with the energy used alone, but each
+kilometre flown out is charged at once (twice: out and back) instead of only as the UAV flies home; with
+discounting, the energy used alone made slow, far flights look cheap.
 """
 from __future__ import annotations
 
@@ -58,6 +63,12 @@ class RendezvousEnv(MissionEnv):
         self.course_origin = (float(p[self.uav].get("x0", 0.0)), float(p[self.uav].get("y0", 0.0)))
         self.course = float(p[self.uav].get("heading", 0.0))
         self.E_bat = float(p[self.uav].get("E_bat", 600.0))
+        pu = p[self.uav]
+        self.home = (self.course_origin if bool(pu.get("return_home", True))
+                     else (float(pu.get("return_x", 0.0)), float(pu.get("return_y", 0.0))))
+        c1, c2 = float(pu.get("c1", 0.01125)), float(pu.get("c2", 1800.0))
+        V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
+        self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
         self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
 
     @cache  # noqa: B019 - cached per env and agent, as PettingZoo recommends
@@ -123,7 +134,8 @@ class RendezvousEnv(MissionEnv):
         self._last_msg_time = -1.0
         self._exchange_messages(usv, uav)
         self.prev_d = self._distances(usv, uav)
-        self.E_start = self._E_prev = uav["energy_used"]  # the shaped reward's energy baseline, per episode
+        self.E_start = uav["energy_used"]
+        self._E_prev = self._energy_account(uav)  # the shaped reward's energy baseline, per episode
         self.min_distance = dict(self.prev_d)
         self.lower_bound_m = self._distance_lower_bound()
         obs, infos = {}, {}
@@ -292,14 +304,23 @@ class RendezvousEnv(MissionEnv):
                 out[self.uav] = float(np.mean([local[u] for u in unread])) if unread else 0.0
             return out
         r = 10.0 * len(read_now)
-        r -= 10.0 * (uav["energy_used"] - self._E_prev) / self.E_bat
+        account = self._energy_account(uav)
+        r -= 10.0 * (account - self._E_prev) / self.E_bat
         r -= s.speed_penalty * self.uav_action_change
-        self._E_prev = uav["energy_used"]
+        self._E_prev = account
         if ending:
             r -= 10.0 * len(unread)
             if uav["phase"] == LANDED and not unread:
                 r += 5.0
+            if uav["phase"] == EMPTY:
+                r -= s.crash_penalty
         return dict.fromkeys(self.agents, r)
+
+    def _energy_account(self, uav: dict) -> float:
+        """The shaped reward's UAV energy [Wh]: used, plus (home_energy) the way home at best-range speed."""
+        if not self.settings.home_energy or uav["phase"] in (ON_DECK, LANDED):
+            return uav["energy_used"]  # (a UAV whose battery emptied is still charged its way home)
+        return uav["energy_used"] + self.wh_per_m * math.hypot(uav["x"] - self.home[0], uav["y"] - self.home[1])
 
     def _observe(self, agent: str, usv: dict, uav: dict) -> np.ndarray:
         s, scale = self.settings, self.settings.d_scale
@@ -346,7 +367,8 @@ class RendezvousEnv(MissionEnv):
             info["state"] = dict(st)
             info["heading_obs"] = onboard_observation(
                 summary[agent], self.T_target[agent], self.pol, self.direction[agent], st["r"], self.r_max[agent],
-                self.last_action[agent], self.settings.T_scale, self.horizon)
+                self.last_action[agent], self.settings.T_scale, self.horizon, U=st["U"],
+                e_scale=self.settings.tolerance_m)
             info["sensor"] = sensor_info(summary[agent], self.T_target[agent], self.pol, self.direction[agent], st)
             info["data_left"] = self.link.fraction_left(agent)
         return info

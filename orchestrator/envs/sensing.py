@@ -1,8 +1,24 @@
-"""Onboard temperature sensing: what a vehicle can know from its own thermometer.
+"""Onboard temperature sensing: what a vehicle can know from its own thermometer (and compass).
 
-Samples arrive at the sensor rate inside each decision. An alpha-beta filter (critically damped,
-Benedict-Bordner gains, time constant `tau`) tracks the temperature along the path and its rate of
-change; the decision also keeps the mean and the spread of its raw samples.
+Samples arrive at the sensor rate inside each decision. Two estimators (mission setting `estimator`):
+
+- "alpha-beta" (default): an alpha-beta filter (critically damped, Benedict-Bordner gains, time constant
+  `tau`) tracks the temperature along the path and its rate of change.
+- "compass": an extended Kalman filter that also reads the vehicle's own heading at every sample. In a
+  locally linear field the temperature rate along the path is V = G U cos(psi - beta) (G = |grad T|,
+  beta its direction, U the speed), and its sensitivity to the heading is S = dV/dpsi = -G U sin(psi - beta):
+  a turn by dpsi rotates the pair (V, S) by dpsi, exactly. The state is [T, V, S, omega], omega the rate at
+  which the gradient's direction turns under the moving vehicle (the isotherm's curvature times U);
+  prediction per sample: T += V dt, (V, S) rotated by (dpsi - omega dt). The thermometer alone cannot tell
+  a rising temperature caused by the vehicle's own turn from one caused by the water; with the compass the
+  filter predicts the first and averages the noise over much longer times without lag. From the state it
+  gives, with no ground truth: |grad T| = sqrt(V^2 + S^2) / U, the cross-track distance (T - T_target) / |grad T|
+  and the heading relative to the isotherm's tangent, atan2(V, S) in the canonical frame. Its measurement
+  noise is the decisions' raw-sample spread (averaged), so one filter serves a clean and a noisy
+  thermometer; the process noises are scaled by the decision horizon H (10 control periods):
+  q_gain = (ekf_q)^2 / H per second on V and S (relative to G U), q_omega = (ekf_q_omega / H^1.5)^2.
+
+Either way the decision also keeps the mean and the spread of its raw samples.
 """
 from __future__ import annotations
 
@@ -21,6 +37,9 @@ class SensorSummary:
     mean: float
     spread: float
     n: int
+    # the compass filter's extras (None from the alpha-beta filter)
+    sensitivity: float | None = None  # S = dV/dpsi [degC/s/rad]
+    omega: float | None = None        # turn rate of the gradient's direction under the vehicle [rad/s]
 
 
 class TemperatureFilter:
@@ -36,7 +55,7 @@ class TemperatureFilter:
         self.level, self.trend = float(first), 0.0
         self._samples = []
 
-    def add(self, z: float) -> None:
+    def add(self, z: float, heading: float | None = None) -> None:
         if math.isnan(self.level):
             self.reset(z)
         predicted = self.level + self.trend * self.dt
@@ -52,12 +71,83 @@ class TemperatureFilter:
         return SensorSummary(self.level, self.trend, float(s.mean()), float(s.std()), len(s))
 
 
+class CompassFilter:
+    """The "compass" estimator: an extended Kalman filter on [T, V, S, omega] (see the module docstring)."""
+
+    def __init__(self, sample_dt: float, T_scale: float, horizon: float, q: float = 0.03, q_omega: float = 0.03):
+        self.dt, self.T_scale, self.horizon = sample_dt, T_scale, horizon
+        self.rate_scale = T_scale / horizon           # prior scale of V and S [degC/s]
+        self.q_gain = q**2 / horizon                  # relative random walk of (V, S) per second
+        self.q_omega = (q_omega / horizon**1.5) ** 2  # random walk of omega per second [rad^2/s^3]
+        self.q_level = (1e-3 * T_scale) ** 2 / horizon
+        self.R_floor = (1e-3 * T_scale) ** 2
+        self.heading: float | None = None
+        self.reset(0.0)
+
+    def reset(self, first: float, heading: float | None = None) -> None:
+        self.x = np.array([float(first), 0.0, 0.0, 0.0])
+        rs = self.rate_scale
+        self.P = np.diag([self.T_scale**2, rs**2, rs**2, (0.3 / self.horizon) ** 2])
+        self.R = (0.1 * self.T_scale) ** 2  # until the first decision's spread
+        self._started = False
+        self.heading = heading
+        self._samples: list[float] = []
+
+    def add(self, z: float, heading: float | None = None) -> None:
+        if heading is None:
+            raise ValueError("the compass filter needs the heading at every sample")
+        if self.heading is None:
+            self.heading = heading
+        d_psi = (heading - self.heading + math.pi) % (2.0 * math.pi) - math.pi
+        self.heading = heading
+        T, V, S, w = self.x
+        dt = self.dt
+        a = d_psi - w * dt
+        c, s = math.cos(a), math.sin(a)
+        V2, S2 = V * c + S * s, S * c - V * s
+        self.x = np.array([T + V * dt, V2, S2, w])
+        F = np.array([[1.0, dt, 0.0, 0.0], [0.0, c, s, -S2 * dt], [0.0, -s, c, V2 * dt], [0.0, 0.0, 0.0, 1.0]])
+        g2 = V * V + S * S + (0.1 * self.rate_scale) ** 2
+        Q = np.diag([self.q_level * dt, self.q_gain * g2 * dt, self.q_gain * g2 * dt, self.q_omega * dt])
+        P = F @ self.P @ F.T + Q
+        innovation = z - self.x[0]
+        K = P[:, 0] / (P[0, 0] + self.R)
+        self.x = self.x + K * innovation
+        self.P = P - np.outer(K, P[0, :])
+        self._samples.append(float(z))
+
+    def summary(self) -> SensorSummary:
+        s = np.asarray(self._samples) if self._samples else np.array([self.x[0]])
+        self._samples = []
+        spread = float(s.std())
+        if s.size > 1:  # measurement noise from the raw samples' spread, averaged over decisions
+            target = max(spread**2, self.R_floor)
+            self.R = target if not self._started else 0.9 * self.R + 0.1 * target
+            self._started = True
+        T, V, S, w = self.x
+        return SensorSummary(float(T), float(V), float(s.mean()), spread, len(s), float(S), float(w))
+
+
 ONBOARD_DIM = 8
+COMPASS_EXTRA = 4
+
+
+def compass_estimates(summary: SensorSummary, T_target: float, polarity: int, direction: int, U: float):
+    """The compass filter's geometry in the canonical frame: cross-track distance [m] (positive on the core
+    side), heading relative to the isotherm's tangent [rad] (positive: towards the core), the gradient's turn
+    rate under the vehicle [rad/s], |grad T| [degC/m]. None from the alpha-beta filter."""
+    if summary.sensitivity is None:
+        return None
+    V, S = summary.trend, summary.sensitivity
+    grad = max(math.hypot(V, S) / max(U, 1e-6), 1e-12)
+    e = polarity * (summary.filtered - T_target) / grad
+    h = math.atan2(polarity * V, polarity * direction * S)
+    return e, h, direction * summary.omega, grad
 
 
 def onboard_observation(summary: SensorSummary, T_target: float, polarity: int, direction: int, r: float,
                         r_max: float, last_action: float, T_scale: float, horizon: float,
-                        fine: float = 0.05) -> np.ndarray:
+                        fine: float = 0.05, U: float = 0.0, e_scale: float = 0.0) -> np.ndarray:
     """Mission 1's onboard observation in the canonical frame (counter-clockwise round a warm core), 8 values
     in [-1, 1]:
 
@@ -71,17 +161,28 @@ def onboard_observation(summary: SensorSummary, T_target: float, polarity: int, 
     sub-metre errors are not lost in the first digits of a coarse tanh. The yaw rate comes as a fraction of
     the vehicle's limit and as the heading turned over the horizon at that rate [rad, squashed]: tracking a
     curved isotherm needs a small, steady turn that r / r_max alone would show only in its third digit.
+    With the compass filter (and e_scale > 0, the tolerance in metres) 4 more follow, its geometry:
+    [tanh(e / e_scale), tanh(5 e / e_scale), h / pi, tanh(omega horizon)] (see compass_estimates).
     Other directions and polarities are mirrored, so one policy serves them all."""
     err = polarity * (summary.filtered - T_target) / T_scale
     trend = polarity * summary.trend * horizon / T_scale
     rc = direction * r
-    return np.array([math.tanh(err), math.tanh(err / fine), math.tanh(trend), math.tanh(trend / fine),
-                     math.tanh(summary.spread / T_scale), float(np.clip(rc / r_max, -1.0, 1.0)),
-                     math.tanh(rc * horizon), last_action], dtype=np.float32)
+    obs = [math.tanh(err), math.tanh(err / fine), math.tanh(trend), math.tanh(trend / fine),
+           math.tanh(summary.spread / T_scale), float(np.clip(rc / r_max, -1.0, 1.0)), math.tanh(rc * horizon),
+           last_action]
+    geo = compass_estimates(summary, T_target, polarity, direction, U) if e_scale > 0 else None
+    if geo is not None:
+        e, h, w, _ = geo
+        obs += [math.tanh(e / e_scale), math.tanh(5.0 * e / e_scale), h / math.pi, math.tanh(w * horizon)]
+    return np.array(obs, dtype=np.float32)
 
 
 def sensor_info(summary: SensorSummary, T_target: float, polarity: int, direction: int, state: dict) -> dict:
-    """The same in physical units, for classical controllers."""
-    return {"T_filtered": summary.filtered, "T_trend": summary.trend, "T_mean": summary.mean,
-            "T_spread": summary.spread, "T_target": T_target, "direction": direction, "polarity": polarity,
-            "r": state["r"], "psi": state["psi"], "U": state["U"]}
+    """The same in physical units, for classical controllers (with the compass filter, its geometry too)."""
+    out = {"T_filtered": summary.filtered, "T_trend": summary.trend, "T_mean": summary.mean,
+           "T_spread": summary.spread, "T_target": T_target, "direction": direction, "polarity": polarity,
+           "r": state["r"], "psi": state["psi"], "U": state["U"]}
+    geo = compass_estimates(summary, T_target, polarity, direction, state["U"])
+    if geo is not None:
+        out.update(zip(("cross_track_est_m", "heading_rel_est", "omega_est", "grad_est"), geo))
+    return out

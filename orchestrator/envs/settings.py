@@ -59,6 +59,12 @@ class CommonSettings:
                                        "the largest heading change per decision in degrees (the paper: 60)")
     T_scale: float = setting(1.0, _pos, "the temperature scale of the observations in degC")
     filter_tau: float = setting(5.0, _pos, "time constant of the onboard temperature filter in seconds")
+    estimator: str = setting("alpha-beta", _choice("alpha-beta", "compass"),
+                             '"alpha-beta" (thermometer only, filter_tau) or "compass" (a Kalman filter that also '
+                             "reads the vehicle's heading)")
+    ekf_q: float = setting(0.03, _pos, "compass filter: process noise of the temperature rate (dimensionless)")
+    ekf_q_omega: float = setting(0.03, _pos, "compass filter: process noise of the gradient's turn rate "
+                                 "(dimensionless)")
     tolerance_m: float = setting(10.0, _pos, "cross-track distance counted as on the isotherm, in metres")
     start_jitter_m: float = setting(0.0, _nonneg, "random offset of the USVs' start positions per episode, in metres")
 
@@ -109,6 +115,11 @@ class RendezvousSettings(CommonSettings):
     launch_time: float = setting(3600.0, _nonneg, "when the UAV takes off, in seconds")
     d_scale: float = setting(50000.0, _pos, "distance scale of the observations in metres")
     speed_penalty: float = setting(0.1, _nonneg, "shaped reward: penalty per unit change of the UAV speed action")
+    home_energy: bool = setting(True, lambda v: isinstance(v, bool),
+                                "shaped reward: true to charge the UAV's energy as used plus what the way home from "
+                                "where it is takes at best-range speed (a potential: the episode's sum is the same, "
+                                "the cost of flying out comes at once), false for the energy used alone")
+    crash_penalty: float = setting(20.0, _nonneg, "shaped reward: penalty when the UAV's battery empties in flight")
 
 
 def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = None):

@@ -1,0 +1,146 @@
+"""The classical baselines (agents/baselines): the contour tracker acquires and laps the paper replica's
+isotherm, with and without the paper's sensor noise; the schedule planner reads every USV of the mission-2
+replica in one round trip, flies at best-range speed when the USVs' windows allow it and slower when one
+forces it; and its isotherm model's geometry against hand computations.
+
+Bounds are measured ones with margin (bench/baselines.py over 16 seeds: mean cross-track 3.3 m with
+noise, worst seed 3.8 m, acquired within 36 s, >= 1.19 laps; 0.64 m noise-free; the planner's flights
+23.5-27.2 km over 50 seeds)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.baselines.planner import IsothermModel, SchedulePlanner
+from agents.hybrid import speed_action
+from agents.policy import load_policy
+from orchestrator.envs import make
+from orchestrator.scenario import load_scenario
+
+
+def run_episode(env, policy, seed: int) -> dict:
+    obs, infos = env.reset(seed=seed)
+    policy.reset(env)
+    metrics = None
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy.act({a: obs[a] for a in env.agents}, infos))
+        for info in infos.values():
+            metrics = info.get("episode_metrics", metrics)
+    return metrics
+
+
+# ---- mission 1: the contour tracker ------------------------------------------------------------------
+
+
+def test_contour_acquires_and_laps_noise_free():
+    env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0}))
+    m = run_episode(env, load_policy("contour", env), seed=1)
+    env.close()
+    assert m["acquire_time_s"] < 120.0, m
+    assert m["laps"] >= 1.0, m  # in the commanded (counter-clockwise) direction, within 1200 s
+    assert m["cross_track_mean_m"] < 1.5, m
+    assert m["cross_track_max_m"] < 10.0, m
+
+
+def test_contour_tracks_with_the_papers_noise():
+    env = make(load_scenario("isotherm-paper"))  # sigma = 0.707 degC at 10 Hz
+    assert env.scenario.component("eddy").parameters["noise_std"] == pytest.approx(0.5**0.5)
+    policy = load_policy("contour", env)
+    for seed in (1, 2):
+        m = run_episode(env, policy, seed)
+        assert math.isfinite(m["acquire_time_s"]) and m["acquire_time_s"] < 120.0, m
+        assert m["laps"] >= 1.0, m
+        assert m["cross_track_mean_m"] < 5.0, m
+    env.close()
+
+
+# ---- mission 2: the schedule planner -----------------------------------------------------------------
+
+
+def test_planner_reads_every_usv_in_one_round_trip():
+    env = make(load_scenario("rendezvous-paper"))  # BeiDou messages, the paper's noise
+    assert env.settings.comms == "beidou"
+    policy = load_policy("planner", env)
+    for seed in (1, 2):
+        m = run_episode(env, policy, seed)
+        assert m["usvs_read"] == 3 and m["success"], m
+        assert m["uav_landed"] and not m["uav_battery_empty"], m
+        assert m["uav_distance_km"] < 40.0, m  # one short trip, not out to range_out (100 km) and back
+    env.close()
+
+
+def _plan_speed(env, decisions: int = 3) -> tuple[SchedulePlanner, list[float]]:
+    """The planner's UAV speed commands over the first decisions (the plan is made once every USV has
+    reported over BeiDou)."""
+    policy = load_policy("planner", env)
+    obs, infos = env.reset(seed=1)
+    policy.reset(env)
+    actions = []
+    for _ in range(decisions):
+        act = policy.act({a: obs[a] for a in env.agents}, infos)
+        actions.append(float(act[env.uav][0]))
+        obs, _, _, _, infos = env.step(act)
+    return policy.speed, actions
+
+
+def test_planner_flies_at_best_range_speed_when_the_windows_allow():
+    env = make(load_scenario("rendezvous-paper"))
+    planner, actions = _plan_speed(env)
+    env.close()
+    p = env.plan()
+    v_star = float(np.clip((p["c2"] / p["c1"]) ** 0.25, *p["V_limits"]))
+    assert v_star == pytest.approx(20.0)
+    assert planner.V_plan == pytest.approx(v_star)
+    assert actions == pytest.approx([speed_action(v_star, *p["V_limits"])] * len(actions), abs=1e-6)
+
+
+def test_planner_slows_the_uav_when_a_window_forces_it():
+    # usv_0 cannot cover its 28 km to the course by the best-range pass at 1.8 m/s: the UAV must pass later
+    env = make(load_scenario("rendezvous-paper", {"usv_0.U_max": 1.8}))
+    planner, _ = _plan_speed(env)
+    env.close()
+    assert planner.V_plan < 19.0
+
+
+def test_planner_usv_speeds_stay_within_limits_and_return_only_live_agents():
+    env = make(load_scenario("rendezvous-paper", {"duration": 3000.0}))
+    policy = load_policy("planner", env)
+    obs, infos = env.reset(seed=3)
+    policy.reset(env)
+    while env.agents:
+        live = {a: obs[a] for a in env.agents}
+        act = policy.act(live, infos)
+        assert set(act) == set(live)
+        for a, v in act.items():
+            assert v.shape == env.action_space(a).shape and np.all(np.abs(v) <= 1.0)
+        obs, _, _, _, infos = env.step(act)
+    env.close()
+
+
+# ---- the isotherm model --------------------------------------------------------------------------------
+
+
+def test_isotherm_model_circle_geometry():
+    m = IsothermModel((0.0, 0.0), (0.0, 0.0), 1.0, 1.0, 0.0)  # circles: rho is the radius in metres
+    rho, phi = m.locate(0.0, 1000.0, 0.0)
+    assert rho == pytest.approx(1000.0) and phi == pytest.approx(math.pi / 2)
+    # a quarter turn clockwise from north to east, three quarters counter-clockwise
+    assert m.arc(rho, phi, 0.0, -1) == pytest.approx(math.pi / 2 * 1000.0, rel=1e-4)
+    assert m.arc(rho, phi, 0.0, +1) == pytest.approx(3 * math.pi / 2 * 1000.0, rel=1e-4)
+    assert m.advance(rho, phi, math.pi / 2 * 1000.0, -1) == pytest.approx(0.0, abs=1e-3)
+    # a course from (3000, 0) heading west crosses the circle at 2 km and 4 km
+    assert m.crossings(1000.0, (3000.0, 0.0), math.pi, 0.0) == pytest.approx([2000.0, 4000.0])
+
+
+def test_isotherm_model_ellipse_drift_and_perimeter():
+    a, b = 300.0, 150.0
+    m = IsothermModel((300.0, 200.0), (0.1, 0.0), a, b, 0.0)
+    h = ((a - b) / (a + b)) ** 2
+    ramanujan = math.pi * (a + b) * (1.0 + 3.0 * h / (10.0 + math.sqrt(4.0 - 3.0 * h)))
+    assert m.perimeter == pytest.approx(ramanujan, rel=1e-5)
+    x, y = m.point(1.0, 0.3, 100.0)  # the centre has drifted 10 m east by t = 100 s
+    rho, phi = m.locate(x, y, 100.0)
+    assert (rho, phi) == pytest.approx((1.0, 0.3))
+    assert m.locate(x - 10.0, y, 0.0) == pytest.approx((1.0, 0.3))
