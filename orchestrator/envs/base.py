@@ -143,8 +143,8 @@ class MissionEnv(ParallelEnv):
         if self.centre_reader is not None:
             cx, cy = self.centre_reader.read()
             return float(cx), float(cy)
-        p = self.scenario.component(self.eddy).parameters
-        return float(p.get("x0", 0.0)), float(p.get("y0", 0.0))
+        par = self.scenario.parameter
+        return float(par(self.eddy, "x0", 0.0)), float(par(self.eddy, "y0", 0.0))
 
     def new_filters(self) -> dict[str, TemperatureFilter | CompassFilter]:
         s = self.settings

@@ -56,17 +56,16 @@ class RendezvousEnv(MissionEnv):
         self.possible_agents = [*self.usvs, self.uav]
         self.agents: list[str] = []
         self.horizon = 10.0 * settings.control_period
-        p = {c.name: c.parameters for c in scenario.components}
-        self.limits = {u: (float(p[u].get("U_min", 0.5)), float(p[u].get("U_max", 2.5))) for u in self.usvs}
-        self.r_max = {u: float(p[u].get("r_max", 0.17453292519943295)) for u in self.usvs}
-        self.V_limits = (float(p[self.uav].get("V_min", 12.0)), float(p[self.uav].get("V_max", 28.0)))
-        self.course_origin = (float(p[self.uav].get("x0", 0.0)), float(p[self.uav].get("y0", 0.0)))
-        self.course = float(p[self.uav].get("heading", 0.0))
-        self.E_bat = float(p[self.uav].get("E_bat", 600.0))
-        pu = p[self.uav]
-        self.home = (self.course_origin if bool(pu.get("return_home", True))
-                     else (float(pu.get("return_x", 0.0)), float(pu.get("return_y", 0.0))))
-        c1, c2 = float(pu.get("c1", 0.01125)), float(pu.get("c2", 1800.0))
+        par = scenario.parameter  # the scenario's value, else the FMU's start value
+        self.limits = {u: (float(par(u, "U_min", 0.5)), float(par(u, "U_max", 2.5))) for u in self.usvs}
+        self.r_max = {u: float(par(u, "r_max", 0.17453292519943295)) for u in self.usvs}
+        self.V_limits = (float(par(self.uav, "V_min", 12.0)), float(par(self.uav, "V_max", 28.0)))
+        self.course_origin = (float(par(self.uav, "x0", 0.0)), float(par(self.uav, "y0", 0.0)))
+        self.course = float(par(self.uav, "heading", 0.0))
+        self.E_bat = float(par(self.uav, "E_bat", 600.0))
+        self.home = (self.course_origin if bool(par(self.uav, "return_home", True))
+                     else (float(par(self.uav, "return_x", 0.0)), float(par(self.uav, "return_y", 0.0))))
+        c1, c2 = float(par(self.uav, "c1", 0.01125)), float(par(self.uav, "c2", 1800.0))
         V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
         self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
         self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
@@ -120,7 +119,7 @@ class RendezvousEnv(MissionEnv):
             self.filters[u].reset(probe[u]["T"])
         self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
         self.psi_cmd = {u: usv[u]["psi"] for u in self.usvs}
-        self.U_cmd = {u: float(self.scenario.component(u).parameters.get("U0", 1.5)) for u in self.usvs}
+        self.U_cmd = {u: float(self.scenario.parameter(u, "U0", 1.5)) for u in self.usvs}
         self.V_cmd = float(np.clip(20.0, *self.V_limits))
         self.last_action = dict.fromkeys(self.usvs, 0.0)
         self.last_uav_action = 0.0
@@ -151,8 +150,8 @@ class RendezvousEnv(MissionEnv):
         """The paper's objective, as a bound: twice the along-course distance of the nearest point from
         which every USV's (true, initial) isotherm is within radio range of the course. NaN when the eddy
         FMU has no spare probe to read the field along the course, or an isotherm never nears it."""
-        p = self.scenario.component(self.uav).parameters
-        s_along = np.arange(0.0, float(p.get("range_out", 100e3)) + spacing, spacing)
+        range_out = float(self.scenario.parameter(self.uav, "range_out", 100e3))
+        s_along = np.arange(0.0, range_out + spacing, spacing)
         x0, y0 = self.course_origin
         xs, ys = x0 + s_along * math.cos(self.course), y0 + s_along * math.sin(self.course)
         T = self.true_field(xs, ys)
@@ -375,15 +374,14 @@ class RendezvousEnv(MissionEnv):
 
     def plan(self) -> dict[str, Any]:
         """What every agent knows before the mission (the UAV's flight plan and the vehicles' limits)."""
-        p = self.scenario.component(self.uav).parameters
-        eddy = self.scenario.component(self.eddy).parameters
+        par = self.scenario.parameter
         return {"launch_time": self.settings.launch_time, "course_origin": self.course_origin, "course": self.course,
-                "V_limits": self.V_limits, "t_vtol": float(p.get("t_vtol", 60.0)),
-                "c1": float(p.get("c1", 0.01125)), "c2": float(p.get("c2", 1800.0)),
-                "range_out": float(p.get("range_out", 100e3)), "d_max": self.settings.d_max,
+                "V_limits": self.V_limits, "t_vtol": float(par(self.uav, "t_vtol", 60.0)),
+                "c1": float(par(self.uav, "c1", 0.01125)), "c2": float(par(self.uav, "c2", 1800.0)),
+                "range_out": float(par(self.uav, "range_out", 100e3)), "d_max": self.settings.d_max,
                 "link_time": self.settings.data_volume * 8.0 / self.settings.link_rate,
                 "usv_limits": dict(self.limits), "direction": dict(self.direction),
-                "eddy_centre": (float(eddy.get("x0", 0.0)), float(eddy.get("y0", 0.0))),
+                "eddy_centre": (float(par(self.eddy, "x0", 0.0)), float(par(self.eddy, "y0", 0.0))),
                 "control_period": self.settings.control_period, "usvs": list(self.usvs), "uav": self.uav}
 
     def metrics(self, uav: dict | None = None) -> dict[str, Any]:
