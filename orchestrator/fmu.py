@@ -8,8 +8,10 @@ warning raises `FmuError` with the messages the FMU logged.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
+import shutil
 import tempfile
 import threading
 from collections import deque
@@ -196,6 +198,7 @@ def extract_once(info: FmuInfo) -> str:
             folder = tempfile.mkdtemp(prefix=f"seaair-{info.model_identifier}-{info.sha256[:8]}-")
             fmpy.extract(str(info.path), folder)
             _extract_cache[info.sha256] = folder
+            atexit.register(shutil.rmtree, folder, ignore_errors=True)  # the process's own copy only
     return folder
 
 
