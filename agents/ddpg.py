@@ -6,6 +6,22 @@ TD target y = r + gamma * (1 - terminated) * Q'(s', mu'(s')): no bootstrap throu
 bootstrap through truncation. TD3 adds twin critics (min of two targets), target policy smoothing and a
 delayed actor update. Hyper-parameters live in DDPGConfig; PRESETS["paper"] is the paper's Table 2.
 Several USVs share one policy (their transitions go to one buffer).
+
+PRESETS["default"] is tuned on the paper replica (isotherm-paper, measured in bench/train.py): TD3 with the
+library defaults below, 100 episodes, and these mission settings (orchestrator/envs/isotherm.py, sensing.py):
+- estimator "compass": the onboard Kalman filter on thermometer and compass. With the alpha-beta filter the
+  policy saw the temperature rise of its own turns as water it had to filter out: in our tuning runs (one
+  seed each) noise-free it reached 0.16 m (filter_tau 0.5 s) to 0.5 m (2 s), with the paper's noise 4 to
+  8 m (filter_tau 2 to 3 s; longer filters were worse) and under a lap in 1200 s. With the compass filter:
+  about 0.1 m noise-free and 3.4 m with noise, from one policy.
+- heading_range_deg 15 (the paper: 60): the actions that track an isotherm are a few degrees per
+  decision; at +-60 degrees they are the first percent of the actor's range and the exploration noise
+  (sigma 0.2) jerks the heading by 12 degrees a decision.
+- precision 0.2 and approach 1 in the shaped reward: sub-metre errors pay, and (with the smaller heading
+  range) the isotherm is found within the first 10 episodes rather than after 30.
+Train it on the noise-free thermometer (`--set eddy.noise_std=0`) and run it on the noisy one: the
+compass filter takes its noise level from the samples' spread. Trained on the noisy thermometer it came out
+worse on the noisy one (3.6 m against 3.4 m). `--set mission.KEY=VALUE` overrides these settings.
 """
 from __future__ import annotations
 

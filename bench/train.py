@@ -10,15 +10,19 @@ eddy.noise_std = 0, "noisy" keeps the scenario's (and the paper's) sigma = 0.707
     policy is evaluated at training episodes 110, 210, 410, 610, 710, 910 (and 1000). Training episodes are
     shorter than the scenario's 1200 s (`episode_duration_s`): the paper's episodes are about a hundred
     decisions (its Figure 13); evaluation episodes are the scenario's full 1200 s, about one lap.
-(b) The same for our default preset (onboard observation, shaped reward, TD3 refinements), evaluated at the
-    same fractions of its (fewer) training episodes.
+(b) The same for our default preset (onboard observation with the compass filter, shaped reward, TD3
+    refinements), evaluated at the same fractions of its (fewer) training episodes; each run's final policy
+    is also evaluated in the other condition (`final_evaluated_noisy` / `final_evaluated_noise-free`): the
+    shipped agents/pretrained/isotherm-paper-ddpg is the noise-free run's policy (same command, same
+    `policy_sha256`).
 (c) DDPG (default) vs the contour baseline (no training, the scenario's own mission settings) vs
     Stable-Baselines3 TD3 trained on the Gymnasium env `orchestrator.envs.make_gym("isotherm-paper", ...)`
     with the same observation, reward and training episodes as (b), for the same number of environment
     steps; SB3's defaults except the network (64, 64, as ours) and Gaussian exploration noise (sigma 0.1,
     SB3 has none by default).
-(d) Wall-clock training time of every run on this machine, with the load average before and after (the
-    machine may be shared: read times against the load).
+(d) Wall-clock and CPU training time of every run on this machine, with the load average before and
+    after (the machine may be shared: read wall-clock times against the load; CPU time is the idle-machine
+    figure).
 
 Evaluation: `agents.evaluate.evaluate` on the full-length scenario, seeds from 10000: noise-free 1 episode
 (it is deterministic), noisy 5 episodes. Tracking error = |cross-track distance| to the true isotherm at every

@@ -3,14 +3,22 @@
 Action per USV: a heading change a * heading_range_deg (the paper's +-60 degrees) applied to the
 autopilot's set-point. Observations (selectable):
 - "onboard" (default): only what the vehicle senses, in a canonical frame (counter-clockwise round a
-  warm core; other directions and polarities are mirrored, so one policy serves all):
-  [tanh(filtered temperature error / T_scale), tanh(trend * horizon / T_scale), spread / T_scale
-  (squashed), yaw rate / r_max, last action].
+  warm core; other directions and polarities are mirrored, so one policy serves all); 8 values, see
+  sensing.onboard_observation: the filtered temperature error and its trend, each at T_scale and at the
+  finer fine_T * T_scale, the samples' spread, the own yaw rate (as r / r_max and as the heading turned
+  over the horizon), the last action. With `estimator = "compass"` (a Kalman filter on the thermometer
+  and the compass, sensing.CompassFilter) 4 more: its estimates of the cross-track distance (at
+  tolerance_m and tolerance_m / 5), of the heading relative to the isotherm and of the gradient's turn rate.
 - "paper": {theta_t, K_t} of eq. 13: the angle between the heading and a line of sight to the target
   trajectory in [-1, 1] (needs ground truth), and the normalized temperature in [0, 1].
 Rewards (selectable):
-- "shaped" (default): progress along the isotherm in the commanded direction, weighted by
-  exp(-(e / tolerance)^2), minus 0.05 * min(|e| / tolerance, 10); e is the true cross-track distance.
+- "shaped" (default): progress along the isotherm in the commanded direction (per nominal distance
+  sailed in a decision), weighted by w(e) = exp(-(e / tolerance)^2), minus 0.05 * min(|e| / tolerance, 10);
+  e is the true cross-track distance. Two optional terms (off by default, on in the DDPG default preset):
+  `precision` < 1 makes w(e) the mean of that Gaussian and a narrower one of width precision * tolerance,
+  so that the last metre still pays (a sub-metre target is invisible in exp(-(0.4 / 5)^2) = 0.994);
+  `approach` > 0 adds approach * (1 - w(e)) * (reduction of |e| in the decision) / nominal distance, a dense
+  signal to find the isotherm from afar, where progress along it is worth nothing.
 - "paper": eqs. 18-19 as printed: r_arrive if |K_t - K_0| <= K_goal, else w1 (theta_t - theta_{t-1})
   - w2 |K_t - K_{t-1}|, with w1 = w2 = 0.5 and r_arrive = 1 (Table 2); K_t is the decision's mean.
 Optional `back`: after back_patience decisions with reward below back_threshold the autopilot steers back

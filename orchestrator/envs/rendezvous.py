@@ -17,12 +17,14 @@ charge, own data left and the age of what it knows; for the UAV the same over al
 Rewards: "paper" = eq. 37 (shared): 1 while an unread USV is within d_max, else -lambda1 * sum of unread
 distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; "paper-local" = eqs. 35-36 per agent; "shaped"
 (default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end,
--crash_penalty if the battery empties, minus 10 x the change of the UAV's energy account over the battery
-capacity and speed_penalty x the change of the UAV's speed action. The energy account (home_energy, default)
-is the energy used plus what the way home from where the UAV is takes at best-range speed: a potential that
-is zero on deck and after landing, so an episode's sum is the same as with the energy used alone, but each
-kilometre flown out is charged at once (twice: out and back) instead of only as the UAV flies home; with
-discounting, the energy used alone made slow, far flights look cheap.
+-crash_penalty if the battery empties, minus energy_weight x the change of the UAV's energy account over the
+battery capacity, speed_penalty x the change of the UAV's speed action, and approach_weight x the change of
+each unread USV's distance from the UAV's course over d_scale. Two potentials (zero-sum over an episode up to
+their end values), so credit comes at once: the energy account (home_energy, default) is the energy used plus
+what the way home from where the UAV is takes at best-range speed, zero on deck and after landing, so each
+kilometre flown out is charged at once (out and back) instead of only as the UAV flies home (with
+discounting, the energy used alone made slow, far flights look cheap); the approach term pays a USV for
+sailing towards the course, where its isotherm meets the UAV's path and it is read when the UAV comes by.
 """
 from __future__ import annotations
 
@@ -133,6 +135,7 @@ class RendezvousEnv(MissionEnv):
         self._last_msg_time = -1.0
         self._exchange_messages(usv, uav)
         self.prev_d = self._distances(usv, uav)
+        self.prev_cross = {u: self._off_course(usv[u]) for u in self.usvs}
         self.E_start = uav["energy_used"]
         self._E_prev = self._energy_account(uav)  # the shaped reward's energy baseline, per episode
         self.min_distance = dict(self.prev_d)
@@ -251,7 +254,7 @@ class RendezvousEnv(MissionEnv):
         d = self._distances(usv, uav)
         over = uav["phase"] in (LANDED, EMPTY)
         truncated = self.truncated_now and not over
-        rewards = {a: float(r) for a, r in self._rewards(d, uav, read_now, over or truncated).items()}
+        rewards = {a: float(r) for a, r in self._rewards(d, uav, read_now, over or truncated, usv).items()}
         obs, terms, truncs, infos = {}, {}, {}, {}
         for a in list(self.agents):
             obs[a] = self._observe(a, usv, uav)
@@ -283,7 +286,11 @@ class RendezvousEnv(MissionEnv):
                   energy_wh=uav["energy_used"])
         self.phase = phase
 
-    def _rewards(self, d: dict, uav: dict, read_now: list[str], ending: bool) -> dict[str, float]:
+    def _off_course(self, st: dict) -> float:
+        """A USV's distance from the UAV's course line [m]."""
+        return abs(self.along_cross(st["x"], st["y"])[1])
+
+    def _rewards(self, d: dict, uav: dict, read_now: list[str], ending: bool, usv: dict) -> dict[str, float]:
         s = self.settings
         unread = [u for u in self.usvs if u not in self.read_time]
         dV = uav["V"] - self.prev_V
@@ -304,9 +311,13 @@ class RendezvousEnv(MissionEnv):
             return out
         r = 10.0 * len(read_now)
         account = self._energy_account(uav)
-        r -= 10.0 * (account - self._E_prev) / self.E_bat
+        r -= s.energy_weight * (account - self._E_prev) / self.E_bat
         r -= s.speed_penalty * self.uav_action_change
         self._E_prev = account
+        for u in [*unread, *read_now]:  # in the mission during this decision
+            off = self._off_course(usv[u])
+            r -= s.approach_weight * (off - self.prev_cross[u]) / s.d_scale
+            self.prev_cross[u] = off
         if ending:
             r -= 10.0 * len(unread)
             if uav["phase"] == LANDED and not unread:

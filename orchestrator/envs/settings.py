@@ -120,6 +120,10 @@ class RendezvousSettings(CommonSettings):
                                 "where it is takes at best-range speed (a potential: the episode's sum is the same, "
                                 "the cost of flying out comes at once), false for the energy used alone")
     crash_penalty: float = setting(20.0, _nonneg, "shaped reward: penalty when the UAV's battery empties in flight")
+    energy_weight: float = setting(10.0, _nonneg, "shaped reward: penalty for using the UAV's whole battery "
+                                   "(charged in proportion to the energy)")
+    approach_weight: float = setting(10.0, _nonneg, "shaped reward: weight of the approach term, each unread USV's "
+                                     "progress towards the UAV's course per d_scale (a potential; 0: none)")
 
 
 def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = None):
