@@ -110,38 +110,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, sets)
     out = Path(args.out)
     if args.algo == "ddpg":
-        from agents.ddpg import DDPGLearner, preset
-
-        changes = {"seed": args.seed}
-        if args.episodes is not None:
-            changes["episodes"] = args.episodes
-        config = preset(args.preset, **changes)
-        # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
-        config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
-
-        def make_env():
-            return make(scenario, **config.env)
-
-        probe = make_env()
-        learner = DDPGLearner(probe, config)
-        probe.close()
+        from agents.ddpg import DDPGLearner as Learner
+        from agents.ddpg import preset
     else:
-        from agents.maddpg import MADDPGLearner
-        from agents.maddpg import preset as maddpg_preset
+        from agents.maddpg import MADDPGLearner as Learner
+        from agents.maddpg import preset
+    changes = {"seed": args.seed}
+    if args.episodes is not None:
+        changes["episodes"] = args.episodes
+    if args.heading is not None:
+        if args.algo != "maddpg":
+            raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg")
+        changes["heading"] = args.heading
+    config = preset(args.preset, **changes)
 
-        changes = {"seed": args.seed}
-        if args.episodes is not None:
-            changes["episodes"] = args.episodes
-        if args.heading is not None:
-            changes["heading"] = args.heading
-        config = maddpg_preset(args.preset, **changes)
+    def make_env():
+        return make(scenario, **config.env)
 
-        def make_env():
-            return make(scenario, **config.env)
-
-        probe = make_env()
-        learner = MADDPGLearner(probe, config)
-        probe.close()
+    probe = make_env()
+    learner = Learner(probe, config)
+    probe.close()
     meta = {"algo": args.algo, "preset": args.preset, "scenario": scenario.name, "scenario_path": str(scenario.path),
             "sets": sets, "seed": args.seed, "hyperparameters": config.to_json(), **learner.describe(),
             "command": "seaair " + shlex.join(args.argv)}
