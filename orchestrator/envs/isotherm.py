@@ -19,7 +19,8 @@ Rewards (selectable):
   so that the last metre still pays (a sub-metre target is invisible in exp(-(0.4 / 5)^2) = 0.994);
   `approach` > 0 adds approach * (1 - w(e)) * (reduction of |e| in the decision) / nominal distance, a dense
   signal to find the isotherm from afar, where progress along it is worth nothing.
-- "paper": eqs. 18-19 as printed: r_arrive if |K_t - K_0| <= K_goal, else w1 (theta_t - theta_{t-1})
+- "paper": eqs. 18-19 as printed: r_arrive if the decision's mean temperature is within K_goal [degC] of
+  the target (|K_t - K_0| <= K_goal in temperature units), else w1 (theta_t - theta_{t-1})
   - w2 |K_t - K_{t-1}|, with w1 = w2 = 0.5 and r_arrive = 1 (Table 2); K_t is the decision's mean.
 Optional `back`: after back_patience decisions with reward below back_threshold the autopilot steers back
 to the last position where the paper's arrival condition held, then hands control back.
