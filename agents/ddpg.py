@@ -8,12 +8,13 @@ delayed actor update. Hyper-parameters live in DDPGConfig; PRESETS["paper"] is t
 Several USVs share one policy (their transitions go to one buffer).
 
 PRESETS["default"] is tuned on the paper replica (isotherm-paper, measured in bench/train.py): TD3 with the
-library defaults below, 100 episodes, and these mission settings (orchestrator/envs/isotherm.py, sensing.py):
+DDPGConfig defaults but gamma 0.99 (as Table 2; 0.98 gave 3.4 m with noise below, 0.99 2.9 m, one seed each),
+100 episodes, and these mission settings (orchestrator/envs/isotherm.py, sensing.py):
 - estimator "compass": the onboard Kalman filter on thermometer and compass. With the alpha-beta filter the
   policy saw the temperature rise of its own turns as water it had to filter out: in our tuning runs (one
   seed each) noise-free it reached 0.16 m (filter_tau 0.5 s) to 0.5 m (2 s), with the paper's noise 4 to
   8 m (filter_tau 2 to 3 s; longer filters were worse) and under a lap in 1200 s. With the compass filter:
-  about 0.1 m noise-free and 3.4 m with noise, from one policy.
+  under 0.1 m noise-free and about 3 m with noise, from one policy.
 - heading_range_deg 15 (the paper: 60): the actions that track an isotherm are a few degrees per
   decision; at +-60 degrees they are the first percent of the actor's range and the exploration noise
   (sigma 0.2) jerks the heading by 12 degrees a decision.
@@ -21,7 +22,11 @@ library defaults below, 100 episodes, and these mission settings (orchestrator/e
   range) the isotherm is found within the first 10 episodes rather than after 30.
 Train it on the noise-free thermometer (`--set eddy.noise_std=0`) and run it on the noisy one: the
 compass filter takes its noise level from the samples' spread. Trained on the noisy thermometer it came out
-worse on the noisy one (3.6 m against 3.4 m). `--set mission.KEY=VALUE` overrides these settings.
+worse on the noisy one (3.7 m against 2.9 m; with gamma 0.98, 3.6 m against 3.4 m). How well the
+noise-free policy carries over to the noise varies from run to run (a constant exploration sigma of 0.1
+instead of 0.2 to 0.05: 6.1 m). On isotherm-eddy the noise-free policy does not carry over (its noise is
+about 2 km of cross-track per sample): train there with the noise. `--set mission.KEY=VALUE` overrides
+these settings (`seaair train` keeps them in the policy's config).
 """
 from __future__ import annotations
 
@@ -86,9 +91,9 @@ PRESETS = {
                         env={"observation": "paper", "reward": "paper", "w1": 0.5, "w2": 0.5}),
     # Tuned default: TD3 refinements, normalized onboard observations from the compass filter, shaped reward
     # with a fine precision term and an approach term, heading changes of at most 15 degrees per decision.
-    "default": DDPGConfig(episodes=100, env={"observation": "onboard", "reward": "shaped", "estimator": "compass",
-                                             "ekf_q": 0.1, "heading_range_deg": 15.0, "precision": 0.2,
-                                             "approach": 1.0}),
+    "default": DDPGConfig(episodes=100, gamma=0.99,
+                          env={"observation": "onboard", "reward": "shaped", "estimator": "compass", "ekf_q": 0.1,
+                               "heading_range_deg": 15.0, "precision": 0.2, "approach": 1.0}),
 }
 
 

@@ -283,7 +283,8 @@ def write(out: Path, runs: dict[str, Any], args: argparse.Namespace) -> tuple[di
         if k.split("/")[0] in ("default", "contour", "sb3") and k in runs:
             r = runs[k]
             name = NAMES[k.split("/")[0]]
-            versus["rows"].append({"controller": name, "condition": r["condition"], "trained": r["condition"],
+            versus["rows"].append({"controller": name, "condition": r["condition"],
+                                   "trained": None if k.startswith("contour") else r["condition"],
                                    "env_steps": r["env_steps"], "train_wall_s": r["train_wall_s"],
                                    **(r["final"] or {}), "command": r.get("command") or r.get("settings")})
             if k == "default/noise-free" and r.get("final_evaluated_noisy"):

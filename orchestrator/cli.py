@@ -123,6 +123,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg")
         changes["heading"] = args.heading
     config = preset(args.preset, **changes)
+    # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
+    config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
 
     def make_env():
         return make(scenario, **config.env)
