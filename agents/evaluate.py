@@ -25,14 +25,19 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
-def run_episode(env: Any, policy: Any, seed: int) -> dict[str, Any]:
+def run_episode(env: Any, policy: Any, seed: int, step_rewards: list[float] | None = None) -> dict[str, Any]:
+    """One episode's metrics and return; `step_rewards`, if given, gets each decision's reward (the mean
+    over the agents acting)."""
     obs, infos = env.reset(seed=seed)
     policy.reset(env)
     ret, last = 0.0, infos
     while env.agents:
         actions = policy.act({a: obs[a] for a in env.agents}, infos)
         obs, rewards, terms, truncs, infos = env.step(actions)
-        ret += float(np.mean(list(rewards.values()))) if rewards else 0.0
+        r = float(np.mean(list(rewards.values()))) if rewards else 0.0
+        ret += r
+        if step_rewards is not None:
+            step_rewards.append(r)
         last = infos
     metrics = next((i["episode_metrics"] for i in last.values() if "episode_metrics" in i), {})
     return {**metrics, "return": ret}
@@ -46,8 +51,10 @@ def _agg(values: list[float], how: str = "mean") -> float:
     return float(np.mean(v) if how == "mean" else np.var(v) if how == "var" else np.max(v))
 
 
-def evaluate(env: Any, policy: Any, episodes: int = 5, seed: int = 10_000) -> dict[str, Any]:
-    runs = [run_episode(env, policy, seed + k) for k in range(episodes)]
+def evaluate(env: Any, policy: Any, episodes: int = 5, seed: int = 10_000,
+             step_rewards: list[float] | None = None) -> dict[str, Any]:
+    """Mean metrics over `episodes` from `seed`; `step_rewards` gets the first episode's reward per decision."""
+    runs = [run_episode(env, policy, seed + k, step_rewards if k == 0 else None) for k in range(episodes)]
     out: dict[str, Any] = {"episodes": episodes}
     if runs and "cross_track_mean_m" in runs[0]:
         for key in ("cross_track_mean_m", "cross_track_rms_m", "acquire_time_s", "laps", "within_tolerance_frac",

@@ -13,8 +13,9 @@ Policy ensembles (eqs. 30-31): K sub-policies per agent; each episode uses one, 
 stores its transitions in that sub-policy's own replay, from which that sub-policy is updated.
 The USVs' headings come from a mission-1 controller (the paper's hybrid); MADDPG sets every agent's speed.
 Options (MADDPGConfig; the field defaults are the plain algorithm, PRESETS["default"] is what trains best on
-mission 2): TD3's refinements per agent (twin critics, target policy smoothing, delayed actor updates) and
-temporally correlated (Ornstein-Uhlenbeck) exploration noise.
+mission 2): TD3's refinements per agent (twin critics, target policy smoothing, delayed actor updates),
+temporally correlated (Ornstein-Uhlenbeck) exploration noise, and residual speeds over a classical base
+controller (agents/residual.py).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ from torch import nn
 
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
+from .residual import ResidualSpeeds
 
 
 @dataclass
@@ -57,6 +59,10 @@ class MADDPGConfig:
     target_noise: float = 0.2
     target_noise_clip: float = 0.5
     heading: str = "contour"
+    # Residual speeds (agents/residual.py): "none" = the networks set the speeds; "planner" = they correct the
+    # schedule planner's speed actions by up to +-residual_scale (and observe them).
+    base: str = "none"
+    residual_scale: float = 0.5
     eval_every: int = 25
     eval_episodes: int = 3
     seed: int = 0
@@ -74,7 +80,15 @@ PRESETS = {
     "paper": MADDPGConfig(episodes=20_000, actor_lr=1e-3, critic_lr=1e-4, gamma=0.99, buffer_size=1_000_000,
                           tau=0.01, batch_size=1024, noise_sigma=0.3, noise_final_sigma=0.3,
                           env={"observation": "paper", "reward": "paper", "lambda1": 0.5, "lambda2": 0.5}),
-    "default": MADDPGConfig(),
+    # Tuned on mission 2. "scratch": MADDPG alone sets the speeds; TD3's critics, a longer horizon than the
+    # field default (gamma 0.99: a USV's timing pays off tens of decisions later) and a shaped reward that
+    # charges the UAV's energy four times the env's default plus its cruise beyond best-range efficiency.
+    "scratch": MADDPGConfig(gamma=0.99, td3=True, noise_final_sigma=0.02,
+                            env={"energy_weight": 40.0, "efficiency_weight": 40.0}),
+    # "default": the same, residual over the schedule planner (agents/residual.py): the networks correct
+    # its speeds by up to +-0.5 of the action range.
+    "default": MADDPGConfig(gamma=0.99, td3=True, noise_final_sigma=0.02, base="planner", residual_scale=0.5,
+                            env={"energy_weight": 40.0, "efficiency_weight": 40.0}),
 }
 
 
@@ -269,15 +283,25 @@ def pad(obs: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
+def stack(obs: dict, agents: list[str], width: int, residual: ResidualSpeeds, base: np.ndarray) -> np.ndarray:
+    """Every agent's observation (with its base action, if any), zero-padded to `width`: [n, width];
+    zeros for agents not in `obs`."""
+    return np.stack([pad(residual.augment(np.asarray(obs[a], np.float32), base, i), width) if a in obs
+                     else np.zeros(width, np.float32) for i, a in enumerate(agents)])
+
+
 class MADDPGLearner:
     """MADDPG speeds on the rendezvous env; each USV's heading from a mission-1 controller (hybrid)."""
 
     def __init__(self, env: Any, config: MADDPGConfig):
         self.config, self.agents = config, list(env.possible_agents)
         self.uav = env.uav
-        self.obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in self.agents]
+        self.residual = ResidualSpeeds(config.base, config.residual_scale, self.agents)
+        self.obs_dims = [int(np.prod(env.observation_space(a).shape)) + self.residual.features for a in self.agents]
         self.algo = MADDPG(self.obs_dims, 1, config)
         self.heading = heading_controller(config.heading)
+        self._net_action = np.zeros((len(self.agents), 1), dtype=np.float32)
+        self._base = np.zeros(len(self.agents), dtype=np.float32)
         self.steps = 0
         self.k = 0
         self.sigma = config.noise_sigma
@@ -286,7 +310,8 @@ class MADDPGLearner:
         self.env = env
 
     def describe(self) -> dict[str, Any]:
-        return {"agents": self.agents, "obs_dims": self.obs_dims, "act_dim": 1, "heading": self.config.heading}
+        return {"agents": self.agents, "obs_dims": self.obs_dims, "act_dim": 1, "heading": self.config.heading,
+                "base": self.config.base}
 
     def start_episode(self, episode: int) -> None:
         c = self.config
@@ -299,21 +324,20 @@ class MADDPGLearner:
             self.noise.theta = c.noise_theta
         self._heading_ready = False
 
-    def _stack(self, obs: dict) -> np.ndarray:
-        w = self.algo.obs_dim
-        return np.stack([pad(np.asarray(obs[a], np.float32), w) if a in obs else np.zeros(w, np.float32)
-                         for a in self.agents])
-
     def act(self, obs: dict, infos: dict, explore: bool) -> dict[str, np.ndarray]:
         if not self._heading_ready:
             self.heading.reset(self.env)
+            self.residual.reset(self.env)
             self._heading_ready = True
+        base = self.residual.base_actions(obs, infos)
         if explore and self.episode < self.config.warmup_episodes:
-            speeds = self.algo.rng.uniform(-1.0, 1.0, (len(self.agents), 1))
+            net = self.algo.rng.uniform(-1.0, 1.0, (len(self.agents), 1))
         else:
-            speeds = self.algo.act(self.k, self._stack(obs))
+            net = self.algo.act(self.k, stack(obs, self.agents, self.algo.obs_dim, self.residual, base))
             if explore:
-                speeds = np.clip(speeds + self.noise().reshape(speeds.shape), -1.0, 1.0)
+                net = np.clip(net + self.noise().reshape(net.shape), -1.0, 1.0)
+        self._net_action, self._base = np.asarray(net, dtype=np.float32), base
+        speeds = self.residual.combine(self._net_action, base)
         usvs = {a: infos[a]["heading_obs"] for a in obs if a != self.uav}
         heads = self.heading.act(usvs, infos) if usvs else {}
         out = {}
@@ -328,12 +352,14 @@ class MADDPGLearner:
 
     def observe(self, obs, actions, rewards, next_obs, terms, truncs, infos) -> list[dict[str, float]]:
         alive = np.array([1.0 if a in actions else 0.0 for a in self.agents], dtype=np.float32)
-        speed = np.array([[float(np.asarray(actions[a]).reshape(-1)[-1])] if a in actions else [0.0]
-                          for a in self.agents], dtype=np.float32)
+        net = self._net_action * alive[:, None]  # what the networks chose (a correction, with a base)
         rew = np.array([rewards.get(a, 0.0) for a in self.agents], dtype=np.float32)
         term = np.array([1.0 if terms.get(a, False) else 0.0 for a in self.agents], dtype=np.float32)
-        self.algo.buffers[self.k].add(obs=self._stack(obs), act=speed, rew=rew, next_obs=self._stack(next_obs),
-                                      alive=alive, terminated=term)
+        w, res = self.algo.obs_dim, self.residual
+        next_base = res.base_actions(next_obs, infos)  # the next act() at this time reuses it
+        self.algo.buffers[self.k].add(obs=stack(obs, self.agents, w, res, self._base), act=net, rew=rew,
+                                      next_obs=stack(next_obs, self.agents, w, res, next_base), alive=alive,
+                                      terminated=term)
         self.steps += 1
         stats = []
         if len(self.algo.buffers[self.k]) >= self.config.batch_size and self.episode >= self.config.warmup_episodes:
@@ -347,7 +373,8 @@ class MADDPGLearner:
     def policy(self):
         from .trained import MADDPGPolicy
 
-        return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading, k=0)
+        return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading,
+                            ResidualSpeeds(self.config.base, self.config.residual_scale, self.agents), k=0)
 
     def policy_state(self) -> dict[str, Any]:
         return self.algo.policy_state()

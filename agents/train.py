@@ -34,6 +34,9 @@ UPDATE_SCHEMA = {"type": "object", "title": "Learning updates of one episode (me
                                 "critic_loss": {"type": ["number", "null"]}, "actor_loss": {"type": ["number", "null"]},
                                 "q_mean": {"type": ["number", "null"]}}}
 EVAL_SCHEMA = {"type": "object", "title": "Evaluation of the deterministic policy"}
+EVAL_REWARDS_SCHEMA = {"type": "object", "title": "Reward per decision of the first evaluation episode",
+                       "properties": {"episode": {"type": "integer"}, "control_period_s": {"type": "number"},
+                                      "reward": {"type": "array", "items": {"type": "number"}}}}
 
 
 @dataclass
@@ -78,6 +81,7 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
         trace.add_channel("/train/episode", "seaair.TrainEpisode", EPISODE_SCHEMA)
         trace.add_channel("/train/update", "seaair.TrainUpdate", UPDATE_SCHEMA)
         trace.add_channel("/train/eval", "seaair.TrainEval", EVAL_SCHEMA)
+        trace.add_channel("/train/eval_rewards", "seaair.TrainEvalRewards", EVAL_REWARDS_SCHEMA)
         bar = tqdm(range(start_episode, episodes), initial=start_episode, total=episodes, disable=not progress,
                    desc=f"{config.get('algo', 'train')} {config.get('scenario', '')}", unit="ep", file=sys.stderr)
         for ep in bar:
@@ -108,8 +112,12 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
                 postfix["read"] = metrics["usvs_read"]
             bar.set_postfix(postfix)
             if (ep + 1) % eval_every == 0 or ep + 1 == episodes:
-                final_eval = evaluate(eval_env, learner.policy(), episodes=eval_episodes, seed=eval_seed)
+                step_rewards: list[float] = []  # the paper's "timing reward" (Figure 18)
+                final_eval = evaluate(eval_env, learner.policy(), episodes=eval_episodes, seed=eval_seed,
+                                      step_rewards=step_rewards)
                 trace.write("/train/eval", ep, {"episode": ep, **final_eval})
+                trace.write("/train/eval_rewards", ep, {"episode": ep, "reward": step_rewards,
+                                                        "control_period_s": eval_env.settings.control_period})
                 save_policy(out, learner.policy_state(), {**config, "episodes_trained": ep + 1, "eval": final_eval})
                 torch.save({"learner": learner.training_state(), "episode": ep + 1,
                             "history": json.dumps(history)}, out / "training_state.pt.tmp")

@@ -10,6 +10,7 @@ import torch
 from .checkpoint import CheckpointError
 from .networks import Actor
 from .normalize import RunningNorm
+from .residual import ResidualSpeeds
 
 
 def _actor(state: dict, prefix: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...], where: Path) -> Actor:
@@ -62,8 +63,10 @@ class DDPGPolicy:
 class MADDPGPolicy:
     """MADDPG speeds (sub-policy k) with each USV's heading from its mission-1 controller."""
 
-    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, k: int = 0, name: str = "maddpg"):
+    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: Any, k: int = 0,
+                 name: str = "maddpg"):
         self.algo, self.agents, self.uav, self.heading, self.k, self.name = algo, agents, uav, heading, k, name
+        self.residual = residual
 
     @classmethod
     def from_checkpoint(cls, state: dict, config: dict, env: Any, folder: Path) -> MADDPGPolicy:
@@ -82,18 +85,18 @@ class MADDPGPolicy:
         except (KeyError, RuntimeError) as exc:
             raise CheckpointError(f"{folder}: stored networks do not fit: {str(exc).splitlines()[0][:200]}") from None
         return cls(algo, agents, agents[-1], heading_controller(config.get("heading", "contour")),
-                   name=Path(folder).name)
+                   ResidualSpeeds(cfg.base, cfg.residual_scale, agents), name=Path(folder).name)
 
     def reset(self, env: Any) -> None:
         self.heading.reset(env)
+        self.residual.reset(env)
 
     def act(self, observations, infos):
-        from .maddpg import pad
+        from .maddpg import stack
 
-        w = self.algo.obs_dim
-        stacked = np.stack([pad(np.asarray(observations[a], np.float32), w) if a in observations
-                            else np.zeros(w, np.float32) for a in self.agents])
-        speeds = self.algo.act(self.k, stacked)
+        base = self.residual.base_actions(observations, infos)
+        net = self.algo.act(self.k, stack(observations, self.agents, self.algo.obs_dim, self.residual, base))
+        speeds = self.residual.combine(net, base)
         usvs = {a: infos[a]["heading_obs"] for a in observations if a != self.uav}
         heads = self.heading.act(usvs, infos) if usvs else {}
         out = {}

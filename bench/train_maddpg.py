@@ -16,8 +16,10 @@ the wall-clock training time here, and the batched vs per-agent-loop update spee
     K = 3 run evaluated (the shipped policy acts with sub-policy 0), --ensemble-seeds noisy seeds.
 (c) train: the shipped policies' own training commands (config.json "command"), rerun here into a temporary
     folder: wall-clock time with the load average before and after (the machine may be shared: read times
-    against the load), and the retrained policy's success and energy on --train-seeds noisy seeds (does the
-    command reproduce what is shipped?).
+    against the load), whether the retrained policy.pt is the shipped one byte for byte, and its success and
+    energy on --train-seeds noisy seeds; then the same commands with --preset scratch (MADDPG alone sets the
+    speeds, no planner underneath) and, on rendezvous-paper, --preset paper (Table 4, for as many episodes),
+    timed and evaluated the same way.
 (d) updates: time per MADDPG update (median over --update-reps), batched networks (one torch.baddbmm over
     the agents) vs a Python loop over per-agent networks, at the default preset's sizes, for K = 1.
 
@@ -35,6 +37,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import hashlib  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import shlex  # noqa: E402
@@ -226,40 +229,57 @@ def part_ensemble(args, bar: tqdm) -> dict[str, Any]:
                     f"{args.ensemble_seeds} seeds from {EVAL_SEED}"}
 
 
-# ---- (c) training time of the shipped commands ----
+# ---- (c) training time of the shipped commands, and MADDPG alone ----
+
+def retrain(command: str, extra: list[str], train_seeds: int) -> dict[str, Any]:
+    """Rerun a `seaair train` command (with `extra` arguments) into a temporary folder; time and evaluate it."""
+    argv = [*shlex.split(command), *extra]
+    with tempfile.TemporaryDirectory(prefix="seaair-bench-") as tmp:
+        i = argv.index("--out")
+        argv[i + 1] = str(Path(tmp) / "policy")
+        seaair = str(Path(sys.executable).with_name("seaair"))
+        load0, t0 = os.getloadavg(), time.monotonic()
+        done = subprocess.run([seaair, *argv[1:], "-q"], cwd=ROOT, capture_output=True, text=True)
+        wall = time.monotonic() - t0
+        load1 = os.getloadavg()
+        shown = " ".join([command, *extra])
+        if done.returncode != 0:
+            return {"command": shown, "error": done.stderr[-2000:]}
+        scenario = argv[2]
+        env = make(load_scenario(scenario), **policy_env_overrides(argv[i + 1]))
+        policy = load_policy(argv[i + 1], env)
+        rs = [run_episode(env, policy, EVAL_SEED + k) for k in range(train_seeds)]
+        env.close()
+        digest = hashlib.sha256((Path(argv[i + 1]) / "policy.pt").read_bytes()).hexdigest()
+    return {"command": shown, "train_wall_s": round(wall, 1), "train_wall_min": round(wall / 60.0, 1),
+            "within_30_min": wall <= 1800.0, "load_avg_before": load0, "load_avg_after": load1,
+            "policy_sha256": digest,
+            "eval": {"episodes": train_seeds, "success_rate": float(np.mean([bool(r["success"]) for r in rs])),
+                     "usvs_read_mean": float(np.mean([r["usvs_read"] for r in rs])),
+                     "uav_energy_wh_mean": float(np.mean([r["uav_energy_wh"] for r in rs])),
+                     "uav_distance_km_mean": float(np.mean([r["uav_distance_km"] for r in rs]))}}
+
 
 def part_train(args, bar: tqdm) -> dict[str, Any]:
+    """Each shipped policy's command (the default preset: residual over the planner), and the same command
+    with --preset scratch (MADDPG alone setting the speeds) and, on the paper's scenario, --preset paper
+    (Table 4's hyper-parameters, observation and reward, for the shipped command's episodes instead of
+    20,000): same scenario and seed."""
     out = {}
+    quick = ["--episodes", "3"] if args.quick else []  # the commands cut short: a smoke test of this part
     for sc in SCENARIOS:
         cfg_file = shipped(sc) / "config.json"
         if not cfg_file.exists():
             continue
-        command = json.loads(cfg_file.read_text())["command"]
-        argv = shlex.split(command)
-        with tempfile.TemporaryDirectory(prefix="seaair-bench-") as tmp:
-            i = argv.index("--out")
-            argv[i + 1] = str(Path(tmp) / "policy")
-            if args.quick:  # the shipped command, cut short: a smoke test of this part only
-                argv = [*argv, "--episodes", "3"]
-            seaair = str(Path(sys.executable).with_name("seaair"))
-            load0, t0 = os.getloadavg(), time.monotonic()
-            done = subprocess.run([seaair, *argv[1:], "-q"], cwd=ROOT, capture_output=True, text=True)
-            wall = time.monotonic() - t0
-            load1 = os.getloadavg()
-            if done.returncode != 0:
-                out[sc] = {"command": command, "error": done.stderr[-2000:]}
-                continue
-            env = make(load_scenario(sc), **policy_env_overrides(argv[i + 1]))
-            policy = load_policy(argv[i + 1], env)
-            rs = [run_episode(env, policy, EVAL_SEED + k) for k in range(args.train_seeds)]
-            env.close()
+        config = json.loads(cfg_file.read_text())
+        node = {"shipped": retrain(config["command"], quick, args.train_seeds)}
+        shipped_sha = hashlib.sha256((shipped(sc) / "policy.pt").read_bytes()).hexdigest()
+        node["shipped"]["reproduces_shipped_policy"] = node["shipped"].get("policy_sha256") == shipped_sha
         bar.update(1)
-        out[sc] = {"command": command + (" --episodes 3" if args.quick else ""), "train_wall_s": round(wall, 1),
-                   "train_wall_min": round(wall / 60.0, 1), "within_30_min": wall <= 1800.0,
-                   "load_avg_before": load0, "load_avg_after": load1,
-                   "retrained_eval": {"episodes": args.train_seeds,
-                                      "success_rate": float(np.mean([bool(r["success"]) for r in rs])),
-                                      "uav_energy_wh_mean": float(np.mean([r["uav_energy_wh"] for r in rs]))}}
+        for variant in ("scratch", "paper") if sc == "rendezvous-paper" else ("scratch",):
+            node[variant] = retrain(config["command"], [*quick, "--preset", variant], args.train_seeds)
+            bar.update(1)
+        out[sc] = node
     return out
 
 
@@ -268,9 +288,10 @@ def part_train(args, bar: tqdm) -> dict[str, Any]:
 def part_updates(args, bar: tqdm) -> dict[str, Any]:
     torch.set_num_threads(1)
     env = make(load_scenario("rendezvous-paper"))
-    obs_dims = [int(np.prod(env.observation_space(a).shape)) for a in env.possible_agents]
-    env.close()
     base = preset("default")
+    extra = 0 if base.base == "none" else 1  # a residual policy also observes its base action
+    obs_dims = [int(np.prod(env.observation_space(a).shape)) + extra for a in env.possible_agents]
+    env.close()
     out: dict[str, Any] = {"obs_dims": obs_dims, "batch_size": base.batch_size, "hidden": list(base.hidden),
                            "reps": args.update_reps, "torch_threads": 1}
     for batched in (True, False):
@@ -329,7 +350,7 @@ def main() -> None:
                    "quick": args.quick})
     n_eval = len(SCENARIOS) * len(COMMS) * 2 * (args.seeds + args.noise_free_seeds)  # x 2: maddpg and planner
     total = {"eval": n_eval, "ensemble": 2 * args.ensemble_episodes + 4 * args.ensemble_seeds,
-             "train": len(SCENARIOS), "updates": 2 * args.update_reps}
+             "train": 2 * len(SCENARIOS) + 1, "updates": 2 * args.update_reps}
     with tqdm(total=sum(total[p] for p in parts), unit="unit", desc="bench maddpg", file=sys.stderr) as bar:
         for p in parts:
             bar.set_postfix(part=p)

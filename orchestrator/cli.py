@@ -272,9 +272,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=("ddpg", "maddpg"), required=True, help="ddpg for mission 1, maddpg for mission 2")
     p.add_argument("--episodes", type=int, default=None, help="training episodes (default: the preset's)")
     p.add_argument("--seed", type=int, default=0, help="seed of networks, exploration and episodes (default 0)")
-    p.add_argument("--preset", choices=("default", "paper"), default="default",
+    p.add_argument("--preset", choices=("default", "paper", "scratch"), default="default",
                    help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
-                        "default = our tuned settings")
+                        "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
+                        "scratch (maddpg) = the tuned settings with MADDPG alone setting the speeds")
     p.add_argument("--heading", default=None, metavar="POLICY",
                    help="maddpg: each USV's heading controller (contour or a DDPG policy; default contour)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

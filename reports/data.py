@@ -27,6 +27,7 @@ from .eddy_field import EddyField
 
 TRAINING_METADATA = "seaair.training"
 TRAIN_EPISODE, TRAIN_UPDATE, TRAIN_EVAL = "/train/episode", "/train/update", "/train/eval"
+TRAIN_EVAL_REWARDS = "/train/eval_rewards"
 _UNIT_RE = re.compile(r"\[([^\]]+)\]\s*$")
 _LENGTH_UNITS = {"m": 1.0, "km": 1000.0}
 # The radio range design.md gives mission 2 when the scenario does not set d_max (RendezvousSettings).
@@ -454,6 +455,8 @@ class TrainingData:
     episodes: dict[str, dict[str, np.ndarray]]  # agent ("" when not per agent) -> episode columns
     updates: dict[str, dict[str, np.ndarray]]  # agent ("" when not per agent) -> update columns
     evals: dict[str, np.ndarray]  # "episode" and one column per metric
+    # training episode -> (decision period [s], reward per decision of its first evaluation episode)
+    eval_rewards: dict[int, tuple[float, np.ndarray]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
 
@@ -481,6 +484,8 @@ def load_training(trace: Trace) -> TrainingData:
         # Eval messages carry their metrics either at the top level or in a "metrics" object.
         evals = {k[len("metrics."):] if k.startswith("metrics.") else k: v for k, v in cols.items()}
         evals.pop("time", None)
+    eval_rewards = {int(p["episode"]): (float(p.get("control_period_s", 1.0)), np.asarray(p["reward"], dtype=float))
+                    for _, p in trace.messages(TRAIN_EVAL_REWARDS)} if TRAIN_EVAL_REWARDS in trace.topics else {}
     scenario = meta.get("seaair.scenario", {}).get("name") or training.get("scenario") or config.get("scenario")
     return TrainingData(
         path=trace.path, complete=trace.complete, problem=_local(trace.problem, trace.path),
@@ -488,5 +493,5 @@ def load_training(trace: Trace) -> TrainingData:
         config=config, scenario_name=str(scenario) if scenario else None,
         versions=dict(meta.get("seaair.versions", {})), run_info=dict(meta.get("seaair.run", {})),
         episodes=_group_by_agent(trace, TRAIN_EPISODE), updates=_group_by_agent(trace, TRAIN_UPDATE),
-        evals=evals, notes=notes,
+        evals=evals, eval_rewards=eval_rewards, notes=notes,
     )

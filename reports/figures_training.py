@@ -1,6 +1,7 @@
 """The pages of a training report (DDPG / MADDPG): returns and episode lengths with their 50-episode
-moving averages (the paper's Figures 12, 13, 16), Q values and losses (Figure 17), and the tracking error
-at the evaluation episodes in the layout of the paper's Table 3."""
+moving averages (the paper's Figures 12, 13, 16), Q values and losses (Figure 17), the reward per decision
+within evaluation episodes (Figure 18's "timing reward"), and the tracking error at the evaluation
+episodes in the layout of the paper's Table 3."""
 from __future__ import annotations
 
 import json
@@ -33,6 +34,7 @@ def training_pages(data: TrainingData) -> list[Page]:
     pages = [Page("title", "Training run", lambda: title_page(data)),
              Page("returns", "Returns and episode lengths", lambda: returns_page(data, banner)),
              Page("q-losses", "Q values and losses", lambda: updates_page(data, banner)),
+             Page("timing-reward", "Reward per decision", lambda: timing_reward_page(data, banner)),
              Page("evaluation", "Evaluation at checkpoints", lambda: eval_pages(data, banner))]
     if data.config:
         pages.insert(1, Page("config", "Training configuration", lambda: config_pages(data, banner)))
@@ -171,6 +173,35 @@ def updates_page(data: TrainingData, banner: str | None) -> Figure:
     for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
     axes[-1].set_xlabel("gradient update (step)")
+    return fig
+
+
+def timing_reward_page(data: TrainingData, banner: str | None) -> Figure:
+    """Each decision's reward through the first evaluation episode at a few checkpoints, first to last."""
+    fig = new_page("Reward per decision in an evaluation episode (cf. the paper's Figure 18)",
+                   "deterministic policy, first evaluation episode at each checkpoint shown; "
+                   "thin: each decision, thick: cumulative", banner)
+    gs = fig.add_gridspec(2, 1, left=0.08, right=0.97, top=0.86, bottom=0.07, hspace=0.14)
+    ax = fig.add_subplot(gs[0, 0])
+    cum = fig.add_subplot(gs[1, 0], sharex=ax)
+    episodes = sorted(data.eval_rewards)
+    if len(episodes) > 5:  # first, last and three between
+        episodes = [episodes[round(i * (len(episodes) - 1) / 4)] for i in range(5)]
+    colors = ["#c7c7c7", "#9edae5", "#1f77b4", "#ff7f0e", "#d62728"][-len(episodes):] if episodes else []
+    for ep, c in zip(episodes, colors):
+        period, r = data.eval_rewards[ep]
+        t = np.arange(1, r.size + 1) * period / 3600.0
+        ax.plot(t, r, color=c, lw=0.9, label=f"after episode {ep + 1}")
+        cum.plot(t, np.cumsum(r), color=c, lw=1.6, label=f"after episode {ep + 1}")
+    ax.set_ylabel("reward per decision")
+    cum.set_ylabel("cumulative reward")
+    for a in (ax, cum):
+        if a.lines:
+            a.legend(loc="best", fontsize=7)
+        else:
+            no_data(a, "no per-decision rewards in the trace (/train/eval_rewards)")
+    ax.tick_params(labelbottom=False)
+    cum.set_xlabel("simulated time in the episode [h]")
     return fig
 
 

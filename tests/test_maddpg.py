@@ -15,6 +15,7 @@ from agents.policy import load_policy
 from agents.train import train
 from orchestrator.envs import make
 from orchestrator.scenario import load_scenario
+from orchestrator.trace import read_trace
 
 torch.set_num_threads(1)
 
@@ -298,6 +299,12 @@ def test_checkpoint_round_trip_acts_identically(tmp_path):
     assert result.episodes == 2 and learner.updates_done() > 0
     for name in ("policy.pt", "config.json", "training_state.pt", "training.mcap", "history.json"):
         assert (tmp_path / name).exists(), name
+    trace = read_trace(tmp_path / "training.mcap")  # the paper's Figure 18: each evaluation's reward per decision
+    rewards = [p for _, p in trace.messages("/train/eval_rewards")]
+    evals = [p for _, p in trace.messages("/train/eval")]
+    assert [p["episode"] for p in rewards] == [p["episode"] for p in evals] == [0, 1]
+    for r, e in zip(rewards, evals):  # one evaluation episode: its rewards sum to its return
+        assert len(r["reward"]) > 1 and sum(r["reward"]) == pytest.approx(e["return_mean"])
     env = rendezvous()
     loaded = load_policy(str(tmp_path), env)
     mine = learner.policy()
@@ -350,3 +357,56 @@ def test_learner_episodes_are_reproducible_for_a_seed():
         np.testing.assert_array_equal(arr, b.algo.buffers[0].data[key], err_msg=key)
     assert same(params(a.algo.nets[0]), params(b.algo.nets[0]))
     assert not np.array_equal(a.algo.buffers[0].data["act"], c.algo.buffers[0].data["act"])
+
+
+# ---- residual speeds over the schedule planner ----
+
+def test_residual_policy_with_zero_correction_acts_as_the_planner():
+    env = rendezvous()
+    learner = MADDPGLearner(env, config(base="planner"))
+    assert learner.obs_dims == [int(env.observation_space(a).shape[0]) + 1 for a in env.possible_agents]
+    policy = learner.policy()
+    with torch.no_grad():  # the last layer zero: every network outputs 0, i.e. no correction
+        for p in (policy.algo.nets[0].actor.weights[-1], policy.algo.nets[0].actor.biases[-1]):
+            p.zero_()
+    planner = load_policy("planner", env)
+    twin = rendezvous()
+    obs, infos = env.reset(seed=2)
+    obs2, infos2 = twin.reset(seed=2)
+    policy.reset(env)
+    planner.reset(twin)
+    while env.agents:
+        a, b = policy.act(obs, infos), planner.act(obs2, infos2)
+        assert a.keys() == b.keys()
+        for agent in a:
+            np.testing.assert_allclose(a[agent], b[agent], atol=1e-6)
+        obs, _, _, _, infos = env.step(a)
+        obs2, _, _, _, infos2 = twin.step(b)
+        obs, obs2 = {x: obs[x] for x in env.agents}, {x: obs2[x] for x in twin.agents}
+    env.close()
+    twin.close()
+
+
+def test_residual_learner_stores_the_correction_and_the_base_action_it_observed():
+    env = rendezvous()
+    learner = MADDPGLearner(env, config(base="planner", residual_scale=0.5))
+    calls = []
+    act = learner.residual.controller.act
+    learner.residual.controller.act = lambda o, i: calls.append(env.master.time) or act(o, i)
+    learner.start_episode(0)
+    obs, infos = env.reset(seed=0)
+    actions = learner.act(obs, infos, explore=True)
+    net, base = learner._net_action.copy(), learner._base.copy()
+    for i, a in enumerate(env.possible_agents):  # speed = clip(base + scale * net)
+        assert actions[a][-1] == pytest.approx(np.clip(base[i] + 0.5 * net[i, 0], -1, 1), abs=1e-6)
+    next_obs, rewards, terms, truncs, infos = env.step(actions)
+    learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+    learner.act({a: next_obs[a] for a in env.agents}, infos, explore=True)
+    assert calls == [0.0, 20.0]  # the base is asked once per decision: observe() and the next act() share it
+    data = learner.algo.buffers[0].data
+    np.testing.assert_array_equal(data["act"][0], net)
+    for i, a in enumerate(env.possible_agents):
+        d = env.observation_space(a).shape[0]
+        np.testing.assert_array_equal(data["obs"][0, i, :d], obs[a])
+        assert data["obs"][0, i, d] == base[i]
+    env.close()

@@ -57,7 +57,7 @@ def training_trace(path: Path, episodes: int = 120) -> Path:
     config = {"episodes": episodes, "lr_actor": 1e-3, "lr_critic": 1e-4, "gamma": 0.99, "tau": 0.01}
     meta = {"seaair.training": {"algo": "ddpg", "preset": "paper", "config": json.dumps(config)}}
     with TraceWriter(path, metadata=meta) as trace:
-        for topic in ("/train/episode", "/train/update", "/train/eval"):
+        for topic in ("/train/episode", "/train/update", "/train/eval", "/train/eval_rewards"):
             trace.add_channel(topic, "seaair." + topic.split("/")[-1], {"type": "object"})
         step = 0
         for ep in range(episodes):
@@ -70,6 +70,8 @@ def training_trace(path: Path, episodes: int = 120) -> Path:
             if ep % 20 == 19:
                 trace.write("/train/eval", ep, {"episode": ep, "cross_track_mean_m": 2.0 / (1 + ep / 100),
                                                 "cross_track_var_m2": 0.009 / (1 + ep / 100), "laps": 1.0})
+                trace.write("/train/eval_rewards", ep, {"episode": ep, "control_period_s": 1.0,
+                                                        "reward": [float(-1 / (1 + k + ep)) for k in range(50)]})
     return path
 
 
@@ -139,13 +141,17 @@ def test_training_report(tmp_path: Path) -> None:
     result = make_report(trace, pdf, figures_dir=tmp_path / "figs")
     _check(result, pdf, tmp_path / "figs")
     assert result.kind == "training"
-    for title in ("Returns and episode lengths", "Q values and losses", "Evaluation at checkpoints"):
+    for title in ("Returns and episode lengths", "Q values and losses", "Reward per decision",
+                  "Evaluation at checkpoints"):
         assert title in result.page_titles
     from reports.data import load_training
     from reports.figures_training import eval_rows
 
-    episodes, metrics = eval_rows(load_training(read_trace(trace)))
+    data = load_training(read_trace(trace))
+    episodes, metrics = eval_rows(data)
     assert episodes == [19, 39, 59, 79, 99, 119]
+    assert sorted(data.eval_rewards) == episodes  # the paper's Figure 18, per checkpoint
+    assert data.eval_rewards[19][1].size == 50
     assert [k for k, _ in metrics][:2] == ["cross_track_mean_m", "cross_track_var_m2"]  # Table 3's rows first
 
 

@@ -17,14 +17,18 @@ charge, own data left and the age of what it knows; for the UAV the same over al
 Rewards: "paper" = eq. 37 (shared): 1 while an unread USV is within d_max, else -lambda1 * sum of unread
 distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; "paper-local" = eqs. 35-36 per agent; "shaped"
 (default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end,
--crash_penalty if the battery empties, minus energy_weight x the change of the UAV's energy account over the
-battery capacity, speed_penalty x the change of the UAV's speed action, and approach_weight x the change of
-each unread USV's distance from the UAV's course over d_scale. Two potentials (zero-sum over an episode up to
-their end values), so credit comes at once: the energy account (home_energy, default) is the energy used plus
-what the way home from where the UAV is takes at best-range speed, zero on deck and after landing, so each
-kilometre flown out is charged at once (out and back) instead of only as the UAV flies home (with
-discounting, the energy used alone made slow, far flights look cheap); the approach term pays a USV for
-sailing towards the course, where its isotherm meets the UAV's path and it is read when the UAV comes by.
+-crash_penalty if the battery empties, and minus:
+  energy_weight x the change of the UAV's energy account, over the battery capacity;
+  efficiency_weight x the UAV's cruise energy beyond what its distance takes at best-range speed, over the
+    battery capacity (between decisions in wing-borne flight);
+  speed_penalty x the change of the UAV's speed action;
+  approach_weight x the change of each unread USV's distance from the UAV's course, over d_scale.
+The energy account and the approach term are potentials (an episode's sum is their change from start to
+end), so credit comes at once. The energy account (home_energy, default) is the energy used plus what the way
+home from where the UAV is takes at best-range speed, zero on deck and after landing: each kilometre flown
+out is charged at once (out and back) instead of only as the UAV flies home (with discounting, the energy used
+alone made slow, far flights look cheap). The approach term pays a USV for sailing towards the course, where
+its isotherm meets the UAV's path and it is read when the UAV comes by.
 """
 from __future__ import annotations
 
@@ -137,6 +141,7 @@ class RendezvousEnv(MissionEnv):
         self.prev_d = self._distances(usv, uav)
         self.prev_cross = {u: self._off_course(usv[u]) for u in self.usvs}
         self.E_start = uav["energy_used"]
+        self._cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
         self._E_prev = self._energy_account(uav)  # the shaped reward's energy baseline, per episode
         self.min_distance = dict(self.prev_d)
         self.lower_bound_m = self._distance_lower_bound()
@@ -314,6 +319,11 @@ class RendezvousEnv(MissionEnv):
         r -= s.energy_weight * (account - self._E_prev) / self.E_bat
         r -= s.speed_penalty * self.uav_action_change
         self._E_prev = account
+        phase0, E0, dist0 = self._cruise_prev
+        if s.efficiency_weight > 0 and phase0 in (OUTBOUND, INBOUND) and uav["phase"] in (OUTBOUND, INBOUND):
+            excess = (uav["energy_used"] - E0) - self.wh_per_m * (uav["distance"] - dist0)
+            r -= s.efficiency_weight * excess / self.E_bat
+        self._cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
         for u in [*unread, *read_now]:  # in the mission during this decision
             off = self._off_course(usv[u])
             r -= s.approach_weight * (off - self.prev_cross[u]) / s.d_scale

@@ -122,6 +122,8 @@ class RendezvousSettings(CommonSettings):
     crash_penalty: float = setting(20.0, _nonneg, "shaped reward: penalty when the UAV's battery empties in flight")
     energy_weight: float = setting(10.0, _nonneg, "shaped reward: penalty for using the UAV's whole battery "
                                    "(charged in proportion to the energy)")
+    efficiency_weight: float = setting(0.0, _nonneg, "shaped reward: penalty for the UAV's cruise energy beyond what "
+                                       "the same distance takes at best-range speed, per battery capacity (0: none)")
     approach_weight: float = setting(10.0, _nonneg, "shaped reward: weight of the approach term, each unread USV's "
                                      "progress towards the UAV's course per d_scale (a potential; 0: none)")
 

@@ -1,0 +1,41 @@
+"""The shipped pretrained policies: each says how it was made and how it scores, loads with
+weights_only=True, and does its mission on the scenario it was trained for."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents.evaluate import run_episode
+from agents.policy import PRETRAINED, load_policy, policy_env_overrides
+from orchestrator.envs import make
+from orchestrator.scenario import load_scenario
+
+SHIPPED = sorted(p.name for p in PRETRAINED.iterdir() if (p / "policy.pt").exists())
+
+
+def test_the_papers_four_controllers_are_shipped():
+    assert {"isotherm-paper-ddpg", "isotherm-eddy-ddpg", "rendezvous-paper-maddpg", "rendezvous-eddy-maddpg"} <= \
+        set(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policy_has_its_command_evaluation_and_readme(name):
+    folder = PRETRAINED / name
+    config = json.loads((folder / "config.json").read_text())
+    scenario = name.rsplit("-", 1)[0]
+    assert config["command"].startswith(f"seaair train {scenario} --algo {config['algo']}")
+    assert config["algo"] == name.rsplit("-", 1)[1]
+    assert json.loads((folder / "eval.json").read_text())["episodes"] >= 10
+    assert config["command"] in (folder / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", [n for n in SHIPPED if n.endswith("-maddpg")])
+def test_shipped_maddpg_policy_reads_every_usv_and_lands(name):
+    """One noisy episode of the shipped scenario, with BeiDou messages (as shipped)."""
+    scenario = load_scenario(name.rsplit("-", 1)[0])
+    assert scenario.mission["comms"] == "beidou"
+    env = make(scenario, **policy_env_overrides(str(PRETRAINED / name)))
+    m = run_episode(env, load_policy(name, env), seed=10_000)
+    env.close()
+    assert m["success"] and m["usvs_read"] == 3 and m["uav_landed"]
