@@ -88,6 +88,35 @@ def test_paper_global_reward_matches_eq37():
     env.close()
 
 
+def test_shaped_reward_charges_cruise_energy_beyond_best_range():
+    """efficiency_weight: between two wing-borne decisions, minus weight x (energy used - the same distance's
+    energy at best-range speed) / battery; nothing on deck, in take-off or after landing. Compared with the
+    same episode without the term."""
+    w = 30.0
+    envs = [rdv(7200.0, launch_time=0.0, control_period=120.0, d_max=10.0, comms="ideal", efficiency_weight=x)
+            for x in (0.0, w)]
+    for e in envs:
+        e.reset(seed=1)
+    prev = envs[1].uav_state()
+    k, charged = 0, 0
+    while envs[0].agents:
+        live = list(envs[0].agents)
+        (_, r0, *_), (_, r1, *_, infos) = (e.step(scripted(k, live)) for e in envs)
+        k += 1
+        st = infos[UAV]["state"]
+        cruise = {prev["phase"], st["phase"]} <= {rendezvous.OUTBOUND, rendezvous.INBOUND}
+        excess = (st["energy_used"] - prev["energy_used"]) - envs[1].wh_per_m * (st["distance"] - prev["distance"])
+        expected = -w * excess / envs[1].E_bat if cruise else 0.0
+        assert excess >= -1e-9 or not cruise  # best-range speed is the cheapest way to cover a distance
+        for a in live:
+            assert r1[a] - r0[a] == pytest.approx(expected, abs=1e-9), (envs[1].master.time, a)
+        charged += cruise and excess > 1e-3
+        prev = st
+    assert charged >= 5  # the scripted speeds are off best range most of the time
+    for e in envs:
+        e.close()
+
+
 def test_paper_local_reward_matches_eqs35_36():
     """Eqs. 35-36 per USV: 1 within d_max, else -lambda1 (d_t - d_{t-1}) [km] - lambda2 |V_t - V_{t-1}|;
     the UAV gets the mean over the unread USVs."""
