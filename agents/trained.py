@@ -63,7 +63,7 @@ class DDPGPolicy:
 class MADDPGPolicy:
     """MADDPG speeds (sub-policy k) with each USV's heading from its mission-1 controller."""
 
-    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: Any, k: int = 0,
+    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: ResidualSpeeds, k: int = 0,
                  name: str = "maddpg"):
         self.algo, self.agents, self.uav, self.heading, self.k, self.name = algo, agents, uav, heading, k, name
         self.residual = residual
