@@ -36,6 +36,9 @@ Writes bench/results/ddpg_table3.json (a, b) and bench/results/ddpg_vs_baselines
 (runs already in the files and not redone are kept; `final` says whether every run of the full benchmark is
 in) and prints both as JSON.
 
+Mission 2 (MADDPG against the schedule planner) is bench/train_maddpg.py; `bench/train.py --algo maddpg
+[ITS OPTIONS]` runs it.
+
     .venv/bin/python bench/train.py                 # everything (hours on a 2-core machine)
     .venv/bin/python bench/train.py --quick         # smoke run, a few minutes, into a temporary folder
     .venv/bin/python bench/train.py --runs paper/noise-free,sb3/noisy
@@ -303,7 +306,18 @@ def write(out: Path, runs: dict[str, Any], args: argparse.Namespace) -> tuple[di
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    first = argparse.ArgumentParser(add_help=False)
+    first.add_argument("--algo", choices=("ddpg", "maddpg"), default="ddpg")
+    algo, rest = first.parse_known_args(argv)
+    if algo.algo == "maddpg":
+        import train_maddpg
+
+        train_maddpg.main(rest)
+        return 0
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--algo", choices=("ddpg", "maddpg"), default="ddpg",
+                   help="ddpg: this benchmark (mission 1); maddpg: bench/train_maddpg.py with the other options")
     p.add_argument("--quick", action="store_true", help="smoke run: a few short episodes per run")
     p.add_argument("--runs", default=",".join(RUNS), help=f"comma-separated subset of {', '.join(RUNS)}")
     p.add_argument("--seed", type=int, default=0)

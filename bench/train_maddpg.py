@@ -318,7 +318,7 @@ def part_updates(args, bar: tqdm) -> dict[str, Any]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
     ap.add_argument("--seeds", type=int, default=100, help="seeds per noisy evaluation configuration")
@@ -332,7 +332,8 @@ def main() -> None:
     ap.add_argument("--update-reps", type=int, default=300)
     ap.add_argument("--quick", action="store_true", help="a smoke run: few seeds, tiny trainings, temporary file")
     ap.add_argument("--out", type=Path, default=None)
-    args = ap.parse_args()
+    argv = sys.argv[1:] if argv is None else argv
+    args = ap.parse_args(argv)
     parts = [p for p in args.parts.split(",") if p]
     for p in parts:
         if p not in PARTS:
@@ -344,7 +345,7 @@ def main() -> None:
     result: dict[str, Any] = {}
     if out.exists() and not args.quick:
         result = json.loads(out.read_text())  # parts not rerun are kept
-    result.update({"command": "python bench/train_maddpg.py " + " ".join(sys.argv[1:]),
+    result.update({"command": "python bench/train_maddpg.py " + " ".join(argv),
                    "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
                                "torch": torch.__version__, "platform": platform.platform()},
                    "quick": args.quick})
