@@ -74,21 +74,22 @@ class MADDPGConfig:
         return d
 
 
+# Tuned on mission 2: TD3's critics, a longer horizon than the field default (gamma 0.99: a USV's timing pays
+# off tens of decisions later) and a shaped reward that charges the UAV's energy four times the env's default
+# plus its cruise beyond best-range efficiency.
+_TUNED = MADDPGConfig(gamma=0.99, td3=True, noise_final_sigma=0.02,
+                      env={"energy_weight": 40.0, "efficiency_weight": 40.0})
 PRESETS = {
     # Table 4 of the paper: 20,000 episodes, lr_a 1e-3, lr_c 1e-4, gamma 0.99, replay 1e6, delta 0.01,
     # lambda1 = lambda2 = 0.5, with the paper's observation (eq. 33) and global reward (eq. 37).
     "paper": MADDPGConfig(episodes=20_000, actor_lr=1e-3, critic_lr=1e-4, gamma=0.99, buffer_size=1_000_000,
                           tau=0.01, batch_size=1024, noise_sigma=0.3, noise_final_sigma=0.3,
                           env={"observation": "paper", "reward": "paper", "lambda1": 0.5, "lambda2": 0.5}),
-    # Tuned on mission 2. "scratch": MADDPG alone sets the speeds; TD3's critics, a longer horizon than the
-    # field default (gamma 0.99: a USV's timing pays off tens of decisions later) and a shaped reward that
-    # charges the UAV's energy four times the env's default plus its cruise beyond best-range efficiency.
-    "scratch": MADDPGConfig(gamma=0.99, td3=True, noise_final_sigma=0.02,
-                            env={"energy_weight": 40.0, "efficiency_weight": 40.0}),
+    # "scratch": the tuned settings, MADDPG alone setting the speeds
+    "scratch": _TUNED,
     # "default": the same, residual over the schedule planner (agents/residual.py): the networks correct
     # its speeds by up to +-0.5 of the action range.
-    "default": MADDPGConfig(gamma=0.99, td3=True, noise_final_sigma=0.02, base="planner", residual_scale=0.5,
-                            env={"energy_weight": 40.0, "efficiency_weight": 40.0}),
+    "default": replace(_TUNED, base="planner", residual_scale=0.5),
 }
 
 
@@ -322,13 +323,13 @@ class MADDPGLearner:
         self.noise = make_noise(c.noise, len(self.agents), self.sigma, self.algo.rng)
         if isinstance(self.noise, OUNoise):
             self.noise.theta = c.noise_theta
-        self._heading_ready = False
+        self._episode_ready = False
 
     def act(self, obs: dict, infos: dict, explore: bool) -> dict[str, np.ndarray]:
-        if not self._heading_ready:
+        if not self._episode_ready:
             self.heading.reset(self.env)
             self.residual.reset(self.env)
-            self._heading_ready = True
+            self._episode_ready = True
         base = self.residual.base_actions(obs, infos)
         if explore and self.episode < self.config.warmup_episodes:
             net = self.algo.rng.uniform(-1.0, 1.0, (len(self.agents), 1))
