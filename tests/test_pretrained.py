@@ -39,3 +39,14 @@ def test_shipped_maddpg_policy_reads_every_usv_and_lands(name):
     m = run_episode(env, load_policy(name, env), seed=10_000)
     env.close()
     assert m["success"] and m["usvs_read"] == 3 and m["uav_landed"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_policy_was_made_with_todays_preset(name):
+    """A preset changed without retraining would leave a shipped policy that its own command no longer makes."""
+    import importlib
+
+    config = json.loads((PRETRAINED / name / "config.json").read_text())
+    preset = importlib.import_module(f"agents.{config['algo']}").preset
+    today = preset(config["preset"], episodes=config["hyperparameters"]["episodes"], seed=config["seed"])
+    assert json.loads(json.dumps(today.to_json())) == config["hyperparameters"]
