@@ -88,8 +88,9 @@ PRESETS = {
     # "scratch": the tuned settings, MADDPG alone setting the speeds
     "scratch": _TUNED,
     # "default": the same, residual over the schedule planner (agents/residual.py): the networks correct
-    # its speeds by up to +-0.5 of the action range.
-    "default": replace(_TUNED, base="planner", residual_scale=0.5),
+    # its speeds by up to +-0.25 of the action range (+-0.5 learned to keep the planner's schedule but
+    # spent 3-4 % more energy than the planner; +-0.25 spends less on the paper replica)
+    "default": replace(_TUNED, base="planner", residual_scale=0.25),
 }
 
 

@@ -272,13 +272,16 @@ def part_train(args, bar: tqdm) -> dict[str, Any]:
         if not cfg_file.exists():
             continue
         config = json.loads(cfg_file.read_text())
-        node = {"shipped": retrain(config["command"], quick, args.train_seeds)}
-        shipped_sha = hashlib.sha256((shipped(sc) / "policy.pt").read_bytes()).hexdigest()
-        node["shipped"]["reproduces_shipped_policy"] = node["shipped"].get("policy_sha256") == shipped_sha
-        bar.update(1)
-        for variant in ("scratch", "paper") if sc == "rendezvous-paper" else ("scratch",):
-            node[variant] = retrain(config["command"], [*quick, "--preset", variant], args.train_seeds)
+        node = {}
+        if "shipped" in args.train_variants:
+            node["shipped"] = retrain(config["command"], quick, args.train_seeds)
+            shipped_sha = hashlib.sha256((shipped(sc) / "policy.pt").read_bytes()).hexdigest()
+            node["shipped"]["reproduces_shipped_policy"] = node["shipped"].get("policy_sha256") == shipped_sha
             bar.update(1)
+        for variant in ("scratch", "paper") if sc == "rendezvous-paper" else ("scratch",):
+            if variant in args.train_variants:
+                node[variant] = retrain(config["command"], [*quick, "--preset", variant], args.train_seeds)
+                bar.update(1)
         out[sc] = node
     return out
 
@@ -329,12 +332,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--ensemble-seeds", type=int, default=20)
     ap.add_argument("--train-seeds", type=int, default=20, help="noisy seeds to evaluate a retrained policy")
     ap.add_argument("--train-seed", type=int, default=0)
+    ap.add_argument("--train-variants", default="shipped,scratch,paper",
+                    help="part train: which of shipped, scratch, paper to retrain (comma-separated)")
     ap.add_argument("--update-reps", type=int, default=300)
     ap.add_argument("--quick", action="store_true", help="a smoke run: few seeds, tiny trainings, temporary file")
     ap.add_argument("--out", type=Path, default=None)
     argv = sys.argv[1:] if argv is None else argv
     args = ap.parse_args(argv)
     parts = [p for p in args.parts.split(",") if p]
+    args.train_variants = [v for v in args.train_variants.split(",") if v]
+    for v in args.train_variants:
+        if v not in ("shipped", "scratch", "paper"):
+            ap.error(f"--train-variants: unknown variant {v!r}; variants are shipped, scratch, paper")
     for p in parts:
         if p not in PARTS:
             ap.error(f"--parts: unknown part {p!r}; parts are {', '.join(PARTS)}")
@@ -351,7 +360,8 @@ def main(argv: list[str] | None = None) -> None:
                    "quick": args.quick})
     n_eval = len(SCENARIOS) * len(COMMS) * 2 * (args.seeds + args.noise_free_seeds)  # x 2: maddpg and planner
     total = {"eval": n_eval, "ensemble": 2 * args.ensemble_episodes + 4 * args.ensemble_seeds,
-             "train": 2 * len(SCENARIOS) + 1, "updates": 2 * args.update_reps}
+             "train": sum(len(SCENARIOS) if v != "paper" else 1 for v in args.train_variants),
+             "updates": 2 * args.update_reps}
     with tqdm(total=sum(total[p] for p in parts), unit="unit", desc="bench maddpg", file=sys.stderr) as bar:
         for p in parts:
             bar.set_postfix(part=p)
