@@ -113,6 +113,14 @@ def summarize(runs: list[dict]) -> dict[str, Any]:
                                                          "mission_time_s")}}
 
 
+def brief(runs: list[dict]) -> dict[str, float]:
+    """Success and the UAV's means over a short evaluation."""
+    return {"success_rate": float(np.mean([bool(r["success"]) for r in runs])),
+            "usvs_read_mean": float(np.mean([r["usvs_read"] for r in runs])),
+            "uav_energy_wh_mean": float(np.mean([r["uav_energy_wh"] for r in runs])),
+            "uav_distance_km_mean": float(np.mean([r["uav_distance_km"] for r in runs]))}
+
+
 def identical(runs: list[dict]) -> bool:
     first = {k: v for k, v in runs[0].items() if k != "seed"}
     return all({k: v for k, v in r.items() if k != "seed"} == first for r in runs[1:])
@@ -205,10 +213,7 @@ def short_training(scenario: str, episodes: int, ensemble: int, seed: int, eval_
         policy.k = k
         rs = [run_episode(env, policy, EVAL_SEED + i) for i in range(eval_seeds)]
         bar.update(eval_seeds)
-        subs.append({"k": k, "success_rate": float(np.mean([bool(r["success"]) for r in rs])),
-                     "usvs_read_mean": float(np.mean([r["usvs_read"] for r in rs])),
-                     "uav_energy_wh_mean": float(np.mean([r["uav_energy_wh"] for r in rs])),
-                     "uav_distance_km_mean": float(np.mean([r["uav_distance_km"] for r in rs]))})
+        subs.append({"k": k, **brief(rs)})
     env.close()
     sets_args = [x for k, v in sets.items() for x in ("--set", f"{k}={v}")]
     command = shlex.join(["seaair", "train", scenario, "--algo", "maddpg", "--episodes", str(episodes), "--seed",
@@ -254,10 +259,7 @@ def retrain(command: str, extra: list[str], train_seeds: int) -> dict[str, Any]:
     return {"command": shown, "train_wall_s": round(wall, 1), "train_wall_min": round(wall / 60.0, 1),
             "within_30_min": wall <= 1800.0, "load_avg_before": load0, "load_avg_after": load1,
             "policy_sha256": digest,
-            "eval": {"episodes": train_seeds, "success_rate": float(np.mean([bool(r["success"]) for r in rs])),
-                     "usvs_read_mean": float(np.mean([r["usvs_read"] for r in rs])),
-                     "uav_energy_wh_mean": float(np.mean([r["uav_energy_wh"] for r in rs])),
-                     "uav_distance_km_mean": float(np.mean([r["uav_distance_km"] for r in rs]))}}
+            "eval": {"episodes": train_seeds, **brief(rs)}}
 
 
 def part_train(args, bar: tqdm) -> dict[str, Any]:

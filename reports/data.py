@@ -484,8 +484,11 @@ def load_training(trace: Trace) -> TrainingData:
         # Eval messages carry their metrics either at the top level or in a "metrics" object.
         evals = {k[len("metrics."):] if k.startswith("metrics.") else k: v for k, v in cols.items()}
         evals.pop("time", None)
-    eval_rewards = {int(p["episode"]): (float(p.get("control_period_s", 1.0)), np.asarray(p["reward"], dtype=float))
-                    for _, p in trace.messages(TRAIN_EVAL_REWARDS)} if TRAIN_EVAL_REWARDS in trace.topics else {}
+    eval_rewards = {}
+    if TRAIN_EVAL_REWARDS in trace.topics:
+        for _, p in trace.messages(TRAIN_EVAL_REWARDS):
+            eval_rewards[int(p["episode"])] = (float(p.get("control_period_s", 1.0)),
+                                               np.asarray(p.get("reward", []), dtype=float))
     scenario = meta.get("seaair.scenario", {}).get("name") or training.get("scenario") or config.get("scenario")
     return TrainingData(
         path=trace.path, complete=trace.complete, problem=_local(trace.problem, trace.path),
