@@ -3,16 +3,20 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
-FMUS   := build/fmus/Eddy.fmu build/fmus/USV.fmu build/fmus/UAV.fmu
+# The model FMUs go where the shipped systems refer to them (SSP layout: resources/ beside the .ssd files);
+# a wheel installs them at the same place inside the package.
+FMU_DIR := scenarios/systems/resources
+FMUS   := $(FMU_DIR)/Eddy.fmu $(FMU_DIR)/USV.fmu $(FMU_DIR)/UAV.fmu
 # Test fixtures (fmus/testing), not models: `make SEAAIR_TEST_FMUS=OFF fmus` leaves them out.
 SEAAIR_TEST_FMUS ?= ON
 TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu)
 FMU_SOURCES := $(shell find fmus -type f 2>/dev/null)
 
-.PHONY: all venv fmus test demo bench lint clean
+.PHONY: all venv fmus test test-fast demo bench lint wheel clean
 
 all: fmus
 
+# Editable install: the checkout's folders are the seaair.* packages (no CMake run; `make fmus` builds).
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -24,7 +28,8 @@ venv: $(STAMP)
 # The FMI headers come from the installed fmpy (its c-code folder).
 $(FMUS) $(TEST_FMUS) &: $(STAMP) $(FMU_SOURCES)
 	cmake -S fmus -B build/cmake -DCMAKE_BUILD_TYPE=Release -DPython3_EXECUTABLE=$(abspath $(BIN)/python) \
-	      -DFMU_OUTPUT_DIR=$(abspath build/fmus) -DSEAAIR_TEST_FMUS=$(SEAAIR_TEST_FMUS) >/dev/null
+	      -DFMU_OUTPUT_DIR=$(abspath $(FMU_DIR)) -DTEST_FMU_OUTPUT_DIR=$(abspath build/fmus/testing) \
+	      -DSEAAIR_TEST_FMUS=$(SEAAIR_TEST_FMUS) >/dev/null
 	cmake --build build/cmake --parallel 2
 	@touch $(FMUS) $(TEST_FMUS)
 
@@ -33,11 +38,19 @@ fmus: $(FMUS) $(TEST_FMUS)
 test: fmus
 	$(BIN)/python -m pytest -q
 
+# Everything but the wheel round trip (tests marked slow).
+test-fast: fmus
+	$(BIN)/python -m pytest -q -m 'not slow'
+
 lint: venv
-	$(BIN)/ruff check orchestrator agents reports bench tests
+	$(BIN)/ruff check seaair orchestrator agents reports bench tests
 
 demo: fmus
 	$(BIN)/seaair demo
+
+# A wheel with the FMUs compiled inside: dist/seaair-*.whl (pip install it anywhere, then `seaair demo`).
+wheel: venv
+	$(BIN)/python -m pip wheel --quiet --no-deps --no-build-isolation -w dist .
 
 # The benchmarks' extra (Stable-Baselines3 for bench/train.py), pinned like the rest so torch stays the CPU build.
 bench: fmus
@@ -45,4 +58,4 @@ bench: fmus
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf build out
+	rm -rf build out dist $(FMU_DIR)

@@ -42,7 +42,7 @@ class RandomPolicy:
 
 def load_policy(spec: str, env: Any) -> Policy:
     """`contour`, `planner`, `random`, or a trained policy: a folder or a name in agents/pretrained/."""
-    from orchestrator.envs.isotherm import IsothermEnv
+    from seaair.orchestrator.envs.isotherm import IsothermEnv
 
     mission1 = isinstance(env, IsothermEnv)
     if spec == "random":

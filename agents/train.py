@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from orchestrator.trace import TraceWriter
+from seaair.orchestrator.trace import TraceWriter
 
 from .checkpoint import save_policy
 from .evaluate import evaluate, json_safe

@@ -33,14 +33,13 @@ from multiprocessing import get_context  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from agents.policy import load_policy  # noqa: E402
-from orchestrator.envs import make  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from seaair.agents.policy import load_policy  # noqa: E402
+from seaair.orchestrator.envs import make  # noqa: E402
+from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 
 RESULT = ROOT / "bench" / "results" / "baselines.json"
 MISSION1 = ("isotherm-paper", "isotherm-eddy")

@@ -2,7 +2,7 @@
 
 Batch: isotherm-paper with the contour tracker, 8 seeds, duration shortened so one run (its own Python
 process: start, imports, scenario, co-simulation, trace) takes about 1-2 s. Each repeat runs the whole
-batch into a fresh folder (nothing skipped), through orchestrator.batch.run_batch exactly as
+batch into a fresh folder (nothing skipped), through seaair.batch.run_batch exactly as
 `seaair batch` does; the worker counts alternate between repeats so that a drift in machine load hits
 both. Medians over the repeats. Target: 2 workers >= 1.7x the runs/s of 1 (on 2 cores). Each
 configuration also reports the CPU seconds its batch got per wall second ("cores_used"), which shows
@@ -20,15 +20,13 @@ import platform
 import resource
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from orchestrator.batch import run_batch  # noqa: E402
+from seaair.batch import run_batch  # noqa: E402
 
 SCENARIO = "isotherm-paper"
 POLICY = "contour"

@@ -38,14 +38,13 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import fmpy  # noqa: E402
 import numpy as np  # noqa: E402
 from fmpy import fmi2  # noqa: E402
 
-from orchestrator.fmu import describe  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from seaair.orchestrator.fmu import describe  # noqa: E402
+from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 
 SCENARIO = "rendezvous-paper"
 TARGET_RATIO = 1.5

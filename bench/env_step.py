@@ -19,17 +19,15 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from orchestrator.envs import make  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from seaair.orchestrator.envs import make  # noqa: E402
+from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 
 RESULT = ROOT / "bench" / "results" / "env_step.json"
 SCENARIOS = ("isotherm-paper", "isotherm-eddy", "rendezvous-paper", "rendezvous-eddy")

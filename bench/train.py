@@ -65,17 +65,16 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from agents.ddpg import DDPGLearner, preset  # noqa: E402
-from agents.evaluate import json_safe, run_episode  # noqa: E402
-from agents.train import train  # noqa: E402
-from orchestrator.envs import make, make_gym  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from seaair.agents.ddpg import DDPGLearner, preset  # noqa: E402
+from seaair.agents.evaluate import json_safe, run_episode  # noqa: E402
+from seaair.agents.train import train  # noqa: E402
+from seaair.orchestrator.envs import make, make_gym  # noqa: E402
+from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 
 SCENARIO = "isotherm-paper"
 PAPER_MILESTONES = (110, 210, 410, 610, 710, 910)
@@ -242,7 +241,7 @@ def run_sb3(condition: str, steps: int, duration: float, seed: int, bar: tqdm) -
 
 
 def run_contour(condition: str) -> dict[str, Any]:
-    from agents.baselines.contour import ContourTracker
+    from seaair.agents.baselines.contour import ContourTracker
 
     t0 = time.monotonic()
     ev = evaluate_policy(ContourTracker(), condition, {})

@@ -50,18 +50,17 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from agents.evaluate import json_safe, run_episode  # noqa: E402
-from agents.maddpg import MADDPG, MADDPGLearner, preset  # noqa: E402
-from agents.policy import PRETRAINED, load_policy, policy_env_overrides  # noqa: E402
-from agents.train import train  # noqa: E402
-from orchestrator.envs import make  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
+from seaair.agents.evaluate import json_safe, run_episode  # noqa: E402
+from seaair.agents.maddpg import MADDPG, MADDPGLearner, preset  # noqa: E402
+from seaair.agents.policy import PRETRAINED, load_policy, policy_env_overrides  # noqa: E402
+from seaair.agents.train import train  # noqa: E402
+from seaair.orchestrator.envs import make  # noqa: E402
+from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 
 RESULT = ROOT / "bench" / "results" / "maddpg.json"
 SCENARIOS = ("rendezvous-paper", "rendezvous-eddy")

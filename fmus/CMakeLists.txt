@@ -1,6 +1,6 @@
-# Builds each model into an FMI 2.0 co-simulation FMU: build/fmus/<Name>.fmu with modelDescription.xml
+# Builds each model into an FMI 2.0 co-simulation FMU: <FMU_OUTPUT_DIR>/<Name>.fmu with modelDescription.xml
 # (generated from the model's variable table), binaries/<platform>/<Name>.so and sources/.
-# With SEAAIR_TEST_FMUS (default ON), also the test fixtures of testing/ into build/fmus/testing/.
+# With SEAAIR_TEST_FMUS (default ON), also the test fixtures of testing/ into TEST_FMU_OUTPUT_DIR.
 cmake_minimum_required(VERSION 3.16)
 project(seaair_fmus C)
 
@@ -28,6 +28,11 @@ if(NOT EXISTS ${FMI_HEADERS_DIR}/fmi2Functions.h)
 endif()
 
 set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmus CACHE PATH "Where the .fmu files go")
+set(TEST_FMU_OUTPUT_DIR ${FMU_OUTPUT_DIR}/testing CACHE PATH "Where the test-fixture .fmu files go")
+# A wheel (scikit-build-core) installs the FMUs where the shipped systems refer to them: the SSP layout,
+# resources/ beside the .ssd files, inside the seaair package.
+option(SEAAIR_INSTALL_FMUS "Install the model FMUs (for a Python wheel)" OFF)
+set(SEAAIR_FMU_INSTALL_DIR seaair/scenarios/systems/resources CACHE STRING "Install folder of the FMUs")
 set(FMI_HEADERS fmi2Functions.h fmi2FunctionTypes.h fmi2TypesPlatform.h)
 set(COMMON_HEADERS fmu_model.h fmu_units.h ode.h)
 set(FMU_PLATFORM linux64)
@@ -92,6 +97,9 @@ function(add_fmu NAME SOURCE)
     COMMENT "Packaging ${fmu}"
     VERBATIM)
   add_custom_target(${NAME}_fmu ALL DEPENDS ${fmu})
+  if(SEAAIR_INSTALL_FMUS)
+    install(FILES ${fmu} DESTINATION ${SEAAIR_FMU_INSTALL_DIR})
+  endif()
 endfunction()
 
 add_fmu(USV usv/usv.c)
@@ -99,8 +107,8 @@ add_fmu(Eddy eddy/eddy.c)
 add_fmu(UAV uav/uav.c)
 
 # Test fixtures (a partner-style FMI 2.0 USV with fault injection, a minimal FMI 3.0 FMU), packaged apart
-# into <FMU_OUTPUT_DIR>/testing/: see testing/CMakeLists.txt. They are not models and are not shipped.
-option(SEAAIR_TEST_FMUS "Also build the test-fixture FMUs of fmus/testing into FMU_OUTPUT_DIR/testing" ON)
+# into TEST_FMU_OUTPUT_DIR: see testing/CMakeLists.txt. They are not models and are not shipped.
+option(SEAAIR_TEST_FMUS "Also build the test-fixture FMUs of fmus/testing into TEST_FMU_OUTPUT_DIR" ON)
 if(SEAAIR_TEST_FMUS)
   add_subdirectory(testing)
 endif()

@@ -1,6 +1,6 @@
 """seaair reports: metrics, figures and PDF reports made from MCAP traces.
 
-    from reports import make_report
+    from seaair.reports import make_report
     result = make_report("out/isotherm-paper-seed1.mcap", "report.pdf", figures_dir="figs")
 
 One entry point for every kind of input: a run trace (plain or mission), a training trace, a batch
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from orchestrator.trace import TraceError, read_trace
+from seaair.orchestrator.trace import TraceError, read_trace
 
 from .pdf import Page, write_pdf
 

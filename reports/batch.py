@@ -104,7 +104,7 @@ def _text(v: Any) -> str:
 
 
 def load_batch(folder: str | Path) -> BatchData:
-    """Read ``folder/summary.json`` (written by ``orchestrator.batch``)."""
+    """Read ``folder/summary.json`` (written by ``seaair.batch``)."""
     folder = Path(folder)
     path = folder / "summary.json"
     try:

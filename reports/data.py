@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from orchestrator.trace import Trace
+from seaair.orchestrator.trace import Trace
 
 if sys.version_info >= (3, 11):
     import tomllib

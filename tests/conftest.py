@@ -6,12 +6,14 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FMU_DIR = ROOT / "build" / "fmus"
 SCENARIOS = ROOT / "scenarios"
+FMU_DIR = SCENARIOS / "systems" / "resources"  # where `make fmus` puts the models (the systems' SSP resources)
+TEST_FMU_DIR = ROOT / "build" / "fmus" / "testing"
 
 
 def built_fmu(name: str) -> Path:
-    path = FMU_DIR / f"{name}.fmu"
+    path = (TEST_FMU_DIR / name.removeprefix("testing/") if name.startswith("testing/") else FMU_DIR / name)
+    path = path.with_name(path.name + ".fmu")
     if not path.exists():
         pytest.fail(f"{path} is missing: build the FMUs first with `make fmus`")
     return path

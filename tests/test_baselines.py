@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from agents.baselines.planner import IsothermModel, SchedulePlanner
-from agents.hybrid import speed_action
-from agents.policy import load_policy
-from orchestrator.envs import make
-from orchestrator.scenario import load_scenario
+from seaair.agents.baselines.planner import IsothermModel, SchedulePlanner
+from seaair.agents.hybrid import speed_action
+from seaair.agents.policy import load_policy
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.scenario import load_scenario
 
 
 def run_episode(env, policy, seed: int) -> dict:

@@ -1,4 +1,4 @@
-"""Scenario batches (orchestrator.batch): seeds x grid expansion, run ids, crash isolation, timeouts,
+"""Scenario batches (seaair.batch): seeds x grid expansion, run ids, crash isolation, timeouts,
 retries, resume after an interruption, a Dask cluster giving the local pool's summary, and summary rows
 that agree with the runs' traces."""
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 from conftest import ROOT
 
-from orchestrator import batch_cli
-from orchestrator.batch import (
+from seaair import batch_cli
+from seaair.batch import (
     BatchError,
     BatchResult,
     expand,
@@ -27,7 +27,7 @@ from orchestrator.batch import (
     read_summary,
     run_batch,
 )
-from orchestrator.trace import read_trace
+from seaair.orchestrator.trace import read_trace
 
 ISOTHERM_SSD = ROOT / "scenarios" / "systems" / "isotherm.ssd"
 PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
@@ -207,7 +207,7 @@ def test_a_run_past_its_timeout_is_killed(tmp_path, partner_usv_fmu):
 
 def test_an_interrupted_batch_resumes_without_redoing_finished_runs(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "orchestrator.batch_cli", "batch", "isotherm-paper", "--seeds", "0:5",
+    cmd = [sys.executable, "-m", "seaair.batch_cli", "batch", "isotherm-paper", "--seeds", "0:5",
            "--set", "duration=300", "--policy", "contour", "--workers", "1", "--no-report", "-q", "--out", str(out)]
     # its own session, so that SIGINT to its group is a Ctrl-C in a terminal: batch and runs alike
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -283,20 +283,22 @@ def test_a_crash_on_a_dask_worker_costs_only_that_run(dask_scheduler, faults, tm
 # ---- the PDF report --------------------------------------------------------------------------------------
 
 
-def test_the_report_is_made_from_the_batch_folder_or_skipped_with_a_note(tmp_path, monkeypatch, capsys):
-    import types
+def test_the_report_is_made_from_the_batch_folder_and_a_failing_report_is_only_said(tmp_path, monkeypatch, capsys):
+    import seaair.reports
+    from seaair.batch import make_batch_report
 
-    from orchestrator.batch import make_batch_report
+    def broken(src, output):
+        raise RuntimeError("no fonts")
 
-    monkeypatch.setitem(sys.modules, "reports", None)  # not importable
+    monkeypatch.setattr(seaair.reports, "make_report", broken)
     assert make_batch_report(tmp_path) is None
-    assert "no PDF report" in capsys.readouterr().out
+    assert "the PDF report failed (RuntimeError: no fonts); the summary is in" in capsys.readouterr().err
     calls = []
 
     def make_report(src, output):
         calls.append((Path(src), Path(output)))
         Path(output).write_bytes(b"%PDF-1.4\n")
 
-    monkeypatch.setitem(sys.modules, "reports", types.SimpleNamespace(make_report=make_report))
+    monkeypatch.setattr(seaair.reports, "make_report", make_report)
     assert make_batch_report(tmp_path) == tmp_path / "report.pdf"
     assert calls == [(tmp_path, tmp_path / "report.pdf")]

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from conftest import ROOT, built_fmu
 
-from orchestrator import cli
-from orchestrator.trace import read_trace
+from seaair import cli
+from seaair.orchestrator.trace import read_trace
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -50,7 +50,7 @@ def test_seaair_simulate_usv_equals_fmpy(tmp_path):
     off h by an ulp now and then; the master steps by exactly h. So the values agree to rounding here,
     and bit for bit where h is a binary fraction (the next tests)."""
     seaair = Path(sys.executable).with_name("seaair")
-    cmd = [str(seaair)] if seaair.exists() else [sys.executable, "-m", "orchestrator.cli"]
+    cmd = [str(seaair)] if seaair.exists() else [sys.executable, "-m", "seaair"]
     fmu = built_fmu("USV")
     done = subprocess.run([*cmd, "simulate", str(fmu)], cwd=tmp_path, capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})

@@ -10,7 +10,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from agents.ddpg import DDPG, PRESETS, DDPGConfig, DDPGLearner, preset
+from seaair.agents.ddpg import DDPG, PRESETS, DDPGConfig, DDPGLearner, preset
 
 torch.set_num_threads(1)
 

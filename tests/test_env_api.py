@@ -12,8 +12,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from orchestrator.envs import make, make_gym
-from orchestrator.scenario import load_scenario
+from seaair.orchestrator.envs import make, make_gym
+from seaair.orchestrator.scenario import load_scenario
 
 ISO_VARIANTS = list(itertools.product(["paper", "onboard"], ["paper", "shaped"], [False, True]))
 RDV_VARIANTS = list(itertools.product(["full", "paper"], ["shaped", "paper", "paper-local"], ["ideal", "beidou"]))

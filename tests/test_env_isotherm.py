@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.envs import make
-from orchestrator.scenario import load_scenario
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.scenario import load_scenario
 
 # The paper replica's eddy (scenarios/isotherm-paper.toml, the Eddy FMU's defaults): centre (300, 200) m,
 # semi-axes 300 m x 150 m, 15 degC at the centre falling linearly to 10 degC on the ellipse.
@@ -144,7 +144,7 @@ def test_metrics_on_the_true_isotherm(direction):
 def test_contour_baseline_acquires_and_laps_the_isotherm():
     """The gradient-free contour tracker, noise-free, from the scenario's start: acquires the 10 degC
     isotherm and completes a lap within the scenario's 1200 s."""
-    from agents.policy import load_policy
+    from seaair.agents.policy import load_policy
 
     env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0}))
     policy = load_policy("contour", env)

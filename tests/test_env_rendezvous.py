@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-import orchestrator.envs.rendezvous as rendezvous
-from orchestrator.envs import make
-from orchestrator.envs.comms import REPORT, BeidouSchedule, Report, decode, encode
-from orchestrator.scenario import load_scenario
+import seaair.orchestrator.envs.rendezvous as rendezvous
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.envs.comms import REPORT, BeidouSchedule, Report, decode, encode
+from seaair.orchestrator.scenario import load_scenario
 
 UAV = "uav_0"
 USVS = ["usv_0", "usv_1", "usv_2"]
@@ -39,7 +39,7 @@ def distance(infos, u: str) -> float:
 def contour_episode(env, seed: int):
     """A whole episode under the paper's hybrid (contour heading + nominal speeds); per step the live agents
     before it, its (obs, rewards, terms, truncs, infos), the agents after it, and the events."""
-    from agents.policy import load_policy
+    from seaair.agents.policy import load_policy
 
     policy = load_policy("contour", env)
     policy.reset(env)

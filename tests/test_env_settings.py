@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from orchestrator.envs import make
-from orchestrator.envs.settings import IsothermSettings, RendezvousSettings, parse_settings
-from orchestrator.scenario import ScenarioError, load_scenario
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.envs.settings import IsothermSettings, RendezvousSettings, parse_settings
+from seaair.orchestrator.scenario import ScenarioError, load_scenario
 
 SYSTEMS = {"isotherm": (SCENARIOS / "systems" / "isotherm.ssd").as_posix(),
            "rendezvous": (SCENARIOS / "systems" / "rendezvous.ssd").as_posix()}

@@ -20,16 +20,16 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from conftest import FMU_DIR, ROOT
+from conftest import FMU_DIR, ROOT, TEST_FMU_DIR
 from fmpy.validation import validate_fmu
 
-from orchestrator import cli
-from orchestrator.fmu import Instance, describe, file_sha256
-from orchestrator.master import ComponentSpec, Master
-from orchestrator.runner import run_plain
-from orchestrator.scenario import ScenarioError, load_scenario
-from orchestrator.ssp import Connection
-from orchestrator.trace import read_trace
+from seaair import cli
+from seaair.orchestrator.fmu import Instance, describe, file_sha256
+from seaair.orchestrator.master import ComponentSpec, Master
+from seaair.orchestrator.runner import run_plain
+from seaair.orchestrator.scenario import ScenarioError, load_scenario
+from seaair.orchestrator.ssp import Connection
+from seaair.orchestrator.trace import read_trace
 
 ISOTHERM_SSD = ROOT / "scenarios" / "systems" / "isotherm.ssd"
 # our usv role's names -> PartnerUSV's names
@@ -74,7 +74,7 @@ def test_the_foreign_fmus_pass_fmpy_validation(fixture, request):
 
 def test_the_foreign_fmus_are_built_apart_from_the_shipped_models(partner_usv_fmu, counter3_fmu):
     assert {p.name for p in FMU_DIR.glob("*.fmu")}.isdisjoint({"PartnerUSV.fmu", "Counter3.fmu"})
-    assert partner_usv_fmu.parent == counter3_fmu.parent == FMU_DIR / "testing"
+    assert partner_usv_fmu.parent == counter3_fmu.parent == TEST_FMU_DIR
     for fmu in (partner_usv_fmu, counter3_fmu):
         info = describe(fmu)
         assert info.model_name not in ("Eddy", "USV", "UAV")
@@ -85,7 +85,7 @@ def test_the_foreign_fmus_are_built_apart_from_the_shipped_models(partner_usv_fm
 
 
 def test_check_refuses_the_partner_usv_without_aliases_listing_everything_missing(partner_usv_fmu):
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "check", str(partner_usv_fmu), "--role", "usv"],
+    proc = subprocess.run([sys.executable, "-m", "seaair", "check", str(partner_usv_fmu), "--role", "usv"],
                           capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert proc.returncode != 0
     problems = proc.stderr

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from agents.maddpg import MADDPG, AgentNets, MADDPGConfig, MADDPGLearner
-from agents.policy import load_policy
-from agents.train import train
-from orchestrator.envs import make
-from orchestrator.scenario import load_scenario
-from orchestrator.trace import read_trace
+from seaair.agents.maddpg import MADDPG, AgentNets, MADDPGConfig, MADDPGLearner
+from seaair.agents.policy import load_policy
+from seaair.agents.train import train
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.scenario import load_scenario
+from seaair.orchestrator.trace import read_trace
 
 torch.set_num_threads(1)
 

@@ -21,10 +21,10 @@ from conftest import SCENARIOS, built_fmu
 from fmpy.fmi2 import FMU2Slave
 from lxml import etree
 
-from orchestrator.fmu import describe
-from orchestrator.master import ComponentSpec, Master, MasterError
-from orchestrator.scenario import load_scenario
-from orchestrator.ssp import Connection
+from seaair.orchestrator.fmu import describe
+from seaair.orchestrator.master import ComponentSpec, Master, MasterError
+from seaair.orchestrator.scenario import load_scenario
+from seaair.orchestrator.ssp import Connection
 
 # A feedback loop of our own FMUs: the USV's position drives the eddy's probe 1, and the eddy's surface
 # current at the probe drives the USV (u_c, v_c). A small Gaussian eddy with a strong swirl, so that

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from agents.evaluate import run_episode
-from agents.policy import PRETRAINED, load_policy, policy_env_overrides
-from orchestrator.envs import make
-from orchestrator.scenario import load_scenario
+from seaair.agents.evaluate import run_episode
+from seaair.agents.policy import PRETRAINED, load_policy, policy_env_overrides
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.scenario import load_scenario
 
 SHIPPED = sorted(p.name for p in PRETRAINED.iterdir() if (p / "policy.pt").exists())
 
@@ -47,6 +47,6 @@ def test_shipped_policy_was_made_with_todays_preset(name):
     import importlib
 
     config = json.loads((PRETRAINED / name / "config.json").read_text())
-    preset = importlib.import_module(f"agents.{config['algo']}").preset
+    preset = importlib.import_module(f"seaair.agents.{config['algo']}").preset
     today = preset(config["preset"], episodes=config["hyperparameters"]["episodes"], seed=config["seed"])
     assert json.loads(json.dumps(today.to_json())) == config["hyperparameters"]

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.trace import TraceWriter, read_trace
-from reports import ReportError, make_report
-from reports.cli import main as report_main
-from reports.data import load_run
-from reports.figures_run import title_page
-from reports.style import moving_average
+from seaair.orchestrator.trace import TraceWriter, read_trace
+from seaair.reports import ReportError, make_report
+from seaair.report_cli import main as report_main
+from seaair.reports.data import load_run
+from seaair.reports.figures_run import title_page
+from seaair.reports.style import moving_average
 
 
 def pdf_pages(path: Path) -> int:
@@ -29,10 +29,10 @@ def pdf_pages(path: Path) -> int:
 
 
 def _mission_trace(path: Path, scenario: str, sets: dict) -> Path:
-    from agents.policy import load_policy
-    from orchestrator.envs import make
-    from orchestrator.runner import run_mission
-    from orchestrator.scenario import load_scenario
+    from seaair.agents.policy import load_policy
+    from seaair.orchestrator.envs import make
+    from seaair.orchestrator.runner import run_mission
+    from seaair.orchestrator.scenario import load_scenario
 
     env = make(load_scenario(scenario, sets))
     result = run_mission(env, load_policy("contour", env), path)
@@ -144,8 +144,8 @@ def test_training_report(tmp_path: Path) -> None:
     for title in ("Returns and episode lengths", "Q values and losses", "Reward per decision",
                   "Evaluation at checkpoints"):
         assert title in result.page_titles
-    from reports.data import load_training
-    from reports.figures_training import eval_rows
+    from seaair.reports.data import load_training
+    from seaair.reports.figures_training import eval_rows
 
     data = load_training(read_trace(trace))
     episodes, metrics = eval_rows(data)
@@ -163,7 +163,7 @@ def test_batch_report(tmp_path: Path) -> None:
     assert result.kind == "batch"
     for title in ("Completion and success rates", "Metric distributions per variant", "Failed runs"):
         assert title in result.page_titles
-    from reports.batch import load_batch
+    from seaair.reports.batch import load_batch
 
     batch = load_batch(folder)
     assert batch.grid_keys == ["eddy.noise_std"]

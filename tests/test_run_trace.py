@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from conftest import FMU_DIR, SCENARIOS
 
-from orchestrator.runner import run_plain
-from orchestrator.scenario import load_scenario
-from orchestrator.trace import parse_start_time, read_trace
+from seaair.orchestrator.runner import run_plain
+from seaair.orchestrator.scenario import load_scenario
+from seaair.orchestrator.trace import parse_start_time, read_trace
 
 DURATION = 20.0  # isotherm-paper: 200 steps of 0.1 s
 

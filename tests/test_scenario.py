@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from orchestrator.fmu import describe
-from orchestrator.scenario import (
+from seaair.orchestrator.fmu import describe
+from seaair.orchestrator.scenario import (
     DEFAULT_START_TIME,
     ScenarioError,
     find_scenario,

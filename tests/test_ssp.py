@@ -11,7 +11,7 @@ import pytest
 from conftest import SCENARIOS, built_fmu
 from fmpy import read_model_description
 
-from orchestrator.ssp import (
+from seaair.orchestrator.ssp import (
     Component,
     Connection,
     Connector,

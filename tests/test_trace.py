@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from orchestrator.foxglove_schemas import FOXGLOVE_SCHEMAS, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
-from orchestrator.trace import (
+from seaair.orchestrator.foxglove_schemas import FOXGLOVE_SCHEMAS, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
+from seaair.orchestrator.trace import (
     DEFAULT_START_TIME_NS,
     EVENT_SCHEMA,
     EVENTS_DETAIL_TOPIC,

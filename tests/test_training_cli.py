@@ -15,13 +15,13 @@ import pytest
 import torch
 from conftest import ROOT
 
-from agents.checkpoint import CheckpointError, load_trained_policy
-from agents.ddpg import DDPGConfig, DDPGLearner
-from agents.policy import load_policy
-from agents.train import train
-from orchestrator import cli
-from orchestrator.envs import make
-from orchestrator.scenario import load_scenario
+from seaair.agents.checkpoint import CheckpointError, load_trained_policy
+from seaair.agents.ddpg import DDPGConfig, DDPGLearner
+from seaair.agents.policy import load_policy
+from seaair.agents.train import train
+from seaair import cli
+from seaair.orchestrator.envs import make
+from seaair.orchestrator.scenario import load_scenario
 
 torch.set_num_threads(1)
 
@@ -219,7 +219,7 @@ def test_load_policy_and_the_cli_report_a_foreign_checkpoint(tmp_path, capsys):
 
 def seaair(*args: str) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("seaair")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "orchestrator.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "seaair"]
     return subprocess.run([*cmd, *args], cwd=ROOT, capture_output=True, text=True, timeout=120,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
 

@@ -1,8 +1,7 @@
 # Test fixtures, not models: FMUs written the way other exporters write them (one self-contained C file,
 # a hand-written modelDescription.xml, nothing from ../common), with fault injection, so that the
 # orchestrator is tested against FMUs it did not shape. They are packaged apart from the shipped models,
-# into <FMU_OUTPUT_DIR>/testing/<Name>.fmu, and no shipped system or scenario refers to them.
-set(TEST_FMU_OUTPUT_DIR ${FMU_OUTPUT_DIR}/testing)
+# into <TEST_FMU_OUTPUT_DIR>/<Name>.fmu, and no shipped system or scenario refers to them.
 
 foreach(h fmi3Functions.h fmi3FunctionTypes.h fmi3PlatformTypes.h)
   if(NOT EXISTS ${FMI_HEADERS_DIR}/${h})

@@ -20,8 +20,8 @@ def _sets(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .scenario import parse_sets
-    from .simulate import build_master, output_names, simulate, write_csv
+    from .orchestrator.scenario import parse_sets
+    from .orchestrator.simulate import build_master, output_names, simulate, write_csv
 
     master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time,
                                      sets=parse_sets(args.sets))
@@ -29,8 +29,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else Path(f"{Path(args.source).stem}.csv")
     try:
         if out.suffix == ".mcap":
-            from .recording import OutputRecorder
-            from .trace import TraceWriter
+            from .orchestrator.recording import OutputRecorder
+            from .orchestrator.trace import TraceWriter
 
             with TraceWriter(out) as trace:
                 master.start()
@@ -52,7 +52,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario, parse_sets
+    from .orchestrator.scenario import load_scenario, parse_sets
 
     sets = parse_sets(args.sets)
     if args.seed is not None:
@@ -60,16 +60,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, sets)
     trace = Path(args.trace) if args.trace else DEFAULT_OUT / f"{scenario.name}-seed{scenario.seed}.mcap"
     if args.policy is None:
-        from .runner import run_plain
+        from .orchestrator.runner import run_plain
 
         result = run_plain(scenario, trace, progress=not args.quiet)
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to "
               f"t = {result.sim_time:g} s with inputs at their start values (no --policy); trace {result.trace}")
     else:
-        from agents.policy import load_policy, policy_env_overrides
+        from seaair.agents.policy import load_policy, policy_env_overrides
 
-        from .envs import make
-        from .runner import run_mission
+        from .orchestrator.envs import make
+        from .orchestrator.runner import run_mission
 
         env = make(scenario, **policy_env_overrides(args.policy))
         policy = load_policy(args.policy, env)
@@ -101,20 +101,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from agents.train import train
+    from seaair.agents.train import train
 
-    from .envs import make
-    from .scenario import load_scenario, parse_sets
+    from .orchestrator.envs import make
+    from .orchestrator.scenario import load_scenario, parse_sets
 
     sets = parse_sets(args.sets)
     scenario = load_scenario(args.scenario, sets)
     out = Path(args.out)
     if args.algo == "ddpg":
-        from agents.ddpg import DDPGLearner as Learner
-        from agents.ddpg import preset
+        from seaair.agents.ddpg import DDPGLearner as Learner
+        from seaair.agents.ddpg import preset
     else:
-        from agents.maddpg import MADDPGLearner as Learner
-        from agents.maddpg import preset
+        from seaair.agents.maddpg import MADDPGLearner as Learner
+        from seaair.agents.maddpg import preset
     changes = {"seed": args.seed}
     if args.episodes is not None:
         changes["episodes"] = args.episodes
@@ -147,11 +147,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
-    from agents.evaluate import evaluate, json_safe
-    from agents.policy import load_policy, policy_env_overrides
+    from seaair.agents.evaluate import evaluate, json_safe
+    from seaair.agents.policy import load_policy, policy_env_overrides
 
-    from .envs import make
-    from .scenario import load_scenario, parse_sets
+    from .orchestrator.envs import make
+    from .orchestrator.scenario import load_scenario, parse_sets
 
     scenario = load_scenario(args.scenario, parse_sets(args.sets))
     env = make(scenario, **policy_env_overrides(args.policy))
@@ -167,8 +167,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from .fmu import describe
-    from .roles import check_role
+    from .orchestrator.fmu import describe
+    from .orchestrator.roles import check_role
 
     aliases = {}
     for item in args.alias:
@@ -191,11 +191,11 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from agents.policy import PRETRAINED, load_policy, policy_env_overrides
+    from seaair.agents.policy import PRETRAINED, load_policy, policy_env_overrides
 
-    from .envs import make
-    from .runner import run_mission
-    from .scenario import load_scenario
+    from .orchestrator.envs import make
+    from .orchestrator.runner import run_mission
+    from .orchestrator.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, {"duration": args.duration} if args.duration else None)
     policy_spec = args.policy
@@ -223,7 +223,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
               f"{m.get('uav_distance_km', nan):.1f} km, {'landed' if m.get('uav_landed') else 'NOT landed'}")
     print(f"demo: trace  {trace}")
     try:
-        from reports import make_report
+        from seaair.reports import make_report
     except ImportError:
         print("demo: no PDF report: the reports package is not available")
         return 0 if not result.error else 1
@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=str(DEFAULT_OUT / "demo"), help="output folder (default out/demo)")
     p.set_defaults(func=cmd_demo)
 
-    from reports.cli import register as register_report
+    from .report_cli import register as register_report
 
     from .batch_cli import register as register_batch
 
@@ -331,10 +331,10 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    from .fmu import FmuError
-    from .master import MasterError
-    from .scenario import ScenarioError
-    from .ssp import SspError
+    from .orchestrator.fmu import FmuError
+    from .orchestrator.master import MasterError
+    from .orchestrator.scenario import ScenarioError
+    from .orchestrator.ssp import SspError
 
     handled: tuple[type[BaseException], ...] = (ScenarioError, SspError, FmuError, MasterError, FileNotFoundError,
                                                  ValueError)

@@ -1,4 +1,4 @@
-"""`seaair batch`: the command line of orchestrator.batch. `register(subparsers)` adds it to a parser."""
+"""`seaair batch`: the command line of seaair.batch. `register(subparsers)` adds it to a parser."""
 from __future__ import annotations
 
 import argparse
@@ -65,7 +65,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_batch(args: argparse.Namespace) -> int:
     from .batch import parse_grid, parse_seeds, run_batch
-    from .scenario import parse_sets
+    from .orchestrator.scenario import parse_sets
 
     result = run_batch(args.scenario, out=args.out, seeds=parse_seeds(args.seeds), grid=parse_grid(args.grid),
                        sets=parse_sets(args.sets), policy=args.policy, workers=args.workers,
@@ -83,9 +83,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m orchestrator.batch_cli ...`: the batch command on its own, with seaair's error handling."""
+    """`python -m seaair.batch_cli ...`: the batch command on its own, with seaair's error handling."""
     from .batch import BatchError
-    from .scenario import ScenarioError
+    from .orchestrator.scenario import ScenarioError
 
     parser = argparse.ArgumentParser(prog="seaair")
     register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))

@@ -53,7 +53,7 @@ def default_output(source: Path) -> Path:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from . import ReportError, make_report
+    from .reports import ReportError, make_report
 
     source = Path(args.source)
     output = Path(args.output) if args.output else default_output(source)

@@ -1,6 +1,6 @@
 """Headless scenario batches: seeds x parameter grid, one crash-isolated process per run, resumable.
 
-    from orchestrator.batch import run_batch
+    from seaair.batch import run_batch
     result = run_batch("isotherm-paper", seeds=range(0, 8), grid={"eddy.noise_std": [0.0, 0.707]},
                        policy="contour", out="out/noise", workers=2)
 
@@ -10,7 +10,7 @@ folder skips every run whose summary row says "ok" and redoes the rest.
 
 Execution goes through a `concurrent.futures` executor: a local pool of N slots (`--workers`), or a
 Dask cluster's executor when a scheduler address is given. Either way every task (`run_task`) starts a
-fresh Python child (`python -m orchestrator.batch_worker`) for its run, so an FMU that segfaults, hangs
+fresh Python child (`python -m seaair.batch_worker`) for its run, so an FMU that segfaults, hangs
 or leaks takes down that run only; the task watches the child's exit status and wall clock and reports
 what happened. On Dask the task sends the trace back with its result, so the workers need the repository
 and FMUs at the same paths, but no storage shared with this machine.
@@ -117,7 +117,7 @@ def split_values(text: str) -> list[str]:
 
 def parse_grid(items: Sequence[str] | None) -> dict[str, list[Any]]:
     """`NAME=V1,V2,...` items (NAME: any --set name) -> {NAME: [values]}, values read as --set reads them."""
-    from .scenario import parse_value
+    from .orchestrator.scenario import parse_value
 
     grid: dict[str, list[Any]] = {}
     for item in items or []:
@@ -165,7 +165,7 @@ def expand(scenario: str | Path, *, seeds: Iterable[int] | None = None, grid: Ma
     """The runs of a batch: the cartesian product of the grid axes (in the order given) and the seeds
     (innermost). Without seeds, the scenario's own seed (or a --set seed=...). Every run's scenario is
     loaded here, so a bad name or value stops the batch before anything runs."""
-    from .scenario import ScenarioError, find_scenario, load_scenario
+    from .orchestrator.scenario import ScenarioError, find_scenario, load_scenario
 
     grid = dict(grid or {})
     sets = dict(sets or {})
@@ -277,7 +277,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         with open(log_path, "wb") as log:
             # stdin is a lifeline, never written: the child exits when it reads EOF, i.e. when this task's
             # process dies (a killed pool or Dask worker), so no orphan keeps running a dead batch's run.
-            proc = subprocess.Popen([sys.executable, "-m", "orchestrator.batch_worker", str(spec_path)],
+            proc = subprocess.Popen([sys.executable, "-m", "seaair.batch_worker", str(spec_path)],
                                     stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, env=_child_env())
             with _live_lock:
                 _live.add(proc)
@@ -607,23 +607,14 @@ def _execute(plan: list[RunSpec], out: Path, *, header: dict[str, Any], workers:
 
 
 def make_batch_report(out: Path, *, quiet: bool = False) -> Path | None:
-    """report.pdf from the summary and traces, when reports.make_report exists (imported lazily: reports
-    may be absent or still being built, and a batch's results must not depend on it)."""
-    try:
-        from reports import make_report
-    except Exception as exc:  # absent, or broken mid-edit: either way the batch's results stand
-        if not quiet:
-            print(f"batch: no PDF report (reports.make_report is not available: {type(exc).__name__}: {exc}); "
-                  f"the summary is in {out / 'summary.csv'}")
-        return None
+    """report.pdf from the summary and traces. A report problem never turns a finished batch into a failed
+    one: it is said, and the summary stands."""
+    from .reports import make_report
+
     pdf = out / "report.pdf"
     try:
         make_report(out, pdf)  # a folder with summary.json: the batch report
-    except ImportError as exc:  # reports is there, its batch pages not (yet)
-        if not quiet:
-            print(f"batch: no PDF report ({exc}); the summary is in {out / 'summary.csv'}")
-        return None
-    except Exception as exc:  # a report problem must not turn a finished batch into a failed one
+    except Exception as exc:
         print(f"batch: the PDF report failed ({type(exc).__name__}: {exc}); the summary is in "
               f"{out / 'summary.csv'}", file=sys.stderr)
         return None

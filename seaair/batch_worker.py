@@ -1,11 +1,11 @@
-"""The child process of one batch run: `python -m orchestrator.batch_worker SPEC.json`.
+"""The child process of one batch run: `python -m seaair.batch_worker SPEC.json`.
 
 SPEC.json holds scenario (path), overrides (--set pairs, seed included), seed, policy (or null), trace
 (where to write the MCAP) and result (where to write the outcome as JSON: status, error, metrics, steps,
-sim_time_s). orchestrator.batch starts one of these per run, so that whatever the run's FMUs do to their
+sim_time_s). seaair.batch starts one of these per run, so that whatever the run's FMUs do to their
 process (segfault, abort, hang, leak) stays in it; the parent reads the exit status and this result.
 
-With SEAAIR_LIFELINE=1 (as orchestrator.batch starts it), stdin is the parent's lifeline: it is never
+With SEAAIR_LIFELINE=1 (as seaair.batch starts it), stdin is the parent's lifeline: it is never
 written, and EOF on it means the parent is gone, so this process exits rather than finish a run no one
 will record.
 """
@@ -33,13 +33,13 @@ def _watch_lifeline() -> None:
             pass
         os._exit(LOST_PARENT_EXIT)
 
-    if os.environ.get("SEAAIR_LIFELINE") == "1":  # set by orchestrator.batch, which holds the other end
+    if os.environ.get("SEAAIR_LIFELINE") == "1":  # set by seaair.batch, which holds the other end
         threading.Thread(target=watch, name="lifeline", daemon=True).start()
 
 
 def run(spec: dict[str, Any]) -> dict[str, Any]:
-    from .runner import run_plain
-    from .scenario import load_scenario
+    from .orchestrator.runner import run_plain
+    from .orchestrator.scenario import load_scenario
 
     scenario = load_scenario(spec["scenario"], spec.get("overrides") or {})
     policy_spec = spec.get("policy")
@@ -47,10 +47,10 @@ def run(spec: dict[str, Any]) -> dict[str, Any]:
         result = run_plain(scenario, spec["trace"])
     else:
         # Like the CLI, this entry point may know agents; orchestrator's library modules never import them.
-        from agents.policy import load_policy
+        from seaair.agents.policy import load_policy
 
-        from .envs import make
-        from .runner import run_mission
+        from .orchestrator.envs import make
+        from .orchestrator.runner import run_mission
 
         env = make(scenario)
         policy = load_policy(policy_spec, env)
@@ -77,7 +77,7 @@ def _number(obj: Any) -> Any:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m orchestrator.batch_worker SPEC.json", file=sys.stderr)
+        print("usage: python -m seaair.batch_worker SPEC.json", file=sys.stderr)
         return 2
     _watch_lifeline()
     spec = json.loads(Path(argv[0]).read_text(encoding="utf-8"))

@@ -1,0 +1,1 @@
+"""seaair: placeholder during restructure."""
