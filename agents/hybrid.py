@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from seaair.orchestrator.envs.actions import speed_action
+
 
 class NominalSpeed:
     """Speeds that hold each vehicle at its nominal speed: the USVs' start speed, the UAV's best range."""
@@ -25,13 +27,6 @@ class NominalSpeed:
                 u0 = float(self.env.scenario.component(a).parameters.get("U0", 1.5))
                 out[a] = np.array([speed_action(u0, *self.env.limits[a])], dtype=np.float32)
         return out
-
-
-def speed_action(v: float, lo: float, hi: float) -> float:
-    """The action in [-1, 1] that commands speed v within [lo, hi]."""
-    if hi <= lo:
-        return 0.0
-    return float(np.clip(2.0 * (v - lo) / (hi - lo) - 1.0, -1.0, 1.0))
 
 
 class HybridPolicy:

@@ -315,9 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=str(DEFAULT_OUT / "demo"), help="output folder (default out/demo)")
     p.set_defaults(func=cmd_demo)
 
-    from .report_cli import register as register_report
-
     from .batch_cli import register as register_batch
+    from .report_cli import register as register_report
 
     register_report(sub)
     register_batch(sub)

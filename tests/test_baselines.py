@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from seaair.agents.baselines.planner import IsothermModel, SchedulePlanner
-from seaair.agents.hybrid import speed_action
 from seaair.agents.policy import load_policy
 from seaair.orchestrator.envs import make
+from seaair.orchestrator.envs.actions import speed_action
 from seaair.orchestrator.scenario import load_scenario
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from seaair.orchestrator.trace import TraceWriter, read_trace
-from seaair.reports import ReportError, make_report
 from seaair.report_cli import main as report_main
+from seaair.reports import ReportError, make_report
 from seaair.reports.data import load_run
 from seaair.reports.figures_run import title_page
 from seaair.reports.style import moving_average

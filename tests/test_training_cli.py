@@ -15,11 +15,11 @@ import pytest
 import torch
 from conftest import ROOT
 
+from seaair import cli
 from seaair.agents.checkpoint import CheckpointError, load_trained_policy
 from seaair.agents.ddpg import DDPGConfig, DDPGLearner
 from seaair.agents.policy import load_policy
 from seaair.agents.train import train
-from seaair import cli
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.scenario import load_scenario
 

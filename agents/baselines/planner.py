@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ..hybrid import speed_action
+from seaair.orchestrator.envs.actions import speed_action
 
 ON_DECK, TAKE_OFF, OUTBOUND, INBOUND = 0, 1, 2, 3  # the UAV's phases (orchestrator.envs.rendezvous)
 TWO_PI = 2.0 * math.pi

@@ -40,6 +40,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..scenario import Scenario, ScenarioError
+from .actions import action_speed
 from .base import MissionEnv
 from .comms import BeidouSchedule, DataLink, Report, decode, encode
 from .sensing import onboard_observation, sensor_info
@@ -212,14 +213,13 @@ class RendezvousEnv(MissionEnv):
         for a in self.agents:
             act = np.clip(np.asarray(actions[a], dtype=float).reshape(-1), -1.0, 1.0)
             if a == self.uav:
-                self.V_cmd = self.V_limits[0] + (act[0] + 1.0) / 2.0 * (self.V_limits[1] - self.V_limits[0])
+                self.V_cmd = action_speed(act[0], *self.V_limits)
                 self.uav_action_change = abs(act[0] - self.last_uav_action)
                 self.last_uav_action = float(act[0])
             else:
                 self.last_action[a] = float(act[0])
                 self.psi_cmd[a] = usv[a]["psi"] + self.direction[a] * act[0] * math.radians(s.heading_range_deg)
-                lo, hi = self.limits[a]
-                self.U_cmd[a] = lo + (act[1] + 1.0) / 2.0 * (hi - lo)
+                self.U_cmd[a] = action_speed(act[1], *self.limits[a])
         if self.uav not in self.agents:
             self.uav_action_change = 0.0
         self.usv_writer.write([v for u in self.usvs for v in (self.psi_cmd[u], self.U_cmd[u])])
