@@ -1,37 +1,84 @@
-"""Policy checkpoints: `policy.pt` (tensors only, loaded with torch.load(weights_only=True)) and
-`config.json` (algorithm, preset, hyper-parameters, scenario, the command that made it).
+"""Policy checkpoints on disk: a folder with `policy.pt` (tensors only, loaded with
+torch.load(weights_only=True)) and `config.json` (algorithm, preset, hyper-parameters, scenario, mission,
+the command that made it), and where shipped ones lie (`pretrained/`).
 
-A file that is not a seaair checkpoint is refused with a message saying what it is and what was expected.
+A file that is not a seaair checkpoint is refused with a message that names it and says what was expected.
 """
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from .evaluate import json_safe
+
 FORMAT = "seaair.policy/1"
+PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+ALGOS = ("ddpg", "maddpg")
 
 
 class CheckpointError(ValueError):
     pass
 
 
+def pretrained_names() -> list[str]:
+    return sorted(p.name for p in PRETRAINED.iterdir() if (p / "config.json").is_file()) if PRETRAINED.is_dir() else []
+
+
+def policy_folder(spec: str | Path) -> Path | None:
+    """The folder of a trained policy given as a path or a shipped name, or None when there is none."""
+    path = Path(spec)
+    if path.is_dir():
+        return path
+    shipped = PRETRAINED / str(spec)
+    return shipped if shipped.is_dir() and Path(str(spec)).name == str(spec) else None
+
+
 def save_policy(folder: Path, state: dict[str, Any], config: dict[str, Any]) -> None:
+    """Write policy.pt and config.json, each through a temporary file renamed on success."""
     folder.mkdir(parents=True, exist_ok=True)
     tmp = folder / "policy.pt.tmp"
     torch.save({"format": FORMAT, **state}, tmp)
     tmp.replace(folder / "policy.pt")
-    from .evaluate import json_safe
+    text = json.dumps(json_safe(config), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    tmp = folder / "config.json.tmp"
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, folder / "config.json")
 
-    (folder / "config.json").write_text(json.dumps(json_safe(config), indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+def read_config(folder: Path) -> dict[str, Any]:
+    """config.json of a policy folder, checked for what loading needs; errors name the file."""
+    cfg = Path(folder) / "config.json"
+    if not cfg.is_file():
+        raise CheckpointError(f"{folder} is not a seaair policy: it needs policy.pt and config.json")
+    try:
+        config = json.loads(cfg.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{cfg}: not valid JSON: {exc}") from None
+    if not isinstance(config, dict):
+        raise CheckpointError(f"{cfg}: expected a JSON object, got {type(config).__name__}")
+    if config.get("algo") not in ALGOS:
+        raise CheckpointError(f"{cfg}: key 'algo': expected one of {', '.join(ALGOS)}, got {config.get('algo')!r}")
+    hp = config.get("hyperparameters")
+    if not isinstance(hp, dict):
+        raise CheckpointError(f"{cfg}: key 'hyperparameters': expected an object, got {hp!r}")
+    hidden = hp.get("hidden")
+    if not (isinstance(hidden, list) and hidden and all(isinstance(h, int) and h > 0 for h in hidden)):
+        raise CheckpointError(f"{cfg}: key 'hyperparameters.hidden': expected a list of layer widths, got {hidden!r}")
+    if not isinstance(hp.get("env", {}), dict):
+        raise CheckpointError(f"{cfg}: key 'hyperparameters.env': expected an object of mission settings")
+    return config
 
 
 def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(tensors of policy.pt, config.json) of a policy folder."""
     folder = Path(folder)
-    pt, cfg = folder / "policy.pt", folder / "config.json"
-    if not pt.exists() or not cfg.exists():
+    config = read_config(folder)
+    pt = folder / "policy.pt"
+    if not pt.is_file():
         raise CheckpointError(f"{folder} is not a seaair policy: it needs policy.pt and config.json")
     try:
         state = torch.load(pt, map_location="cpu", weights_only=True)
@@ -41,23 +88,4 @@ def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         got = state.get("format") if isinstance(state, dict) else type(state).__name__
         raise CheckpointError(f"{pt} is not a seaair checkpoint: format {got!r}, expected {FORMAT!r}")
-    try:
-        config = json.loads(cfg.read_text())
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"{cfg} is not valid JSON: {exc}") from None
     return state, config
-
-
-def load_trained_policy(folder: Path, env: Any):
-    """The acting policy stored in a folder, for the env it will run in."""
-    state, config = load_policy_files(folder)
-    algo = config.get("algo")
-    if algo == "ddpg":
-        from .trained import DDPGPolicy
-
-        return DDPGPolicy.from_checkpoint(state, config, env, folder)
-    if algo == "maddpg":
-        from .trained import MADDPGPolicy
-
-        return MADDPGPolicy.from_checkpoint(state, config, env, folder)
-    raise CheckpointError(f"{folder}/config.json: unknown algo {algo!r} (expected ddpg or maddpg)")

@@ -32,12 +32,14 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .checkpoint import CheckpointError
 from .networks import Actor, Critic, soft_update
 from .noise import make_noise
 from .normalize import RunningNorm
@@ -261,9 +263,7 @@ class DDPGLearner:
     def describe(self) -> dict[str, Any]:
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim}
 
-    def policy(self):
-        from .trained import DDPGPolicy
-
+    def policy(self) -> DDPGPolicy:
         return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env)
 
     def policy_state(self) -> dict[str, Any]:
@@ -275,3 +275,53 @@ class DDPGLearner:
     def load_training_state(self, state: dict[str, Any]) -> None:
         self.algo.load_training_state(state)
         self.steps = int(state["steps"])
+
+
+# ---- the acting policy: actor and observation normalization, nothing else ----
+
+
+def load_actor(state: dict, prefix: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...], where: Path) -> Actor:
+    actor = Actor(obs_dim, act_dim, hidden)
+    try:
+        actor.load_state_dict(state[prefix])
+    except (KeyError, RuntimeError) as exc:
+        raise CheckpointError(f"{where}: the stored actor does not fit observation {obs_dim} / action {act_dim} "
+                              f"/ hidden {list(hidden)}: {str(exc).splitlines()[0][:200]}") from None
+    return actor
+
+
+def load_norm(state: dict, dim: int) -> RunningNorm | None:
+    if not state:
+        return None
+    n = RunningNorm(dim)
+    n.load_state_dict(state)
+    return n
+
+
+class DDPGPolicy:
+    """A mission-1 DDPG actor shared by every USV (also usable as mission 2's heading controller)."""
+
+    def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any]):
+        self.actor, self.norm, self.name, self.env_overrides = actor, norm, name, env_overrides
+        self.actor.eval()
+
+    @classmethod
+    def from_checkpoint(cls, state: dict, config: dict, folder: Path) -> DDPGPolicy:
+        hidden = tuple(config["hyperparameters"]["hidden"])
+        obs_dim, act_dim = int(config["obs_dim"]), int(config["act_dim"])
+        actor = load_actor(state, "actor", obs_dim, act_dim, hidden, folder)
+        return cls(actor, load_norm(state.get("obs_norm", {}), obs_dim), Path(folder).name,
+                   config["hyperparameters"].get("env", {}))
+
+    def reset(self, env: Any) -> None:
+        pass  # stateless: the observation carries everything
+
+    @torch.no_grad()
+    def act(self, observations, infos):
+        out = {}
+        for a, o in observations.items():
+            x = torch.as_tensor(np.asarray(o, dtype=np.float32))
+            if self.norm is not None:
+                x = self.norm(x)
+            out[a] = self.actor(x).numpy()
+        return out

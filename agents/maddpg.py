@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .baselines.contour import ContourTracker
+from .checkpoint import CheckpointError, load_policy_files, policy_folder
+from .ddpg import DDPGPolicy
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import ResidualSpeeds
@@ -372,9 +376,7 @@ class MADDPGLearner:
     def updates_done(self) -> int:
         return self.algo.updates
 
-    def policy(self):
-        from .trained import MADDPGPolicy
-
+    def policy(self) -> MADDPGPolicy:
         return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading,
                             ResidualSpeeds(self.config.base, self.config.residual_scale, self.agents), k=0)
 
@@ -392,13 +394,58 @@ class MADDPGLearner:
 def heading_controller(spec: str) -> Any:
     """The USVs' mission-1 heading controller: the contour tracker or a trained DDPG policy."""
     if spec == "contour":
-        from .baselines.contour import ContourTracker
-
         return ContourTracker()
-    from .checkpoint import load_trained_policy
-    from .policy import resolve_policy_path
-
-    path = resolve_policy_path(spec)
-    if path is None:
+    folder = policy_folder(spec)
+    if folder is None:
         raise ValueError(f"heading controller {spec!r}: use contour or a trained DDPG policy folder or name")
-    return load_trained_policy(path, None)
+    state, config = load_policy_files(folder)
+    if config["algo"] != "ddpg":
+        raise CheckpointError(f"heading controller {spec!r}: a {config['algo']} policy; expected a mission-1 "
+                              f"DDPG policy or contour")
+    return DDPGPolicy.from_checkpoint(state, config, folder)
+
+
+# ---- the acting policy: sub-policy k's actors, each USV's heading from its mission-1 controller ----
+
+
+class MADDPGPolicy:
+    """MADDPG speeds (sub-policy k) with each USV's heading from its mission-1 controller."""
+
+    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: ResidualSpeeds, k: int = 0,
+                 name: str = "maddpg"):
+        self.algo, self.agents, self.uav, self.heading, self.k, self.name = algo, agents, uav, heading, k, name
+        self.residual = residual
+
+    @classmethod
+    def from_checkpoint(cls, state: dict, config: dict, env: Any, folder: Path) -> MADDPGPolicy:
+        hp = dict(config["hyperparameters"])
+        hp["hidden"] = tuple(hp["hidden"])
+        cfg = MADDPGConfig(**{k: v for k, v in hp.items() if k in MADDPGConfig.__dataclass_fields__})
+        agents = list(config["agents"])
+        if env is not None and list(env.possible_agents) != agents:
+            raise CheckpointError(f"{folder}: trained for agents {agents}, the env has {list(env.possible_agents)}")
+        algo = MADDPG([int(d) for d in config["obs_dims"]], int(config["act_dim"]), cfg, buffers=False)
+        try:
+            for m, ms in zip(algo.nets, state["nets"]):
+                m.load_state_dict(ms)
+        except (KeyError, RuntimeError) as exc:
+            raise CheckpointError(f"{folder}: stored networks do not fit: {str(exc).splitlines()[0][:200]}") from None
+        return cls(algo, agents, agents[-1], heading_controller(config.get("heading", "contour")),
+                   ResidualSpeeds(cfg.base, cfg.residual_scale, agents), name=Path(folder).name)
+
+    def reset(self, env: Any) -> None:
+        self.heading.reset(env)
+        self.residual.reset(env)
+
+    def act(self, observations, infos):
+        base = self.residual.base_actions(observations, infos)
+        net = self.algo.act(self.k, stack(observations, self.agents, self.algo.obs_dim, self.residual, base))
+        speeds = self.residual.combine(net, base)
+        usvs = {a: infos[a]["heading_obs"] for a in observations if a != self.uav}
+        heads = self.heading.act(usvs, infos) if usvs else {}
+        out = {}
+        for i, a in enumerate(self.agents):
+            if a in observations:
+                out[a] = (np.array([speeds[i, 0]], dtype=np.float32) if a == self.uav else
+                          np.array([float(np.asarray(heads[a]).reshape(-1)[0]), speeds[i, 0]], dtype=np.float32))
+        return out

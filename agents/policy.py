@@ -3,16 +3,28 @@
 A policy sees what a PettingZoo env hands out - observations and infos per agent - and returns an
 action per live agent. `reset(env)` is called at the start of each episode, so a policy may read what is
 known before the mission (e.g. the rendezvous plan); it never steps or changes the env.
+
+A policy spec is a built-in controller (`contour`, `planner`, `random`) or a trained policy: a folder or
+the name of a shipped one in agents/pretrained/.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+from seaair.orchestrator.envs.isotherm import IsothermEnv
+
+from .checkpoint import PRETRAINED, CheckpointError, load_policy_files, policy_folder, pretrained_names, read_config
+
+BUILTIN = ("contour", "planner", "random")
+MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous"}
+
+__all__ = ["BUILTIN", "PRETRAINED", "Policy", "PolicyInfo", "RandomPolicy", "load_policy", "policy_env_overrides",
+           "policy_info"]
 
 
 class Policy(Protocol):
@@ -40,58 +52,74 @@ class RandomPolicy:
         return {a: self.rng.uniform(-1, 1, self.env.action_space(a).shape).astype(np.float32) for a in observations}
 
 
+@dataclass(frozen=True)
+class PolicyInfo:
+    """What a policy spec is, before anything is loaded: which missions it can act in, the mission settings
+    it was trained with, and for a trained one its folder and config."""
+
+    spec: str
+    missions: tuple[str, ...]  # the mission kinds ("isotherm", "rendezvous") it acts in
+    env: dict[str, Any] = field(default_factory=dict)  # mission settings the policy needs (its observation ...)
+    folder: Path | None = None
+    config: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def trained_on(self) -> str:
+        return str(self.config.get("scenario") or "?")
+
+
+def policy_info(spec: str) -> PolicyInfo:
+    """Describe a policy spec; an unknown one is refused with the list of what exists."""
+    if spec in BUILTIN:
+        return PolicyInfo(spec, ("rendezvous",) if spec == "planner" else ("isotherm", "rendezvous"))
+    folder = policy_folder(spec)
+    if folder is None:
+        raise ValueError(f"unknown policy {spec!r}: not {', '.join(BUILTIN)}, not a folder, and not a "
+                         f"pretrained policy ({', '.join(pretrained_names()) or 'none shipped'})")
+    config = read_config(folder)
+    return PolicyInfo(spec, (MISSION_OF_ALGO[config["algo"]],), _trained_env(config), folder, config)
+
+
+def _trained_env(config: dict[str, Any]) -> dict[str, Any]:
+    # its preset's mission settings; `seaair train --set mission.KEY=VALUE` adds those to both, older configs
+    # hold them only in `sets`
+    sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
+    return {**sets, **config["hyperparameters"].get("env", {})}
+
+
+def policy_env_overrides(spec: str) -> dict[str, Any]:
+    """Mission settings a policy was trained with (its observation variant must match)."""
+    return policy_info(spec).env
+
+
 def load_policy(spec: str, env: Any) -> Policy:
-    """`contour`, `planner`, `random`, or a trained policy: a folder or a name in agents/pretrained/."""
-    from seaair.orchestrator.envs.isotherm import IsothermEnv
+    """The acting policy for `env` (built-ins are made for the env's mission)."""
+    from .baselines.contour import ContourTracker
+    from .hybrid import HybridPolicy, NominalSpeed
 
     mission1 = isinstance(env, IsothermEnv)
     if spec == "random":
         return RandomPolicy(env.scenario.seed)
     if spec == "contour":
-        from .baselines.contour import ContourTracker
-
-        if mission1:
-            return ContourTracker()
-        from .hybrid import HybridPolicy, NominalSpeed
-
-        return HybridPolicy(ContourTracker(), NominalSpeed())
+        return ContourTracker() if mission1 else HybridPolicy(ContourTracker(), NominalSpeed())
     if spec == "planner":
         if mission1:
             raise ValueError("--policy planner is the mission-2 schedule planner; for mission 1 use contour")
-        from .baselines.contour import ContourTracker
         from .baselines.planner import SchedulePlanner
-        from .hybrid import HybridPolicy
 
         return HybridPolicy(ContourTracker(), SchedulePlanner())
-    path = Path(spec)
-    if not path.exists():
-        path = PRETRAINED / spec
-    if not path.exists():
-        known = sorted(p.name for p in PRETRAINED.iterdir() if p.is_dir()) if PRETRAINED.exists() else []
-        raise ValueError(f"unknown policy {spec!r}: not contour, planner or random, not a folder, and not a "
-                         f"pretrained policy ({', '.join(known) or 'none shipped'})")
-    from .checkpoint import load_trained_policy
-
-    return load_trained_policy(path, env)
+    info = policy_info(spec)
+    return load_trained_policy(info.folder, env)
 
 
-def resolve_policy_path(spec: str) -> Path | None:
-    """The folder of a trained policy spec, or None for the built-in controllers."""
-    if spec in ("contour", "planner", "random"):
-        return None
-    path = Path(spec)
-    return path if path.exists() else (PRETRAINED / spec if (PRETRAINED / spec).exists() else None)
+def load_trained_policy(folder: Path, env: Any) -> Policy:
+    """The acting policy stored in a folder, for the env it will run in."""
+    from .ddpg import DDPGPolicy
+    from .maddpg import MADDPGPolicy
 
-
-def policy_env_overrides(spec: str) -> dict[str, Any]:
-    """Mission settings a trained policy was trained with (its observation variant must match): its preset's
-    (`seaair train` adds those its command set with `--set mission.KEY=VALUE`; older configs may hold them
-    only in `sets`)."""
-    import json
-
-    path = resolve_policy_path(spec)
-    if path is None or not (path / "config.json").exists():
-        return {}
-    config = json.loads((path / "config.json").read_text())
-    sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
-    return {**sets, **config.get("hyperparameters", {}).get("env", {})}
+    state, config = load_policy_files(folder)
+    if config["algo"] == "ddpg":
+        return DDPGPolicy.from_checkpoint(state, config, folder)
+    if env is None:
+        raise CheckpointError(f"{folder}: a MADDPG policy is loaded for the env it acts in")
+    return MADDPGPolicy.from_checkpoint(state, config, env, folder)

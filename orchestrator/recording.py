@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .master import Master
-from .scenario import Scenario
+from .scenario import DEFAULT_START_TIME, Scenario
 from .trace import TraceWriter, parse_start_time, vehicle_entity
 
 VEHICLE_COLORS = {"usv": (0.1, 0.45, 0.85, 1.0), "uav": (0.9, 0.3, 0.1, 1.0)}
@@ -61,6 +61,24 @@ def open_run_trace(path: str | Path, scenario: Scenario, master: Master, **extra
         metadata=run_metadata(scenario, master, **extra),
         attachments=run_attachments(scenario),
     )
+
+
+def open_simulation_trace(path: str | Path, source: str | Path, master: Master, *, stop_time: float,
+                          sets: dict[str, Any]) -> TraceWriter:
+    """The trace of a plain simulation of an FMU or system (no scenario): the same metadata a run records,
+    with what was simulated in place of the resolved scenario, and the system file attached."""
+    source = Path(source)
+    metadata = {
+        "seaair.simulation": {"source": str(source.absolute()), "step_size": repr(master.step_size),
+                              "stop_time": repr(float(stop_time)), "sets": json.dumps(sets, sort_keys=True)},
+        "seaair.fmus": {name: json.dumps(ident, sort_keys=True) for name, ident in fmu_identities(master).items()},
+        "seaair.versions": versions(),
+        "seaair.invocation": {"mode": "simulate"},
+    }
+    attachments = ([(source.name, source.read_bytes(), "application/xml")]
+                   if source.suffix.lower() == ".ssd" and source.is_file() else [])
+    return TraceWriter(path, start_time_ns=parse_start_time(DEFAULT_START_TIME), metadata=metadata,
+                       attachments=attachments)
 
 
 _JSON_TYPES = {"real": "number", "integer": "integer", "boolean": "boolean"}

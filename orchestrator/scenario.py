@@ -19,14 +19,14 @@ duration, seed and a mission block, validated and resolved into what the master 
     [mission]                             # read by orchestrator.envs
     kind = "isotherm"
 
-Every error names the file, the key and what was expected.
+Every error names the file, the key and what was expected. The file's shape (keys, types) is declared in
+orchestrator.scenario_schema, which also exports it as JSON Schema; this module checks what needs the system
+file and the FMUs: files exist, pinned hashes, role contracts, parameters against the FMU's variables.
 """
 from __future__ import annotations
 
 import copy
-import difflib
 import math
-import string
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -38,41 +38,22 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .fmu import describe, file_sha256
+from .fmu import FmuInfo, describe, file_sha256
 from .master import ComponentSpec, Master
 from .roles import check_role, contract, role_of
-from .ssp import Connection, SspError, read_ssd
+from .scenario_schema import (
+    DEFAULT_START_TIME,
+    TABLES,
+    ComponentTable,
+    ScenarioError,
+    ScenarioFile,
+    expected_error,
+    unknown_key_error,
+    validate,
+)
+from .ssp import Connection, SspError, System, read_ssd
 
-DEFAULT_START_TIME = "2026-01-01T00:00:00Z"
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
-
-TOP_KEYS = {
-    "name": "a string",
-    "description": "a string",
-    "system": "a path to an .ssd or .ssp file, relative to the scenario",
-    "seed": "a non-negative integer",
-    "step_size": "a positive number of seconds",
-    "duration": "a positive number of seconds",
-    "start_time": 'a UTC timestamp such as "2026-01-01T00:00:00Z"',
-    "algorithm": '"jacobi" or "gauss-seidel"',
-    "parameters": 'a table of "component.variable" = value',
-    "components": "a table of component tables",
-    "mission": "a table",
-    "trace": "a table",
-}
-COMPONENT_KEYS = {
-    "source": "a path to an .fmu, relative to the scenario",
-    "aliases": "a table of our variable name = the FMU's variable name",
-    "sha256": "the FMU's SHA-256 as 64 hex digits",
-    "role": '"eddy", "usv" or "uav"',
-    "decimation": "an integer >= 1 (the component steps every N communication steps)",
-    "enabled": "true or false (false removes the component and its connections)",
-}
-TRACE_KEYS = {"decimation": "an integer >= 1 (keep every Nth step in the trace)"}
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be run; the message names the file, the key and what was expected."""
 
 
 @dataclass
@@ -148,14 +129,7 @@ def _where(path: Path | None) -> str:
 
 
 def _err(path: Path | None, key: str, expected: str, got: Any = None, *, show_got: bool = True) -> ScenarioError:
-    got_text = f", got {got!r}" if show_got else ""
-    return ScenarioError(f"{_where(path)}: key '{key}': expected {expected}{got_text}")
-
-
-def _unknown(path: Path | None, where: str, key: str, allowed: Mapping[str, str]) -> ScenarioError:
-    close = difflib.get_close_matches(key, list(allowed), n=1)
-    hint = f" (did you mean '{close[0]}'?)" if close else f"; allowed keys: {', '.join(allowed)}"
-    return ScenarioError(f"{_where(path)}: unknown key '{where}{key}'{hint}")
+    return expected_error(_where(path), key, expected, got, show_got=show_got)
 
 
 def _is_number(x: Any) -> bool:
@@ -211,11 +185,12 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Pat
     """NAME=VALUE overrides: a top-level key (seed, duration, ...), `mission.KEY` / `trace.KEY`, or a
     parameter `component.variable`."""
     raw = copy.deepcopy(raw)
+    settable = [k for k in ScenarioFile.model_fields if k not in TABLES]
     for name, value in overrides.items():
         head, _, rest = name.partition(".")
         if not rest:
-            if name not in TOP_KEYS or name in ("parameters", "components", "mission", "trace"):
-                raise _unknown(path, "--set ", name, {k: v for k, v in TOP_KEYS.items() if k not in ("parameters",)})
+            if name not in settable:
+                raise unknown_key_error(_where(path), "--set ", name, settable)
             raw[name] = value
         elif head in ("mission", "trace"):
             raw.setdefault(head, {})[rest] = value
@@ -224,169 +199,152 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Pat
     return raw
 
 
+@dataclass
+class _Component:
+    """A component of the system as the scenario's [components.X] table leaves it."""
+
+    source: Path
+    role: str | None
+    aliases: dict[str, str] = field(default_factory=dict)
+    decimation: int = 1
+    enabled: bool = True
+
+
 def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
-    for key in raw:
-        if key not in TOP_KEYS:
-            raise _unknown(path, "", key, TOP_KEYS)
+    """A scenario's shape checked (scenario_schema), then against its system file and FMUs, and resolved."""
+    spec = validate(raw, _where(path))
     base = path.parent if path else Path.cwd()
+    system_path, system = _read_system(spec.system, base, path)
+    comps = _components(spec.components, system, system_path, base, path)
+    infos = _describe_enabled(comps, path)
+    connections = [c for c in system.connections if comps[c.start_element].enabled and comps[c.end_element].enabled]
+    connections, dropped = _check_roles(comps, infos, connections, path)
+    params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, path)
+    return Scenario(
+        name=spec.name or (path.stem if path else "scenario"), path=path, description=spec.description,
+        system_path=system_path, connections=connections, seed=spec.seed, step_size=spec.step_size,
+        components=[ComponentSpec(n, comps[n].source, params[n], comps[n].aliases, comps[n].decimation)
+                    for n in infos],
+        roles={n: comps[n].role for n in infos if comps[n].role}, duration=spec.duration,
+        start_time=spec.start_time, algorithm=spec.algorithm, mission=dict(spec.mission),
+        trace=spec.trace.model_dump(exclude_unset=True),  # as written: absent keys stay out of run hashes
+        raw=raw, dropped=dropped,
+    )
 
-    def get(key: str, check, expected: str, default: Any = None) -> Any:
-        if key not in raw:
-            if default is None:
-                raise ScenarioError(f"{_where(path)}: missing key '{key}': expected {expected}")
-            return default
-        value = raw[key]
-        if not check(value):
-            raise _err(path, key, expected, value)
-        return value
 
-    name = get("name", lambda v: isinstance(v, str) and v, TOP_KEYS["name"], path.stem if path else "scenario")
-    description = get("description", lambda v: isinstance(v, str), TOP_KEYS["description"], "")
-    system_rel = get("system", lambda v: isinstance(v, str) and v, TOP_KEYS["system"])
-    seed = get("seed", lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**31, TOP_KEYS["seed"], 0)
-    step = float(get("step_size", lambda v: _is_number(v) and v > 0, TOP_KEYS["step_size"]))
-    duration = float(get("duration", lambda v: _is_number(v) and v > 0, TOP_KEYS["duration"]))
-    start_time = get("start_time", _is_timestamp, TOP_KEYS["start_time"], DEFAULT_START_TIME)
-    algorithm = get("algorithm", lambda v: v in ("jacobi", "gauss-seidel"), TOP_KEYS["algorithm"], "jacobi")
-    params = get("parameters", lambda v: isinstance(v, dict), TOP_KEYS["parameters"], {})
-    comp_tables = get("components", lambda v: isinstance(v, dict), TOP_KEYS["components"], {})
-    mission = get("mission", lambda v: isinstance(v, dict), TOP_KEYS["mission"], {})
-    trace = get("trace", lambda v: isinstance(v, dict), TOP_KEYS["trace"], {})
-    if abs(duration / step - round(duration / step)) > 1e-9 * max(1.0, duration / step):
-        raise _err(path, "duration", f"a whole number of step_size = {step} s", duration)
-    for key, value in trace.items():
-        if key not in TRACE_KEYS:
-            raise _unknown(path, "trace.", key, TRACE_KEYS)
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-            raise _err(path, f"trace.{key}", TRACE_KEYS[key], value)
-
+def _read_system(system_rel: str, base: Path, path: Path | None) -> tuple[Path, System]:
     system_path = (base / system_rel).resolve()
     if not system_path.exists():
         raise _err(path, "system", f"an existing system file (looked for {system_path})", system_rel)
     try:
-        system = read_ssd(system_path)
+        return system_path, read_ssd(system_path)
     except SspError as exc:
         raise ScenarioError(f"{_where(path)}: key 'system': {exc}") from None
 
-    # component swaps and removals
-    sources = {n: c.source for n, c in system.components.items()}
-    aliases: dict[str, dict[str, str]] = {n: {} for n in sources}
-    decimation = {n: 1 for n in sources}
-    roles = {n: role_of(n) for n in sources}
-    pinned: dict[str, str] = {}
-    enabled = {n: True for n in sources}
-    for cname, table in comp_tables.items():
-        where = f"components.{cname}"
-        if cname not in sources:
-            raise _err(path, where, f"a component of {system_path.name} ({', '.join(sources)})", cname, show_got=False)
-        if not isinstance(table, dict):
-            raise _err(path, where, "a table", table)
-        for key, value in table.items():
-            k = f"{where}.{key}"
-            if key not in COMPONENT_KEYS:
-                raise _unknown(path, where + ".", key, COMPONENT_KEYS)
-            if key == "source":
-                if not isinstance(value, str):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                src = (base / value).resolve()
-                if not src.exists():
-                    raise _err(path, k, f"an existing FMU file (looked for {src})", value)
-                sources[cname] = src
-            elif key == "aliases":
-                if not (isinstance(value, dict) and all(isinstance(v, str) for v in value.values())):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                aliases[cname] = dict(value)
-            elif key == "sha256":
-                if not (isinstance(value, str) and len(value) == 64 and all(ch in string.hexdigits for ch in value)):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                pinned[cname] = value.lower()
-            elif key == "role":
-                if value not in ("eddy", "usv", "uav"):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                roles[cname] = value
-            elif key == "decimation":
-                if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                decimation[cname] = value
-            elif key == "enabled":
-                if not isinstance(value, bool):
-                    raise _err(path, k, COMPONENT_KEYS[key], value)
-                enabled[cname] = value
-    for cname, digest in pinned.items():
-        actual = file_sha256(sources[cname])
-        if actual != digest:
-            raise _err(path, f"components.{cname}.sha256", f"the SHA-256 of {sources[cname]} ({actual})", digest)
 
-    names = [n for n in sources if enabled[n]]
+def _components(tables: Mapping[str, ComponentTable], system: System, system_path: Path, base: Path,
+                path: Path | None) -> dict[str, _Component]:
+    """The system's components with the scenario's swaps, aliases, roles and removals; pinned hashes checked."""
+    comps = {n: _Component(c.source, role_of(n)) for n, c in system.components.items()}
+    for name, table in tables.items():
+        where = f"components.{name}"
+        if name not in comps:
+            raise _err(path, where, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False)
+        comp = comps[name]
+        if table.source is not None:
+            comp.source = (base / table.source).resolve()
+            if not comp.source.exists():
+                raise _err(path, f"{where}.source", f"an existing FMU file (looked for {comp.source})", table.source)
+        comp.role = table.role or comp.role
+        comp.aliases, comp.decimation, comp.enabled = dict(table.aliases), table.decimation, table.enabled
+        if table.sha256 is not None:
+            pinned, actual = table.sha256.lower(), file_sha256(comp.source)
+            if actual != pinned:
+                raise _err(path, f"{where}.sha256", f"the SHA-256 of {comp.source} ({actual})", pinned)
+    return comps
+
+
+def _describe_enabled(comps: Mapping[str, _Component], path: Path | None) -> dict[str, FmuInfo]:
+    """The model description of each enabled component, in system order."""
     infos = {}
-    for n in names:
-        try:
-            infos[n] = describe(sources[n])
-        except (ValueError, FileNotFoundError) as exc:
-            raise ScenarioError(f"{_where(path)}: component {n}: {exc}") from None
-    connections = [c for c in system.connections if enabled[c.start_element] and enabled[c.end_element]]
+    for name, comp in comps.items():
+        if comp.enabled:
+            try:
+                infos[name] = describe(comp.source)
+            except (ValueError, FileNotFoundError) as exc:
+                raise ScenarioError(f"{_where(path)}: component {name}: {exc}") from None
+    return infos
 
-    # role contracts: refuse before the run, listing everything missing
+
+def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], connections: list[Connection],
+                 path: Path | None) -> tuple[list[Connection], list[str]]:
+    """Role contracts, refused before the run listing everything missing; connections to optional variables
+    the FMU lacks are dropped (returned as "a.x -> b.y")."""
     probes = _probes_used(connections)
-    dropped = []
-    problems = []
-    for n in names:
-        if roles[n] is None:
+    dropped: list[str] = []
+    problems: list[str] = []
+    for name, info in infos.items():
+        role = comps[name].role
+        if role is None:
             continue
-        report = check_role(infos[n], roles[n], aliases[n], probes=probes.get(n, 1))
-        problems += [f"{n} ({infos[n].path.name}) as {roles[n]}: {p}" for p in report.problems()]
-        optional_absent = {r.requirement.name for r in report.rows if r.status == "optional, absent"}
+        report = check_role(info, role, comps[name].aliases, probes=probes.get(name, 1))
+        problems += [f"{name} ({info.path.name}) as {role}: {p}" for p in report.problems()]
+        absent = {r.requirement.name for r in report.rows if r.status == "optional, absent"}
         keep = []
         for c in connections:
-            end = (c.start_connector if c.start_element == n else c.end_connector if c.end_element == n else None)
-            if end in optional_absent:
+            end = c.start_connector if c.start_element == name else c.end_connector if c.end_element == name else None
+            if end in absent:
                 dropped.append(f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}")
             else:
                 keep.append(c)
         connections = keep
     if problems:
         raise ScenarioError(f"{_where(path)}: components break their role contracts:\n  " + "\n  ".join(problems))
+    return connections, dropped
 
-    # parameters: system defaults, then scenario overrides; the scenario seed feeds every `seed` parameter
-    comp_params: dict[str, dict[str, Any]] = {n: {} for n in names}
+
+def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_path: Path,
+                comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
+                path: Path | None) -> dict[str, dict[str, Any]]:
+    """Each enabled component's parameters: the system's defaults, the scenario seed for every integer `seed`
+    parameter, then the scenario's [parameters], each checked against the FMU's variable."""
+    params: dict[str, dict[str, Any]] = {n: {} for n in infos}
     for qn, value in system.parameters.items():
         cname, _, var = qn.partition(".")
-        if cname in comp_params:
-            comp_params[cname][var] = value
-    for n in names:
-        seed_var = infos[n].variables.get(aliases[n].get("seed", "seed"))
+        if cname in params:
+            params[cname][var] = value
+    for name, info in infos.items():
+        seed_var = info.variables.get(comps[name].aliases.get("seed", "seed"))
         if seed_var is not None and seed_var.causality == "parameter" and seed_var.kind == "integer":
-            comp_params[n]["seed"] = seed
-    for qn, value in params.items():
+            params[name]["seed"] = seed
+    for qn, value in overrides.items():
         key = f"parameters.{qn}"
-        cname, sep, var = qn.partition(".")
-        if not sep or not var:
-            raise _err(path, key, '"component.variable" as the parameter name', qn, show_got=False)
-        if cname not in sources:
-            raise _err(path, key, f"a component of {system_path.name} ({', '.join(sources)})", cname, show_got=False)
-        if not enabled[cname]:
-            continue
-        fmu_var = infos[cname].variables.get(aliases[cname].get(var, var))
-        if fmu_var is None:
-            raise _err(path, key, f"a variable of {infos[cname].path.name}", var, show_got=False)
-        if fmu_var.causality not in ("parameter", "input"):
-            raise _err(path, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)
-        ok = {"real": _is_number, "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-              "boolean": lambda v: isinstance(v, bool)}[fmu_var.kind]
-        if not ok(value):
-            raise _err(path, key, f"a {fmu_var.kind} value", value)
-        if fmu_var.kind != "boolean" and ((fmu_var.min is not None and value < fmu_var.min)
-                                          or (fmu_var.max is not None and value > fmu_var.max)):
-            raise _err(path, key, f"a value in [{fmu_var.min}, {fmu_var.max}]", value)
-        comp_params[cname][var] = float(value) if fmu_var.kind == "real" else value
+        cname, _, var = qn.partition(".")  # the schema has made sure of the dot
+        if cname not in comps:
+            raise _err(path, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False)
+        if cname in infos:  # a disabled component's parameters go with it
+            fmu_name = comps[cname].aliases.get(var, var)
+            params[cname][var] = _checked_parameter(infos[cname], fmu_name, var, value, key, path)
+    return params
 
-    components = [ComponentSpec(n, sources[n], comp_params[n], aliases[n], decimation[n]) for n in names]
-    return Scenario(
-        name=name, path=path, description=description, system_path=system_path, components=components,
-        connections=connections, roles={n: roles[n] for n in names if roles[n]}, seed=seed, step_size=step,
-        duration=duration, start_time=start_time, algorithm=algorithm, mission=dict(mission), trace=dict(trace),
-        raw=raw, dropped=dropped,
-    )
+
+_KIND_CHECKS = {"real": _is_number, "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+                "boolean": lambda v: isinstance(v, bool)}
+
+
+def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: str, path: Path | None) -> Any:
+    """A [parameters] value checked against the FMU variable it sets: causality, type and range."""
+    fmu_var = info.variables.get(fmu_name)
+    if fmu_var is None:
+        raise _err(path, key, f"a variable of {info.path.name}", var, show_got=False)
+    if fmu_var.causality not in ("parameter", "input"):
+        raise _err(path, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)
+    if not _KIND_CHECKS[fmu_var.kind](value):
+        raise _err(path, key, f"a {fmu_var.kind} value", value)
+    if fmu_var.kind != "boolean" and ((fmu_var.min is not None and value < fmu_var.min)
+                                      or (fmu_var.max is not None and value > fmu_var.max)):
+        raise _err(path, key, f"a value in [{fmu_var.min}, {fmu_var.max}]", value)
+    return float(value) if fmu_var.kind == "real" else value
 
 
 def _probes_used(connections: list[Connection]) -> dict[str, int]:
@@ -403,17 +361,5 @@ def _probes_used(connections: list[Connection]) -> dict[str, int]:
     return out
 
 
-def _is_timestamp(value: Any) -> bool:
-    from datetime import datetime
-
-    if not isinstance(value, str):
-        return False
-    try:
-        dt = datetime.fromisoformat(value.replace("Z", "+00:00"))
-    except ValueError:
-        return False
-    return dt.tzinfo is not None
-
-
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "resolve", "parse_sets", "apply_overrides", "contract",
-           "find_scenario"]
+__all__ = ["DEFAULT_START_TIME", "Scenario", "ScenarioError", "load_scenario", "resolve", "parse_sets",
+           "apply_overrides", "contract", "find_scenario"]

@@ -74,6 +74,30 @@ def simulate(
     return steps
 
 
+def simulate_to_trace(master: Master, source: str | Path, stop_time: float, path: str | Path,
+                      sets: Mapping[str, Any]) -> str | None:
+    """Run from the start to stop_time into an MCAP trace (every output at every communication point).
+    An FMU that fails ends the run with the trace finished and the error recorded in it; returns the error."""
+    from .fmu import FmuError
+    from .recording import OutputRecorder, open_simulation_trace
+
+    error = None
+    with open_simulation_trace(path, source, master, stop_time=stop_time, sets=dict(sets)) as trace:
+        try:
+            master.start()
+            recorder = OutputRecorder(trace, master)
+            recorder.record(master.time)
+            for _ in range(int(round(stop_time / master.step_size))):
+                master.step()
+                recorder.record(master.time)
+        except (FmuError, MasterError) as exc:
+            error = str(exc)
+            fields = {"component": exc.component, "call": exc.call} if isinstance(exc, FmuError) else {}
+            trace.event(master.time, "fmu_error", error, level="error", **fields)
+            trace.close(error, record=False)
+    return error
+
+
 def write_csv(path: Path, columns: list[str]) -> tuple[Callable[[float, np.ndarray], None], Callable[[], None]]:
     f = open(path, "w", newline="")
     w = csv.writer(f)

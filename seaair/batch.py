@@ -31,7 +31,6 @@ import hashlib
 import io
 import itertools
 import json
-import math
 import os
 import signal
 import socket
@@ -46,7 +45,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+from .agents.evaluate import json_safe
+from .orchestrator.scenario import SCENARIO_DIR
+
 STATUSES = ("ok", "failed", "timeout", "pending")
 TAIL_LINES = 12  # of a crashed child's output kept in the error: enough for faulthandler's traceback
 ID_LENGTH = 12  # hex digits of SHA-256: collisions are negligible for any batch a person runs
@@ -142,8 +143,9 @@ def parse_grid(items: Sequence[str] | None) -> dict[str, list[Any]]:
 
 
 def run_id(resolved: Mapping[str, Any], policy: str | None, seed: int) -> str:
-    """Short hash of everything that determines a run. Paths inside the repository are taken relative
-    to it, so the ids do not change when the checkout moves (or differs between cluster machines)."""
+    """Short hash of everything that determines a run. Paths inside the installation (scenarios, their FMUs,
+    shipped policies) are taken relative to it, so the ids do not change when the checkout moves, differs
+    between cluster machines, or is a wheel installed elsewhere."""
     config = {"scenario": _portable(resolved), "policy": policy, "seed": seed}
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
@@ -151,7 +153,7 @@ def run_id(resolved: Mapping[str, Any], policy: str | None, seed: int) -> str:
 
 def _portable(obj: Any) -> Any:
     if isinstance(obj, str):
-        root = str(ROOT) + os.sep
+        root = str(SCENARIO_DIR.parent) + os.sep
         return "<seaair>/" + obj[len(root):] if obj.startswith(root) else obj
     if isinstance(obj, Mapping):
         return {k: _portable(v) for k, v in obj.items()}
@@ -209,7 +211,6 @@ def _child_env() -> dict[str, str]:
     # One BLAS/torch thread per run: the pool already puts one run on each core, more threads only fight.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         env.setdefault(var, "1")
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
     env["SEAAIR_LIFELINE"] = "1"  # see run_task: the child exits when our end of its stdin closes
     env["PYTHONFAULTHANDLER"] = "1"  # a segfault prints the Python stack: it lands in the error's tail
     return env
@@ -348,19 +349,6 @@ def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _json_safe(obj: Any) -> Any:
-    """NaN and inf are not JSON: None in the summary (the trace keeps the exact values)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if hasattr(obj, "item"):  # numpy scalars
-        return _json_safe(obj.item())
-    return obj
-
-
 def _atomic_write(path: Path, data: bytes) -> None:
     # Write beside, then rename: a reader (or a batch interrupted mid-write) sees the old file or the new one.
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -405,7 +393,7 @@ def summary_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 def write_summary(out: Path, header: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> None:
     # "scenario" on top as well: reports.batch reads it from there for the report's title.
     doc = {"scenario": header.get("scenario"), "batch": dict(header), "runs": list(rows)}
-    _atomic_write(out / "summary.json", json.dumps(_json_safe(doc), indent=1, sort_keys=False).encode())
+    _atomic_write(out / "summary.json", json.dumps(json_safe(doc), indent=1, sort_keys=False).encode())
     _atomic_write(out / "summary.csv", summary_csv(rows).encode())
 
 
@@ -503,7 +491,7 @@ def _finish_row(row: dict[str, Any], res: Mapping[str, Any], out: Path, attempts
         _atomic_write(out / trace_rel, res["trace_bytes"])
     row.update(status=res.get("status", "failed"), error=res.get("error"), attempts=attempts,
                wall_s=res.get("wall_s"), steps=res.get("steps"), sim_time_s=res.get("sim_time_s"),
-               host=res.get("host"), metrics=_json_safe(flatten(res.get("metrics") or {})),
+               host=res.get("host"), metrics=json_safe(flatten(res.get("metrics") or {})),
                trace=trace_rel if (out / trace_rel).exists() else "")
 
 

@@ -38,24 +38,12 @@ def _watch_lifeline() -> None:
 
 
 def run(spec: dict[str, Any]) -> dict[str, Any]:
-    from .orchestrator.runner import run_plain
     from .orchestrator.scenario import load_scenario
+    from .runs import run as run_one
 
+    # the seed is one of the overrides, so the run is exactly `seaair run SCENARIO --set ... --seed N`
     scenario = load_scenario(spec["scenario"], spec.get("overrides") or {})
-    policy_spec = spec.get("policy")
-    if policy_spec is None:
-        result = run_plain(scenario, spec["trace"])
-    else:
-        # Like the CLI, this entry point may know agents; orchestrator's library modules never import them.
-        from seaair.agents.policy import load_policy
-
-        from .orchestrator.envs import make
-        from .orchestrator.runner import run_mission
-
-        env = make(scenario)
-        policy = load_policy(policy_spec, env)
-        result = run_mission(env, policy, spec["trace"], seed=spec.get("seed", scenario.seed),
-                             policy_label=policy_spec)
+    result = run_one(scenario, spec.get("policy"), spec["trace"])
     return {"status": result.status, "error": result.error, "metrics": result.metrics, "steps": result.steps,
             "sim_time_s": result.sim_time}
 

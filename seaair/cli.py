@@ -9,7 +9,6 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = Path("out")
 
 
@@ -21,24 +20,16 @@ def _sets(p: argparse.ArgumentParser) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .orchestrator.scenario import parse_sets
-    from .orchestrator.simulate import build_master, output_names, simulate, write_csv
+    from .orchestrator.simulate import build_master, output_names, simulate, simulate_to_trace, write_csv
 
-    master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time,
-                                     sets=parse_sets(args.sets))
+    sets = parse_sets(args.sets)
+    master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time, sets=sets)
     names, columns = output_names(master, qualified)
     out = Path(args.output) if args.output else Path(f"{Path(args.source).stem}.csv")
+    error = None
     try:
         if out.suffix == ".mcap":
-            from .orchestrator.recording import OutputRecorder
-            from .orchestrator.trace import TraceWriter
-
-            with TraceWriter(out) as trace:
-                master.start()
-                rec = OutputRecorder(trace, master)
-                rec.record(master.time)
-                for _ in range(int(round(args.stop_time / master.step_size))):
-                    master.step()
-                    rec.record(master.time)
+            error = simulate_to_trace(master, args.source, args.stop_time, out, sets)
         else:
             row, close = write_csv(out, columns)
             try:
@@ -47,34 +38,27 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 close()
     finally:
         master.close()
+    if error:
+        print(f"seaair simulate: error: {error}; the trace {out} holds the steps before it", file=sys.stderr)
+        return 1
     print(f"wrote {out} ({len(columns)} outputs, step {master.step_size:g} s, to t = {args.stop_time:g} s)")
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from .orchestrator.scenario import load_scenario, parse_sets
+    from .runs import run
 
     sets = parse_sets(args.sets)
     if args.seed is not None:
         sets["seed"] = args.seed
     scenario = load_scenario(args.scenario, sets)
     trace = Path(args.trace) if args.trace else DEFAULT_OUT / f"{scenario.name}-seed{scenario.seed}.mcap"
+    result = run(scenario, args.policy, trace, progress=not args.quiet)
     if args.policy is None:
-        from .orchestrator.runner import run_plain
-
-        result = run_plain(scenario, trace, progress=not args.quiet)
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to "
               f"t = {result.sim_time:g} s with inputs at their start values (no --policy); trace {result.trace}")
     else:
-        from seaair.agents.policy import load_policy, policy_env_overrides
-
-        from .orchestrator.envs import make
-        from .orchestrator.runner import run_mission
-
-        env = make(scenario, **policy_env_overrides(args.policy))
-        policy = load_policy(args.policy, env)
-        result = run_mission(env, policy, trace, seed=scenario.seed, progress=not args.quiet,
-                             policy_label=args.policy)
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, policy {args.policy}, "
               f"t = {result.sim_time:g} s; trace {result.trace}")
         print(format_metrics(result.metrics))
@@ -101,8 +85,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from seaair.agents.train import train
-
+    from .agents.train import train
     from .orchestrator.envs import make
     from .orchestrator.scenario import load_scenario, parse_sets
 
@@ -110,11 +93,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, sets)
     out = Path(args.out)
     if args.algo == "ddpg":
-        from seaair.agents.ddpg import DDPGLearner as Learner
-        from seaair.agents.ddpg import preset
+        from .agents.ddpg import DDPGLearner as Learner
+        from .agents.ddpg import preset
     else:
-        from seaair.agents.maddpg import MADDPGLearner as Learner
-        from seaair.agents.maddpg import preset
+        from .agents.maddpg import MADDPGLearner as Learner
+        from .agents.maddpg import preset
     changes = {"seed": args.seed}
     if args.episodes is not None:
         changes["episodes"] = args.episodes
@@ -147,17 +130,16 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
-    from seaair.agents.evaluate import evaluate, json_safe
-    from seaair.agents.policy import load_policy, policy_env_overrides
-
-    from .orchestrator.envs import make
+    from .agents.evaluate import evaluate, json_safe
     from .orchestrator.scenario import load_scenario, parse_sets
+    from .runs import build
 
     scenario = load_scenario(args.scenario, parse_sets(args.sets))
-    env = make(scenario, **policy_env_overrides(args.policy))
-    policy = load_policy(args.policy, env)
-    result = evaluate(env, policy, episodes=args.episodes, seed=args.seed)
-    env.close()
+    env, policy = build(scenario, args.policy)
+    try:
+        result = evaluate(env, policy, episodes=args.episodes, seed=args.seed)
+    finally:
+        env.close()
     if args.json:
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
@@ -191,46 +173,53 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from seaair.agents.policy import PRETRAINED, load_policy, policy_env_overrides
-
-    from .orchestrator.envs import make
-    from .orchestrator.runner import run_mission
+    from .agents.checkpoint import pretrained_names
     from .orchestrator.scenario import load_scenario
+    from .reports import make_report
+    from .runs import run
 
     scenario = load_scenario(args.scenario, {"duration": args.duration} if args.duration else None)
-    policy_spec = args.policy
-    if policy_spec is None:
+    policy = args.policy
+    if policy is None:
         shipped = f"{scenario.name}-maddpg"
-        policy_spec = shipped if (PRETRAINED / shipped).exists() else "planner"
-        if policy_spec == "planner":
+        policy = shipped if shipped in pretrained_names() else "planner"
+        if policy == "planner":
             print(f"demo: no pretrained policy {shipped} is shipped; using the classical schedule planner")
     out = Path(args.out)
     trace = out / f"{scenario.name}.mcap"
     mission = scenario.mission
     print(f"demo: {scenario.name}: {len(scenario.components)} FMUs ({', '.join(c.name for c in scenario.components)}),"
           f" {scenario.duration / 3600:g} h simulated, comms {mission.get('comms', 'beidou')}, "
-          f"sensor noise {scenario.component('eddy').parameters.get('noise_std', 0.0):g} degC, policy {policy_spec}")
-    env = make(scenario, **policy_env_overrides(policy_spec))
-    policy = load_policy(policy_spec, env)
-    result = run_mission(env, policy, trace, seed=scenario.seed, progress=True, policy_label=policy_spec)
+          f"sensor noise {scenario.parameter('eddy', 'noise_std'):g} degC, policy {policy}")
+    result = run(scenario, policy, trace, progress=True)
     m = result.metrics
     if result.error:
         print(f"demo: the run failed: {result.error}", file=sys.stderr)
     else:
         nan = float("nan")
-        print(f"demo: USVs read {m.get('usvs_read')}/{len(env.usvs)}, UAV energy used "
+        usvs = sum(1 for role in scenario.roles.values() if role == "usv")
+        print(f"demo: USVs read {m.get('usvs_read')}/{usvs}, UAV energy used "
               f"{m.get('uav_energy_wh', nan):.0f} Wh, left {m.get('uav_energy_left_wh', nan):.0f} Wh, flown "
               f"{m.get('uav_distance_km', nan):.1f} km, {'landed' if m.get('uav_landed') else 'NOT landed'}")
     print(f"demo: trace  {trace}")
-    try:
-        from seaair.reports import make_report
-    except ImportError:
-        print("demo: no PDF report: the reports package is not available")
-        return 0 if not result.error else 1
     pdf = out / f"{scenario.name}.pdf"
     make_report(trace, pdf)
     print(f"demo: report {pdf}")
     return 0 if not result.error else 1
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from .orchestrator.scenario_schema import json_schema
+
+    text = json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
+    if args.output:
+        Path(args.output).write_text(text, encoding="utf-8")
+        print(f"wrote {args.output}")
+    else:
+        sys.stdout.write(text)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -316,6 +305,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     from .batch_cli import register as register_batch
+    p = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors and CI checks)",
+                       description="Print the JSON Schema (draft 2020-12) that scenario TOML files follow, e.g. "
+                                   "for an editor's TOML language server (taplo, Even Better TOML) or a CI check.")
+    p.add_argument("what", choices=("scenario",), help="which schema: scenario")
+    p.add_argument("-o", "--output", metavar="FILE", default=None, help="write it to FILE instead of stdout")
+    p.set_defaults(func=cmd_schema)
+
     from .report_cli import register as register_report
 
     register_report(sub)

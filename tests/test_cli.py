@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -53,7 +52,7 @@ def test_seaair_simulate_usv_equals_fmpy(tmp_path):
     cmd = [str(seaair)] if seaair.exists() else [sys.executable, "-m", "seaair"]
     fmu = built_fmu("USV")
     done = subprocess.run([*cmd, "simulate", str(fmu)], cwd=tmp_path, capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          )
     assert done.returncode == 0, done.stderr
     assert "wrote USV.csv (9 outputs, step 0.1 s, to t = 10 s)" in done.stdout
     assert_same_as_fmpy(tmp_path / "USV.csv", reference(fmu, 0.1, 10.0, {}), fmu, exact=False)

@@ -4,7 +4,6 @@ message naming it (and never executed), and `seaair eval --json` prints one stri
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import subprocess
 import sys
@@ -16,9 +15,9 @@ import torch
 from conftest import ROOT
 
 from seaair import cli
-from seaair.agents.checkpoint import CheckpointError, load_trained_policy
+from seaair.agents.checkpoint import CheckpointError
 from seaair.agents.ddpg import DDPGConfig, DDPGLearner
-from seaair.agents.policy import load_policy
+from seaair.agents.policy import load_policy, load_trained_policy
 from seaair.agents.train import train
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.scenario import load_scenario
@@ -221,7 +220,7 @@ def seaair(*args: str) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("seaair")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "seaair"]
     return subprocess.run([*cmd, *args], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+                          )
 
 
 def strict_json(text: str) -> dict:

@@ -1,0 +1,218 @@
+"""The declared shape of a scenario file: which keys exist, their types, and what each one expects.
+
+One set of pydantic models validates the TOML and produces the JSON Schema (`json_schema`), and each key's
+description is the "expected ..." text of its error message, so the loader, its errors and the exported
+schema cannot disagree. Checks that need the system file or the FMUs live in orchestrator.scenario.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import functools
+from collections.abc import Iterable, Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic.json_schema import GenerateJsonSchema
+from pydantic_core import PydanticCustomError, core_schema
+
+from .trace import parse_start_time
+
+DEFAULT_START_TIME = "2026-01-01T00:00:00Z"
+TABLES = ("parameters", "components", "mission", "trace")  # top-level keys that are tables, not --set values
+
+
+# Here rather than in orchestrator.scenario (which re-exports it) so both modules raise the one class.
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file, the key and what was expected."""
+
+
+def expected_error(where: str, key: str, expected: str, got: Any = None, *, show_got: bool = True) -> ScenarioError:
+    """`FILE: key 'a.b': expected WHAT, got VALUE`, the one form of every wrong-value message."""
+    got_text = f", got {got!r}" if show_got else ""
+    return ScenarioError(f"{where}: key '{key}': expected {expected}{got_text}")
+
+
+def unknown_key_error(where: str, prefix: str, key: str, allowed: Iterable[str]) -> ScenarioError:
+    """`FILE: unknown key 'PREFIXkey'` with the closest allowed key, or the list of them."""
+    allowed = list(allowed)
+    close = difflib.get_close_matches(key, allowed, n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else f"; allowed keys: {', '.join(allowed)}"
+    return ScenarioError(f"{where}: unknown key '{prefix}{key}'{hint}")
+
+
+# ---- the models -------------------------------------------------------------------------------------------
+
+# `X | None = None` below means "absent" (TOML has no null); the exported schema leaves null out.
+NonEmpty = Annotated[str, Field(min_length=1)]
+Seconds = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Every = Annotated[int, Field(ge=1)]
+
+
+def _utc_timestamp(text: str) -> str:
+    parse_start_time(text)  # the trace writer reads it with this parser, so accept exactly what it accepts
+    return text
+
+
+class _Table(BaseModel):
+    # strict: no coercion, so seed = true or enabled = 1 are refused rather than read as 1 or True
+    model_config = ConfigDict(strict=True, extra="forbid")
+
+
+class ComponentTable(_Table):
+    """a table (swap, rename, pin or remove one component of the system)"""
+
+    source: str | None = Field(None, description="a path to an .fmu, relative to the scenario")
+    aliases: dict[str, str] = Field({}, description="a table of our variable name = the FMU's variable name")
+    sha256: Annotated[str, Field(pattern=r"^[0-9a-fA-F]{64}$")] | None = Field(
+        None, description="the FMU's SHA-256 as 64 hex digits")
+    role: Literal["eddy", "usv", "uav"] | None = Field(None, description='"eddy", "usv" or "uav"')
+    decimation: Every = Field(1, description="an integer >= 1 (the component steps every N communication steps)")
+    enabled: bool = Field(True, description="true or false (false removes the component and its connections)")
+
+
+class TraceTable(_Table):
+    """a table of trace settings"""
+
+    decimation: Every = Field(1, description="an integer >= 1 (keep every Nth step in the trace)")
+
+
+ParameterName = Annotated[str, Field(pattern=r"^[^.]+\..+$", description='"component.variable" as the parameter name')]
+# Any TOML scalar: its type and range are checked against the FMU's variable once the system is read.
+ParameterValue = Annotated[bool | int | float | str,
+                           Field(description="a number, boolean or string (checked against the FMU's variable)")]
+
+
+class ScenarioFile(_Table):
+    """A seaair scenario: a system (.ssd/.ssp), parameter overrides, component swaps, timing and a mission."""
+
+    model_config = ConfigDict(title="seaair scenario")
+
+    name: NonEmpty | None = Field(None, description="a non-empty string (default: the file's name)")
+    description: str = Field("", description="a string")
+    system: NonEmpty = Field(description="a path to an .ssd or .ssp file, relative to the scenario")
+    seed: int = Field(0, ge=0, lt=2**31, description="a non-negative integer")
+    step_size: Seconds = Field(description="a positive number of seconds")
+    duration: Seconds = Field(description="a positive number of seconds")
+    start_time: Annotated[str, AfterValidator(_utc_timestamp)] = Field(
+        DEFAULT_START_TIME, description=f'a UTC timestamp from 1970 on, such as "{DEFAULT_START_TIME}"')
+    algorithm: Literal["jacobi", "gauss-seidel"] = Field("jacobi", description='"jacobi" or "gauss-seidel"')
+    parameters: dict[ParameterName, ParameterValue] = Field(
+        {}, description='a table of "component.variable" = value')
+    components: dict[str, ComponentTable] = Field({}, description="a table of component tables")
+    mission: dict[str, Any] = Field({}, description="a table (read by the mission's settings)")
+    trace: TraceTable = Field(TraceTable(), description="a table of trace settings")
+
+    @field_validator("duration")
+    @classmethod
+    def _whole_steps(cls, duration: float, info: ValidationInfo) -> float:
+        step = info.data.get("step_size")  # validated first (declared first); absent when it was refused
+        if step is not None and abs(duration / step - round(duration / step)) > 1e-9 * max(1.0, duration / step):
+            raise PydanticCustomError("scenario", "{expected}", {"expected": f"a whole number of step_size = {step} s"})
+        return duration
+
+
+# ---- validation with our error messages ---------------------------------------------------------------------
+
+
+def validate(raw: Mapping[str, Any], where: str) -> ScenarioFile:
+    """The scenario's shape checked; a mistake raises ScenarioError naming `where`, the dotted key, what the
+    key expects and the value got (pydantic's own wording never reaches the user)."""
+    try:
+        return ScenarioFile.model_validate(raw)
+    except ValidationError as exc:
+        # an unknown key first: after a typo, the other complaints (say, a missing key) only mislead
+        error = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
+        raise _translate(error, raw, where) from None
+
+
+def _translate(error: Mapping[str, Any], raw: Mapping[str, Any], where: str) -> ScenarioError:
+    loc = tuple(error["loc"])
+    if error["type"] == "extra_forbidden":
+        keys, table = _described(loc[:-1])
+        return unknown_key_error(where, "".join(f"{k}." for k in keys), str(loc[-1]), table["properties"])
+    keys, node = _described(loc)
+    key = ".".join(keys)
+    if error["type"] == "missing":
+        return ScenarioError(f"{where}: missing key '{key}': expected {node['description']}")
+    # our own checks (type "scenario") say what they expected; pydantic's wording is never shown
+    expected = error["ctx"]["expected"] if error["type"] == "scenario" else node["description"]
+    return expected_error(where, key, expected, _value_at(raw, keys), show_got="[key]" not in loc)
+
+
+def _described(loc: tuple[Any, ...]) -> tuple[list[str], dict[str, Any]]:
+    """The dotted key and schema node an error at pydantic's `loc` is reported on: the deepest node along it
+    with a description (an error inside `aliases` is about `aliases`; union member names in `loc` drop out)."""
+    node, keys = _schema(), []
+    found = (keys, node)
+    for i, part in enumerate(loc):
+        if loc[i + 1:i + 2] == ("[key]",):  # the key itself is wrong (a parameter name without a dot)
+            return keys + [str(part)], node["propertyNames"]
+        child = (node.get("properties", {}).get(part) or next(iter(node.get("patternProperties", {}).values()), None)
+                 or node.get("additionalProperties"))
+        if not isinstance(child, dict):
+            break
+        node, keys = child, keys + [str(part)]
+        if "description" in node:
+            found = (keys, node)
+    return found
+
+
+def _value_at(raw: Mapping[str, Any], keys: list[str]) -> Any:
+    value: Any = raw
+    for k in keys:
+        value = value.get(k) if isinstance(value, Mapping) else None
+    return value
+
+
+# ---- JSON Schema ------------------------------------------------------------------------------------------
+
+
+class _TomlJsonSchema(GenerateJsonSchema):
+    """pydantic's JSON Schema, adjusted to what the loader accepts from TOML."""
+
+    def nullable_schema(self, schema: core_schema.NullableSchema) -> dict[str, Any]:
+        return self.generate_inner(schema["schema"])  # None only stands for an absent key
+
+    def default_schema(self, schema: core_schema.WithDefaultSchema) -> dict[str, Any]:
+        out = super().default_schema(schema)
+        if "default" in out and out["default"] is None:
+            del out["default"]
+        return out
+
+    def dict_schema(self, schema: core_schema.DictSchema) -> dict[str, Any]:
+        out = super().dict_schema(schema)
+        if "patternProperties" in out:
+            out["additionalProperties"] = False  # the loader refuses a key that does not match the pattern
+        return out
+
+    def field_title_should_be_set(self, schema: Any) -> bool:
+        return False  # titles would only repeat the key
+
+
+def _inline(node: Any, defs: Mapping[str, Any]) -> Any:
+    """Replace every $ref with its definition (the models are not recursive), so one reads the schema top down."""
+    if isinstance(node, dict):
+        if "$ref" in node:
+            target = defs[node["$ref"].rsplit("/", 1)[-1]]
+            node = {**target, **{k: v for k, v in node.items() if k != "$ref"}}
+        return {k: _inline(v, defs) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_inline(v, defs) for v in node]
+    return node
+
+
+@functools.cache
+def _schema() -> dict[str, Any]:
+    schema = ScenarioFile.model_json_schema(schema_generator=_TomlJsonSchema)
+    defs = schema.pop("$defs", {})
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **_inline(schema, defs)}
+
+
+def json_schema() -> dict[str, Any]:
+    """The scenario file's JSON Schema (draft 2020-12): every key, its type and what it expects."""
+    return copy.deepcopy(_schema())
+
+
+__all__ = ["DEFAULT_START_TIME", "TABLES", "ComponentTable", "ScenarioError", "ScenarioFile", "TraceTable",
+           "expected_error", "json_schema", "unknown_key_error", "validate"]

@@ -1,0 +1,96 @@
+"""The one run path: scenario -> env for this policy -> policy -> trace.
+
+`build` makes the mission env for a scenario and a policy (with the mission settings the policy was trained
+with) and the policy for it, after checking that they fit; `run` runs one episode of a scenario into an
+MCAP trace. `seaair run`, `eval`, `batch` (local and Dask), `demo` and the Python façade all come here, so
+they cannot drift apart.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .agents.policy import Policy, PolicyInfo, load_policy, policy_info
+from .orchestrator.envs import make
+from .orchestrator.runner import RunResult, run_mission, run_plain
+from .orchestrator.scenario import Scenario, load_scenario
+
+__all__ = ["PolicyMismatch", "build", "run", "scenario_of"]
+
+
+class PolicyMismatch(ValueError):
+    """A policy that cannot act in a scenario: another mission, observation size or set of agents."""
+
+
+def scenario_of(scenario: str | Path | Scenario, sets: Mapping[str, Any] | None = None) -> Scenario:
+    """A loaded scenario (a shipped name, a .toml path, or a Scenario with `sets` applied on load)."""
+    if isinstance(scenario, Scenario):
+        if sets:
+            raise ValueError("sets apply when a scenario is loaded: pass its name or path, not a Scenario")
+        return scenario
+    return load_scenario(scenario, sets)
+
+
+def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy]:
+    """The mission env for `scenario` as `policy` needs it, and the policy, checked against each other.
+
+    `settings` are mission settings on top of the policy's own (they win)."""
+    info = policy_info(policy)
+    kind = scenario.mission.get("kind")
+    if kind not in info.missions:
+        raise PolicyMismatch(f"policy {policy!r} acts in mission {_missions(info)}, but scenario {scenario.name!r} "
+                             f"is mission {_mission_label(kind)}"
+                             + (f" (the policy was trained on {info.trained_on})" if info.folder else ""))
+    env = make(scenario, **{**info.env, **settings})
+    try:
+        _check_fit(info, env, scenario)
+        return env, load_policy(policy, env)
+    except BaseException:
+        env.close()
+        raise
+
+
+def run(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False) -> RunResult:
+    """One episode of `scenario` (its seed) into `trace`: with a policy, the mission env's episode; without,
+    the plain co-simulation with inputs at their start values."""
+    if policy is None:
+        return run_plain(scenario, trace, progress=progress)
+    env, acting = build(scenario, policy)
+    return run_mission(env, acting, trace, seed=scenario.seed, progress=progress, policy_label=policy)
+
+
+def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
+    if info.folder is None:
+        return
+    config, where = info.config, f"policy {info.spec!r} (trained on {info.trained_on})"
+    if info.config["algo"] == "ddpg":
+        want = config.get("obs_dim")
+        for agent in env.possible_agents:
+            got = env.observation_space(agent).shape[0]
+            if got != want:
+                raise PolicyMismatch(f"{where} observes {want} values per USV, but {agent} of scenario "
+                                     f"{scenario.name!r} gives {got} with the policy's mission settings")
+        return
+    agents = list(config.get("agents") or [])
+    if agents != list(env.possible_agents):
+        raise PolicyMismatch(f"{where} acts for agents {', '.join(agents)}, but scenario {scenario.name!r} has "
+                             f"{', '.join(env.possible_agents)}")
+    # a residual policy also observes its base controller's action: one entry more per agent
+    extra = 0 if config.get("base", config["hyperparameters"].get("base", "none")) == "none" else 1
+    for agent, want in zip(agents, config.get("obs_dims") or []):
+        got = env.observation_space(agent).shape[0] + extra
+        if got != want:
+            raise PolicyMismatch(f"{where} observes {want} values for {agent}, but scenario {scenario.name!r} "
+                                 f"gives {got} with the policy's mission settings")
+
+
+MISSION_LABELS = {"isotherm": "1 (isotherm tracking)", "rendezvous": "2 (sea-air rendezvous)"}
+
+
+def _mission_label(kind: Any) -> str:
+    return MISSION_LABELS.get(kind, repr(kind))
+
+
+def _missions(info: PolicyInfo) -> str:
+    return " or ".join(_mission_label(k) for k in info.missions)
