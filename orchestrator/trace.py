@@ -1,6 +1,6 @@
 """MCAP traces: the one file every run, training run and report reads or writes.
 
-Layout of a trace (see design.md, "Traces (MCAP)"):
+Layout of a trace (what a run records in it: README.md, "Scenarios and partner FMUs"):
 
 * Messages are JSON (message encoding ``json``, schema encoding ``jsonschema``), serialized
   deterministically, so two runs with the same inputs give byte-identical message data.

@@ -16,6 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from seaair.orchestrator.envs.settings import CommonSettings, RendezvousSettings
+from seaair.orchestrator.fmu import FmuError
+from seaair.orchestrator.roles import ROLES, role_of
 from seaair.orchestrator.trace import Trace
 
 if sys.version_info >= (3, 11):
@@ -23,17 +26,16 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from .eddy_field import EddyField
+from .eddy_field import EddyField, locate_fmu, probe_names
 
 TRAINING_METADATA = "seaair.training"
 TRAIN_EPISODE, TRAIN_UPDATE, TRAIN_EVAL = "/train/episode", "/train/update", "/train/eval"
 TRAIN_EVAL_REWARDS = "/train/eval_rewards"
 _UNIT_RE = re.compile(r"\[([^\]]+)\]\s*$")
 _LENGTH_UNITS = {"m": 1.0, "km": 1000.0}
-# The radio range design.md gives mission 2 when the scenario does not set d_max (RendezvousSettings).
-DEFAULT_D_MAX_M = 5000.0
-# A reconstructed field must reproduce what the FMU reported at the vehicles to this accuracy [degC].
-FIELD_CHECK_TOL = 1e-3
+# The field is the run's own FMU at the run's times, so it gives back what the run recorded at the
+# vehicles to rounding; more than this [degC] means it is not the run's field (other parameters).
+FIELD_CHECK_TOL = 1e-9
 
 
 def trace_kind(trace: Trace) -> str:
@@ -139,7 +141,7 @@ class Vehicle:
 class EddyInfo:
     name: str
     data: dict[str, np.ndarray]  # time, centre_x, centre_y, <probe>.T, <probe>.T_true
-    field: EddyField | None  # only for our Eddy model, checked against the trace
+    field: EddyField | None  # only for our Eddy model, by its FMU, checked against the trace
     field_note: str  # why there is no field, or how it was checked
 
 
@@ -178,7 +180,7 @@ class RunData:
         """"isotherm" (mission 1), "rendezvous" (mission 2) or None for a plain run."""
         if not self.agents and not self.metrics:
             return None
-        kind = self.mission.get("kind")
+        kind = self.mission.get("kind", CommonSettings.kind)
         if kind in ("isotherm", "rendezvous"):
             return kind
         return "rendezvous" if self.uavs else "isotherm"
@@ -217,23 +219,27 @@ class RunData:
             out.setdefault(agent, float(e.get("time", 0.0)))
         return out
 
+    def setting(self, key: str, settings: type[CommonSettings] = CommonSettings) -> Any:
+        """A mission setting as the run had it: the scenario's [mission] value, else the default of the
+        settings class that defines it (orchestrator/envs/settings.py), as the environment applied it."""
+        return self.mission.get(key, getattr(settings, key))
+
     def d_max(self) -> float:
-        value = self.mission.get("d_max", DEFAULT_D_MAX_M)
-        return float(value) if isinstance(value, (int, float)) else DEFAULT_D_MAX_M
+        value = self.setting("d_max", RendezvousSettings)
+        return float(value) if isinstance(value, (int, float)) else float(RendezvousSettings.d_max)
 
     def tolerance(self) -> float | None:
-        value = self.mission.get("tolerance_m")
+        value = self.setting("tolerance_m")
         return float(value) if isinstance(value, (int, float)) else None
 
 
-def _role(name: str, spec: dict[str, Any]) -> str | None:
-    role = spec.get("role")
-    if role in ("eddy", "usv", "uav"):
-        return role
-    for prefix, r in (("eddy", "eddy"), ("usv_", "usv"), ("uav_", "uav")):
-        if name == prefix or name.startswith(prefix):
-            return r
-    return None
+def _role(name: str, spec: Any) -> str | None:
+    """The role the resolved scenario recorded for the component; for a trace that records none (made
+    before roles were recorded, or a component outside the scenario), the shipped systems' naming."""
+    if isinstance(spec, dict) and "role" in spec:
+        role = spec["role"]
+        return role if role in ROLES else None
+    return role_of(name)
 
 
 def _outputs(trace: Trace, topic: str) -> dict[str, str]:
@@ -255,22 +261,45 @@ def _per_usv(value: Any, index: int) -> Any:
     return value
 
 
-def _probe_of(vehicle: str, aliases: dict[str, str], eddy: str, connections: list[Any]) -> str | None:
-    """The eddy probe a vehicle's position drives, from the system's connections (x -> probe[i].x)."""
-    sources = {f"{vehicle}.x", f"{vehicle}.{aliases.get('x', 'x')}"}
+def _aliases(spec: Any) -> dict[str, str]:
+    aliases = spec.get("aliases") if isinstance(spec, dict) else None
+    return {str(k): str(v) for k, v in aliases.items()} if isinstance(aliases, dict) else {}
+
+
+def _probe_inputs(eddy_outputs: set[str]) -> dict[str, str]:
+    """The eddy's probe x inputs -> their probe ("probe[1].x" -> "probe[1]"), by the eddy role's contract,
+    for every probe the eddy has: the trace's schema of its topic lists each probe's T_true."""
+    out: dict[str, str] = {}
+    i = 1
+    while (names := probe_names(i))["T_true"] in eddy_outputs:
+        out[names["x"]] = names["x"].rpartition(".")[0]
+        i += 1
+    return out
+
+
+def _probe_of(vehicle: str, vehicle_aliases: dict[str, str], eddy: str, eddy_aliases: dict[str, str],
+              probe_inputs: dict[str, str], connections: list[Any]) -> str | None:
+    """The eddy probe a vehicle's position drives: the recorded connection from the vehicle's x to a
+    probe's x input. Connectors may be spelled by our names or by the FMUs' (aliases)."""
+    vehicle_ours = {fmu: our for our, fmu in vehicle_aliases.items()}
+    eddy_ours = {fmu: our for our, fmu in eddy_aliases.items()}
     for conn in connections:
         if not (isinstance(conn, list) and len(conn) >= 2):
             continue
-        src, dst = str(conn[0]), str(conn[1])
-        if src in sources and dst.startswith(f"{eddy}.") and dst.endswith(".x"):
-            return dst[len(eddy) + 1 : -2]
+        src, _, src_var = str(conn[0]).partition(".")
+        dst, _, dst_var = str(conn[1]).partition(".")
+        if src == vehicle and dst == eddy and vehicle_ours.get(src_var, src_var) == "x":
+            probe = probe_inputs.get(eddy_ours.get(dst_var, dst_var))
+            if probe is not None:
+                return probe
     return None
 
 
-def _our_eddy(fmu: dict[str, Any], spec: dict[str, Any]) -> bool:
-    # Only our own model's formulas are known; a partner's eddy with the same name would be misdrawn.
+def _our_eddy(fmu: dict[str, Any], spec: Any) -> bool:
+    # Only our own model is known to be a pure function of time and position (fmus/eddy/eddy.c), which
+    # is what lets its FMU be evaluated at any time without replaying the run.
     return (fmu.get("model") == "Eddy" and str(fmu.get("generation_tool", "")).startswith("seaair")
-            and not spec.get("aliases"))
+            and not _aliases(spec))
 
 
 def _local(problem: str | None, path: Path) -> str | None:
@@ -303,10 +332,14 @@ def load_run(trace: Trace) -> RunData:
                 pass
     fmu_topics = [t[len("/fmu/"):] for t in trace.topics if t.startswith("/fmu/")]
     names = list(dict.fromkeys(list(components) + fmu_topics))
-    roles = {n: _role(n, components.get(n, {})) for n in names}
+    roles = {n: _role(n, components.get(n)) for n in names}
     mission = resolved.get("mission") if isinstance(resolved.get("mission"), dict) else {}
     connections = resolved.get("connections", []) if isinstance(resolved.get("connections"), list) else []
     eddy_name = next((n for n in names if roles[n] == "eddy"), None)
+    eddy_aliases = _aliases(components.get(eddy_name))
+    eddy_ours = {fmu: our for our, fmu in eddy_aliases.items()}
+    probe_inputs = _probe_inputs({eddy_ours.get(n, n) for n in _outputs(trace, f"/fmu/{eddy_name}")}
+                                 if eddy_name else set())
 
     usvs: list[Vehicle] = []
     uavs: list[Vehicle] = []
@@ -317,8 +350,7 @@ def load_run(trace: Trace) -> RunData:
             if role != "eddy":
                 others.append(name)
             continue
-        spec = components.get(name, {})
-        aliases = spec.get("aliases", {}) if isinstance(spec.get("aliases"), dict) else {}
+        aliases = _aliases(components.get(name))
         ours = {fmu_name: our for our, fmu_name in aliases.items()}
         units = _outputs(trace, f"/fmu/{name}")
         table = fast_table(trace, f"/fmu/{name}")
@@ -337,20 +369,12 @@ def load_run(trace: Trace) -> RunData:
         if not data["time"].size:
             notes.append(f"{name} has no recorded outputs")
             continue
-        probe = _probe_of(name, aliases, eddy_name, connections) if eddy_name else None
+        probe = (_probe_of(name, aliases, eddy_name, eddy_aliases, probe_inputs, connections)
+                 if eddy_name else None)
         vehicle = Vehicle(name, role, data, probe)
         (usvs if role == "usv" else uavs).append(vehicle)
 
-    eddy = _load_eddy(trace, eddy_name, fmus, components, usvs + uavs, notes) if eddy_name else None
-    for i, usv in enumerate(usvs):
-        usv.direction = _per_usv(mission.get("direction"), i)
-        target = _per_usv(mission.get("T_target"), i)
-        if isinstance(target, (int, float)):
-            usv.target_T = float(target)
-        elif target == "start" and eddy is not None and usv.probe and f"{usv.probe}.T_true" in eddy.data:
-            values = eddy.data[f"{usv.probe}.T_true"]
-            usv.target_T = float(values[0]) if values.size else None
-
+    eddy = _load_eddy(trace, eddy_name, fmus, resolved, usvs + uavs, notes) if eddy_name else None
     agents = {}
     for topic in trace.topics:
         if topic.startswith("/agents/"):
@@ -366,7 +390,7 @@ def load_run(trace: Trace) -> RunData:
     complete, problem = trace.complete, _local(trace.problem, trace.path)
     if "seaair.run" not in meta:
         notes.append("the run did not record its end (no seaair.run metadata)")
-    return RunData(
+    run = RunData(
         path=trace.path, complete=complete, problem=problem,
         scenario_name=scenario_meta.get("name", resolved.get("name", "(unknown scenario)")),
         description=description, resolved=resolved, fmus=fmus,
@@ -376,16 +400,31 @@ def load_run(trace: Trace) -> RunData:
         eddy=eddy, usvs=usvs, uavs=uavs, others=others, agents=agents, metrics=metrics, events=events,
         t_end=max(ends) if ends else 0.0, notes=notes,
     )
+    # A mission's environment applied the settings' defaults to what its [mission] block leaves out; a
+    # plain run had no environment, so only what the block says.
+    applied = run.kind is not None
+    direction = run.setting("direction") if applied else mission.get("direction")
+    targets = run.setting("T_target") if applied else mission.get("T_target")
+    for i, usv in enumerate(usvs):
+        usv.direction = _per_usv(direction, i)
+        target = _per_usv(targets, i)
+        if isinstance(target, (int, float)):
+            usv.target_T = float(target)
+        elif target == "start" and eddy is not None and usv.probe and f"{usv.probe}.T_true" in eddy.data:
+            values = eddy.data[f"{usv.probe}.T_true"]
+            usv.target_T = float(values[0]) if values.size else None
+    return run
 
 
-def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], components: dict[str, Any],
+def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], resolved: dict[str, Any],
                vehicles: list[Vehicle], notes: list[str]) -> EddyInfo | None:
     topic = f"/fmu/{name}"
     if topic not in trace.topics:
         return None
     available = _outputs(trace, topic)
+    components = resolved.get("components") if isinstance(resolved.get("components"), dict) else {}
     spec = components.get(name, {})
-    aliases = spec.get("aliases", {}) if isinstance(spec.get("aliases"), dict) else {}
+    aliases = _aliases(spec)
     wanted = {our: aliases.get(our, our) for our in ("centre_x", "centre_y")}
     for v in vehicles:
         if v.probe:
@@ -400,42 +439,73 @@ def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], components: dict[s
     fld, note = None, ""
     fmu = fmus.get(name, {})
     if _our_eddy(fmu, spec):
-        params = spec.get("parameters", {}) if isinstance(spec.get("parameters"), dict) else {}
-        candidate = EddyField.from_parameters(params)
-        fld, note = _check_field(candidate, data, vehicles)
-        if fld is None:
+        fld, note = _open_field(name, fmu, resolved, data)
+        if fld is not None:
+            fld, note = _check_field(fld, note, data, vehicles)
+        if fld is None:  # the reason on the title page, where it has room; the maps only say so
             notes.append(note)
+            note = ("the field is not drawn (the title page says why): the maps show the temperature measured "
+                    "at the vehicles")
     else:
         model = fmu.get("model", "unknown model")
-        note = (f"{name} is not our Eddy model ({model}), so its field is not reconstructed: "
+        note = (f"{name} is not our Eddy model ({model}), so its field is not evaluated: "
                 "the maps show the temperature it reported at the vehicles")
     return EddyInfo(name, data, fld, note)
 
 
-def _check_field(candidate: EddyField, eddy: dict[str, np.ndarray], vehicles: list[Vehicle]
+def _open_field(name: str, identity: dict[str, Any], resolved: dict[str, Any], eddy: dict[str, np.ndarray]
+                ) -> tuple[EddyField | None, str]:
+    """The run's Eddy FMU, set up as the run had it; (None, why) when the file is not at hand."""
+    info, where = locate_fmu(name, identity, resolved)
+    if info is None:
+        return None, f"the field of {name} is not drawn, since its FMU is not at hand: {where}"
+    components = resolved.get("components")
+    spec = components.get(name, {}) if isinstance(components, dict) else {}
+    params = spec.get("parameters") if isinstance(spec.get("parameters"), dict) else {}
+    step = resolved.get("step_size")
+    decimation = spec.get("decimation", 1)
+    try:
+        fld = EddyField(info, name, params, step_size=float(step) if isinstance(step, (int, float)) else None,
+                        decimation=decimation if isinstance(decimation, int) else 1,
+                        start_time=float(eddy["time"][0]) if eddy["time"].size else 0.0)
+    except (FmuError, ValueError, KeyError) as exc:
+        return None, f"the field of {name} is not drawn, since its FMU ({info.path.name}) failed: {exc}"
+    return fld, f"field evaluated by the run's Eddy FMU ({where})"
+
+
+def _check_field(fld: EddyField, note: str, eddy: dict[str, np.ndarray], vehicles: list[Vehicle]
                  ) -> tuple[EddyField | None, str]:
-    """Keep the reconstruction only if it reproduces the true temperatures the FMU reported."""
-    worst, checked = 0.0, 0
+    """Keep the field only if it gives back the true temperatures the run's FMU reported at the vehicles
+    (the scenario's parameters may not be all the run set, e.g. a trace written by other code)."""
     t_eddy = eddy["time"]
-    for v in vehicles:
-        column = eddy.get(f"{v.probe}.T_true") if v.probe else None
-        if column is None or not t_eddy.size or not v.t.size:
-            continue
-        # Both are recorded at the same communication points, where the probe sits at the vehicle.
-        idx = np.unique(np.linspace(0, min(t_eddy.size, v.t.size) - 1, 50).astype(int))
-        same = np.isclose(t_eddy[idx], v.t[idx])
-        if not same.any():
-            continue
-        k = idx[same]
-        model = candidate.temperature(v.data["x"][k], v.data["y"][k], t_eddy[k])
-        err = np.nanmax(np.abs(model - column[k]))
-        worst = max(worst, float(err))
-        checked += 1
-    if checked and worst > FIELD_CHECK_TOL:
-        return None, (f"the eddy field reconstructed from the scenario's parameters differs from the trace's "
-                      f"true temperatures by up to {worst:.3g} degC, so it is not drawn")
-    return candidate, "field reconstructed from the scenario's eddy parameters" + (
-        f" (checked against the trace at {checked} vehicle{'s' if checked > 1 else ''})" if checked else "")
+    probed = [(v, eddy[f"{v.probe}.T_true"]) for v in vehicles
+              if v.probe and f"{v.probe}.T_true" in eddy and v.t.size]
+    if not probed or not t_eddy.size:
+        return fld, note
+    n = min([t_eddy.size] + [v.t.size for v, _ in probed])
+    worst, checked = 0.0, set()
+    try:
+        for k in np.unique(np.linspace(0, n - 1, 50).astype(int)):
+            # Both are recorded at the same communication points, where the probe sits at the vehicle.
+            at = [(v, column) for v, column in probed if np.isclose(v.t[k], t_eddy[k])]
+            if not at:
+                continue
+            model = fld.temperature(np.array([v.data["x"][k] for v, _ in at]),
+                                    np.array([v.data["y"][k] for v, _ in at]), float(t_eddy[k]))
+            err = np.abs(model - np.array([column[k] for _, column in at]))
+            if np.isfinite(err).any():
+                worst = max(worst, float(np.nanmax(err)))
+                checked.update(v.name for v, _ in at)
+    except FmuError as exc:
+        fld.close()
+        return None, f"the eddy field is not drawn, since its FMU failed: {exc}"
+    if worst > FIELD_CHECK_TOL:
+        fld.close()
+        return None, (f"the eddy field is not drawn: the Eddy FMU with the scenario's parameters differs from "
+                      f"the trace's true temperatures by up to {worst:.3g} degC")
+    if checked:
+        note += f", matching the trace's true temperatures at {len(checked)} vehicle{'s' * (len(checked) > 1)}"
+    return fld, note
 
 
 # --- training traces ------------------------------------------------------------------------------

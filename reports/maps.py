@@ -19,6 +19,7 @@ from .style import FIELD_CMAP, decimate, length_scale, time_scale, vehicle_color
 Extent = tuple[float, float, float, float]  # xmin, xmax, ymin, ymax [m]
 GRID_MAP = 260
 GRID_SNAPSHOT = 120
+GRID_LEVELS = 60  # coarse: colour levels and the steadiness test need the field's range, not its detail
 SNAPSHOT_EVENTS = ("acquired", "launched", "data_read", "turned_back", "landed", "battery_empty")
 
 
@@ -86,7 +87,7 @@ class MapFrame:
         linear cone keeps falling far from the eddy; the water round the vehicles should set the scale)."""
         if self.field is None:
             return None
-        temps = np.concatenate([self.grid(b, t, 60)[2].ravel() for b in boxes for t in times])
+        temps = np.concatenate([self.grid(b, t, GRID_LEVELS)[2].ravel() for b in boxes for t in times])
         lo, hi = np.nanpercentile(temps, [1, 99])
         for usv in self.run.usvs:  # keep every target isotherm inside the colour scale
             if usv.target_T is not None:
@@ -103,16 +104,33 @@ class MapFrame:
         return self._grids[key]
 
     @property
+    def centre_moves(self) -> bool:
+        """Whether the eddy's centre, as its FMU reported it, moved during the run."""
+        eddy = self.run.eddy
+        if eddy is None or "centre_x" not in eddy.data or "centre_y" not in eddy.data:
+            return False
+        return bool(np.ptp(eddy.data["centre_x"]) > 0 or np.ptp(eddy.data["centre_y"]) > 0)
+
+    @property
     def steady(self) -> bool:
-        """True when the field at the end looks like the field at the start: the centre moved less than 3 %
-        of the map and the isotherms' wiggle turned by less than half a radian."""
-        f = self.field
-        if f is None:
+        """True when the field at the end looks like the field at the start: the centre the FMU reported
+        moved less than 3 % of the map, and the field on the map changed by less than 2 % of its range
+        (isotherms that wiggle change it without moving the centre; 2 % is what the shipped drifting
+        eddy's wiggle turning by half a radian changes)."""
+        if self.field is None:
             return True
         span = max(self.bbox[1] - self.bbox[0], self.bbox[3] - self.bbox[2])
-        moved = np.hypot(f.drift_u, f.drift_v) * self.run.t_end
-        turned = abs(f.wiggle_omega) * self.run.t_end if f.wiggle_amp else 0.0
-        return moved < 0.03 * span and turned < 0.5
+        eddy = self.run.eddy
+        if eddy is not None and "centre_x" in eddy.data and "centre_y" in eddy.data and eddy.data["time"].size:
+            cx, cy = eddy.data["centre_x"], eddy.data["centre_y"]
+            if np.nanmax(np.hypot(cx - cx[0], cy - cy[0])) >= 0.03 * span:
+                return False
+        start = self.grid(self.bbox, 0.0, GRID_LEVELS)[2]
+        end = self.grid(self.bbox, self.run.t_end, GRID_LEVELS)[2]
+        lo, hi = np.nanpercentile(start, [1, 99])
+        if not hi > lo:  # a uniform field
+            return bool(np.nanmax(np.abs(end - start)) == 0)
+        return bool(np.nanpercentile(np.abs(end - start), 99) < 0.02 * (hi - lo))
 
     def usv_zooms(self) -> list[tuple[Vehicle, Extent]]:
         """A box round each USV's track when the tracks are small on the whole map (mission 1 on a
@@ -177,8 +195,7 @@ class MapFrame:
         k = t.size if upto is None else max(1, int(np.searchsorted(t, upto, side="right")))
         cx, cy = eddy.data["centre_x"][:k] / self.scale, eddy.data["centre_y"][:k] / self.scale
         idx = decimate(cx.size, 1000)
-        full = eddy.data["centre_x"]
-        moved = bool(np.ptp(full) > 0 or np.ptp(eddy.data["centre_y"]) > 0)
+        moved = self.centre_moves
         if moved:
             ax.plot(cx[idx], cy[idx], color="0.15", lw=1.2, ls="-.")
         ax.plot(cx[-1], cy[-1], marker="+", color="0.1", ms=marker_size, mew=2, ls="none")
@@ -251,14 +268,14 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
     fig = new_page("Trajectories over the temperature field", subtitle, banner)
     moving = frame.field is not None and not frame.steady
     panels: list[tuple[float, Extent | None, str]]  # (field time, extent or None for the whole map, title)
-    zooms = [] if moving else frame.usv_zooms()
+    # A zoom shows a track against its isotherm, so none without a field (the measured points suffice).
+    zooms = [] if moving or frame.field is None else frame.usv_zooms()
     if moving:
         panels = [(0.0, None, "field at t = 0"), (run.t_end, None, f"field at the end, t = {run.t_end / ts:.4g} {tu}")]
     elif frame.zoom is not None:
         panels = [(run.t_end, None, "whole run"), (run.t_end, frame.zoom, "zoom on the USVs")]
     else:
-        panels = [(run.t_end, None, ("field at the end" if frame.field is not None and frame.field.drift_u
-                                     or frame.field is not None and frame.field.drift_v else "steady field")
+        panels = [(run.t_end, None, ("field at the end" if frame.centre_moves else "steady field")
                    if frame.field is not None else "temperature measured along the tracks")]
     if zooms:
         return _map_with_zooms(run, frame, fig, panels[0], zooms)

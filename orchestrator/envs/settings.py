@@ -1,4 +1,4 @@
-"""Mission settings: the scenario's [mission] block, validated, with every variant design.md names.
+"""Mission settings: the scenario's [mission] block, validated, with the paper's variants beside ours (README.md).
 
 Each setting has a default, a check and a sentence saying what it expects, so a malformed mission block
 gets an error naming the file, the key and what was expected (like the rest of the scenario).
