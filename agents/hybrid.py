@@ -24,8 +24,8 @@ class NominalSpeed:
             if a == self.env.uav:
                 out[a] = np.array([speed_action(20.0, *self.env.V_limits)], dtype=np.float32)
             else:
-                u0 = float(self.env.scenario.component(a).parameters.get("U0", 1.5))
-                out[a] = np.array([speed_action(u0, *self.env.limits[a])], dtype=np.float32)
+                usv = self.env.vehicles[a]  # its start speed and speed range, as the env read them from the FMU
+                out[a] = np.array([speed_action(usv.U0, *usv.U_limits)], dtype=np.float32)
         return out
 
 

@@ -3,25 +3,60 @@ co-simulation steps with sensor samples inside, the vehicles' FMU outputs, event
 
 The FMUs carry the physics; an environment holds only mission logic on top of the master. It knows
 nothing of agents: it takes actions and hands out observations, rewards and infos.
+
+Each USV's mission state is one record (UsvState, extended per mission) in `env.vehicles`; a record's
+`reset` starts its episode, so an env has every attribute from `__init__` on. What the FMUs define (speed
+limits, start speed, ...) is read from the scenario or the FMU's start value (`start_value`), never assumed.
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from ..master import Reader, Writer
 from ..scenario import Scenario, ScenarioError
 from .sensing import CompassFilter, TemperatureFilter
 from .settings import per_agent
 
 USV_OUTPUTS = ("x", "y", "psi", "r", "U", "energy_used", "soc")
 PROBE_OUTPUTS = ("T", "T_true", "dTdx", "dTdy")
+CENTRE_OUTPUTS = ("centre_x", "centre_y")
 
 
-class MissionEnv(ParallelEnv):
+@dataclass(slots=True)
+class UsvState:
+    """One USV as a mission sees it: what holds for the env's life, then the episode's state (`reset`)."""
+
+    name: str
+    probe: int                   # the eddy probe its position feeds
+    direction: int               # +1: round the core counter-clockwise, -1: clockwise
+    target_setting: float | str  # its T_target setting: degC, or "start"
+    r_max: float                 # yaw-rate limit [rad/s], the scale of the observed yaw rate
+    U0: float                    # start speed [m/s], its speed command until an action sets one
+    filter: TemperatureFilter | CompassFilter
+    T_target: float = math.nan   # the episode's isotherm [degC]
+    psi_cmd: float = 0.0         # heading set-point [rad]
+    U_cmd: float = 0.0           # speed command [m/s]
+    last_action: float = 0.0     # the last heading action, part of the onboard observation
+    path: list[tuple[float, float]] = field(default_factory=list)
+
+    def reset(self, T_true: float, T: float, psi: float) -> None:
+        """Start an episode from the first readings: true and measured temperature, heading."""
+        self.T_target = T_true if self.target_setting == "start" else float(self.target_setting)
+        self.filter.reset(T)
+        self.psi_cmd, self.U_cmd, self.last_action = psi, self.U0, 0.0
+        self.path = []
+
+
+V = TypeVar("V", bound=UsvState)
+
+
+class MissionEnv(ParallelEnv, Generic[V]):
     metadata = {"render_modes": ["rgb_array"], "name": "seaair_mission", "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario, settings: Any, render_mode: str | None = None):
@@ -30,17 +65,17 @@ class MissionEnv(ParallelEnv):
         self.scenario, self.settings, self.render_mode = scenario, settings, render_mode
         self.where = str(scenario.path) if scenario.path else "<scenario>"
         roles = scenario.roles
-        self.eddy = next((n for n, r in roles.items() if r == "eddy"), None)
-        if self.eddy is None:
+        eddy = next((n for n, r in roles.items() if r == "eddy"), None)
+        if eddy is None:
             raise ScenarioError(f"{self.where}: a mission needs a component in the eddy role")
+        self.eddy: str = eddy
         self.usvs = [c.name for c in scenario.components if roles.get(c.name) == "usv"]
         if not self.usvs:
             raise ScenarioError(f"{self.where}: a mission needs at least one component in the usv role")
-        self.probe = self._probe_indices()
         n = len(self.usvs)
-        self.direction = {u: 1 if d == "ccw" else -1
-                          for u, d in zip(self.usvs, per_agent(settings.direction, n, self.where, "direction"))}
-        self.targets_setting = dict(zip(self.usvs, per_agent(settings.T_target, n, self.where, "T_target")))
+        probes = self._probe_indices()
+        directions = per_agent(settings.direction, n, self.where, "direction")
+        targets = per_agent(settings.T_target, n, self.where, "T_target")
         self.pol = 1 if settings.polarity == "warm" else -1
         h = scenario.step_size
         self.steps_per_decision = int(round(settings.control_period / h))
@@ -54,7 +89,60 @@ class MissionEnv(ParallelEnv):
         self._events: list[tuple[float, str, str, dict]] = []
         self.episode_seed = scenario.seed
         self._eddy_seed_var = self._find_seed_parameter()
-        self.paths: dict[str, list[tuple[float, float]]] = {}
+        comp = self.master.components[self.eddy]
+        moving = all(comp.fmu_name(o) in comp.info.variables for o in CENTRE_OUTPUTS)
+        # an eddy FMU that does not say where its centre is: the mission takes it where it starts
+        self._fixed_centre = None if moving else (float(self.start_value(self.eddy, "x0", "the eddy's centre")),
+                                                  float(self.start_value(self.eddy, "y0", "the eddy's centre")))
+        # readers and writers, bound when the first reset has started the FMUs
+        self.usv_reader: Reader | None = None
+        self.probe_reader: Reader | None = None
+        self.sample_reader: Reader | None = None
+        self.centre_reader: Reader | None = None
+        self.usv_writer: Writer | None = None
+        self._field_io: tuple[int, Writer, Reader] | None = None  # the free probes, for true_field
+        self.vehicles: dict[str, V] = {
+            u: self._new_vehicle(name=u, probe=probes[u], direction=1 if d == "ccw" else -1, target_setting=t,
+                                 r_max=float(self.start_value(u, "r_max", "the scale of its observed yaw rate")),
+                                 U0=float(self.start_value(u, "U0", "its speed command")), filter=self._new_filter())
+            for u, d, t in zip(self.usvs, directions, targets)}
+
+    def _new_vehicle(self, **shared: Any) -> V:
+        """The mission's record of one USV, from the fields every mission shares (UsvState's)."""
+        raise NotImplementedError
+
+    def start_value(self, component: str, name: str, purpose: str) -> Any:
+        """A parameter as the run sees it: the scenario's value, else the FMU's start value (through the
+        component's aliases). A partner FMU may have neither; then the mission cannot run, and says why."""
+        value = self.scenario.parameter(component, name)
+        if value is None:
+            spec = self.scenario.component(component)
+            fmu_name = spec.aliases.get(name, name)
+            alias = f" (alias of '{name}')" if fmu_name != name else ""
+            raise ScenarioError(
+                f"{self.where}: component {component} ({spec.path.name}): no value for parameter '{fmu_name}'"
+                f"{alias}, which the mission needs ({purpose}): the scenario sets none and the FMU has no start "
+                f"value; set \"{component}.{name}\" in [parameters], or map '{name}' to the FMU's variable in "
+                f"[components.{component}] aliases")
+        return value
+
+    # ---- per-USV views, for callers that read them by agent ----
+
+    @property
+    def direction(self) -> dict[str, int]:
+        return {u: v.direction for u, v in self.vehicles.items()}
+
+    @property
+    def targets_setting(self) -> dict[str, float | str]:
+        return {u: v.target_setting for u, v in self.vehicles.items()}
+
+    @property
+    def T_target(self) -> dict[str, float]:
+        return {u: v.T_target for u, v in self.vehicles.items()}
+
+    @property
+    def paths(self) -> dict[str, list[tuple[float, float]]]:
+        return {u: v.path for u, v in self.vehicles.items()}
 
     # ---- structure ----
 
@@ -90,10 +178,11 @@ class MissionEnv(ParallelEnv):
         if jitter > 0:
             rng = np.random.default_rng(seed)
             for u in self.usvs:
-                spec = self.scenario.component(u).parameters
+                x0 = float(self.start_value(u, "x0", "start_jitter_m moves its start"))
+                y0 = float(self.start_value(u, "y0", "start_jitter_m moves its start"))
                 r, a = jitter * math.sqrt(rng.random()), 2 * math.pi * rng.random()
-                params[f"{u}.x0"] = float(spec.get("x0", 0.0)) + r * math.cos(a)
-                params[f"{u}.y0"] = float(spec.get("y0", 0.0)) + r * math.sin(a)
+                params[f"{u}.x0"] = x0 + r * math.cos(a)
+                params[f"{u}.y0"] = y0 + r * math.sin(a)
         return params
 
     def _begin_episode(self, seed: int | None) -> None:
@@ -110,21 +199,25 @@ class MissionEnv(ParallelEnv):
             self._bind()
         self.master.reset(params)
         self._events = []
-        self.paths = {u: [] for u in self.usvs}
 
     def _bind(self) -> None:
-        e = self.eddy
+        e, probes = self.eddy, [v.probe for v in self.vehicles.values()]
         self.usv_reader = self.master.reader([f"{u}.{v}" for u in self.usvs for v in USV_OUTPUTS])
-        self.probe_reader = self.master.reader(
-            [f"{e}.probe[{self.probe[u]}].{v}" for u in self.usvs for v in PROBE_OUTPUTS])
-        self.sample_reader = self.master.reader([f"{e}.probe[{self.probe[u]}].T" for u in self.usvs]
+        self.probe_reader = self.master.reader([f"{e}.probe[{p}].{v}" for p in probes for v in PROBE_OUTPUTS])
+        self.sample_reader = self.master.reader([f"{e}.probe[{p}].T" for p in probes]
                                                 + [f"{u}.psi" for u in self.usvs])
-        centre = [f"{e}.centre_x", f"{e}.centre_y"]
-        comp = self.master.components[e]
-        self.centre_reader = self.master.reader(centre) if all(
-            comp.fmu_name(n.split(".", 1)[1]) in comp.info.variables for n in centre) else None
+        if self._fixed_centre is None:
+            self.centre_reader = self.master.reader([f"{e}.{n}" for n in CENTRE_OUTPUTS])
         self.usv_writer = self.master.writer([f"{u}.{v}" for u in self.usvs for v in ("psi_cmd", "U_cmd")])
+        free = self.free_probes()
+        if free:
+            self._field_io = (len(free), self.master.writer([f"{e}.probe[{i}].{c}" for i in free for c in ("x", "y")]),
+                              self.master.reader([f"{e}.probe[{i}].T_true" for i in free]))
         self._bind_mission()
+
+    def write_commands(self) -> None:
+        """Every USV's heading and speed commands to its FMU."""
+        self.usv_writer.write([x for v in self.vehicles.values() for x in (v.psi_cmd, v.U_cmd)])
 
     def _bind_mission(self) -> None:
         """Readers and writers a mission needs beyond the USVs'."""
@@ -140,31 +233,31 @@ class MissionEnv(ParallelEnv):
         return {u: dict(zip(PROBE_OUTPUTS, vals[i * k:(i + 1) * k].tolist())) for i, u in enumerate(self.usvs)}
 
     def centre(self) -> tuple[float, float]:
-        if self.centre_reader is not None:
-            cx, cy = self.centre_reader.read()
-            return float(cx), float(cy)
-        par = self.scenario.parameter
-        return float(par(self.eddy, "x0", 0.0)), float(par(self.eddy, "y0", 0.0))
+        if self._fixed_centre is not None:
+            return self._fixed_centre
+        cx, cy = self.centre_reader.read()
+        return float(cx), float(cy)
 
-    def new_filters(self) -> dict[str, TemperatureFilter | CompassFilter]:
+    def _new_filter(self) -> TemperatureFilter | CompassFilter:
+        """One USV's onboard estimator; each episode resets it."""
         s = self.settings
         dt = self.sample_every * self.scenario.step_size
         if s.estimator == "compass":
-            horizon = 10.0 * s.control_period
-            return {u: CompassFilter(dt, s.T_scale, horizon, s.ekf_q, s.ekf_q_omega) for u in self.usvs}
-        return {u: TemperatureFilter(s.filter_tau, dt) for u in self.usvs}
+            return CompassFilter(dt, s.T_scale, 10.0 * s.control_period, s.ekf_q, s.ekf_q_omega)
+        return TemperatureFilter(s.filter_tau, dt)
 
-    def advance(self, filters: dict[str, Any], on_step: Callable[[], None] | None = None) -> None:
+    def advance(self, on_step: Callable[[], None] | None = None) -> None:
         """One decision: steps_per_decision co-simulation steps, sampling the thermometers on the way."""
+        filters = [v.filter for v in self.vehicles.values()]
+        n = len(filters)
         for _ in range(self.steps_per_decision):
             if self.master.tick >= self.max_ticks:
                 break
             self.master.step()
             if self.master.tick % self.sample_every == 0:
                 vals = self.sample_reader.read()
-                n = len(self.usvs)
-                for i, u in enumerate(self.usvs):
-                    filters[u].add(float(vals[i]), float(vals[n + i]))
+                for i, f in enumerate(filters):
+                    f.add(float(vals[i]), float(vals[n + i]))
             if on_step is not None:
                 on_step()
             for observer in self.observers:
@@ -198,14 +291,8 @@ class MissionEnv(ParallelEnv):
         return free
 
     def true_field(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray | None:
-        """T_true at the points, through the free probes; None if the eddy FMU has none to spare."""
-        if not hasattr(self, "_field_io"):
-            free, e = self.free_probes(), self.eddy
-            self._field_io = None if not free else (
-                len(free),
-                self.master.writer([f"{e}.probe[{i}].{c}" for i in free for c in ("x", "y")]),
-                self.master.reader([f"{e}.probe[{i}].T_true" for i in free]),
-            )
+        """T_true at the points, through the free probes; None if the eddy FMU has none to spare (or the
+        FMUs have not started)."""
         if self._field_io is None:
             return None
         n_free, writer, reader = self._field_io

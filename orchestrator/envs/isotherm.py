@@ -28,6 +28,7 @@ to the last position where the paper's arrival condition held, then hands contro
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
@@ -35,14 +36,50 @@ import numpy as np
 from gymnasium import spaces
 
 from ..scenario import Scenario
-from .base import MissionEnv
+from .base import MissionEnv, UsvState
 from .geometry import cross_track, los_heading, tangent_heading, wrap
 from .metrics import TrackingMetrics, mean_over
-from .sensing import COMPASS_EXTRA, ONBOARD_DIM, onboard_observation, sensor_info
+from .sensing import COMPASS_EXTRA, ONBOARD_DIM, SensorSummary, onboard_observation, sensor_info
 from .settings import IsothermSettings
 
 
-class IsothermEnv(MissionEnv):
+@dataclass(slots=True)
+class LastDecision:
+    """What the rewards compare a decision with: the previous decision's values."""
+
+    theta: float = math.nan    # the paper's angle to the target trajectory, in [-1, 1]
+    K: float = math.nan        # the paper's normalized temperature
+    e: float = math.nan        # true cross-track distance [m]
+    x: float = math.nan        # position [m]
+    y: float = math.nan
+    tangent: float = math.nan  # the isotherm's direction there [rad]
+    U: float = math.nan        # speed [m/s]
+
+
+@dataclass(slots=True, kw_only=True)
+class IsothermUsv(UsvState):
+    """One USV in mission 1: UsvState's fields, then the isotherm's (set per episode by `reset_mission`)."""
+
+    metrics: TrackingMetrics
+    T_lo: float = math.nan     # the paper's normalized temperature K is 0 here [degC]
+    T_hi: float = math.nan     # and 1 here
+    prev: LastDecision = field(default_factory=LastDecision)
+    back_count: int = 0        # decisions in a row below back_threshold
+    back_target: tuple[float, float] | None = None  # where the arrival condition last held
+    backing: bool = False      # steering back to back_target
+
+    def reset_mission(self, T_true: float, T: float, psi: float, T_range: list[float] | None, T_scale: float,
+                      tolerance: float) -> None:
+        """Start an episode (UsvState.reset) with fresh metrics and `back` state."""
+        UsvState.reset(self, T_true, T, psi)  # (slots dataclasses cannot use the bare super())
+        self.T_lo = T_range[0] if T_range else self.T_target - 5.0 * T_scale
+        self.T_hi = T_range[1] if T_range else self.T_target + 5.0 * T_scale
+        self.metrics = TrackingMetrics(tolerance, self.direction)
+        self.prev = LastDecision()
+        self.back_count, self.back_target, self.backing = 0, None, False
+
+
+class IsothermEnv(MissionEnv[IsothermUsv]):
     metadata = {"render_modes": ["rgb_array"], "name": "seaair_isotherm_v0", "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario, settings: IsothermSettings, render_mode: str | None = None):
@@ -53,7 +90,17 @@ class IsothermEnv(MissionEnv):
             COMPASS_EXTRA if settings.estimator == "compass" else 0)
         self.lookahead = settings.lookahead_m or 5.0 * settings.tolerance_m
         self.horizon = 10.0 * settings.control_period
-        self.r_max = {u: float(scenario.component(u).parameters.get("r_max", 0.17453292519943295)) for u in self.usvs}
+
+    def _new_vehicle(self, **shared: Any) -> IsothermUsv:
+        return IsothermUsv(**shared, metrics=TrackingMetrics(self.settings.tolerance_m, shared["direction"]))
+
+    @property
+    def backing(self) -> dict[str, bool]:
+        return {u: v.backing for u, v in self.vehicles.items()}
+
+    @property
+    def back_target(self) -> dict[str, tuple[float, float] | None]:
+        return {u: v.back_target for u, v in self.vehicles.items()}
 
     @cache  # noqa: B019 - spaces are per env and agent, as PettingZoo recommends
     def observation_space(self, agent: str) -> spaces.Box:
@@ -72,156 +119,143 @@ class IsothermEnv(MissionEnv):
         s = self.settings
         self.agents = list(self.possible_agents)
         usv, probe = self.usv_state(), self.probe_state()
-        self.T_target = {}
-        for u in self.usvs:
-            t = self.targets_setting[u]
-            self.T_target[u] = probe[u]["T_true"] if t == "start" else float(t)
-        self.T_lo = {u: (s.T_range[0] if s.T_range else self.T_target[u] - 5.0 * s.T_scale) for u in self.usvs}
-        self.T_hi = {u: (s.T_range[1] if s.T_range else self.T_target[u] + 5.0 * s.T_scale) for u in self.usvs}
-        self.filters = self.new_filters()
-        for u in self.usvs:
-            self.filters[u].reset(probe[u]["T"])
-        self.metrics = {u: TrackingMetrics(s.tolerance_m, self.direction[u]) for u in self.usvs}
-        self.last_action = dict.fromkeys(self.usvs, 0.0)
-        self.prev = {}
-        self.back_count = dict.fromkeys(self.usvs, 0)
-        self.back_target: dict[str, tuple[float, float] | None] = dict.fromkeys(self.usvs)
-        self.backing = dict.fromkeys(self.usvs, False)
-        self.psi_cmd = {u: usv[u]["psi"] for u in self.usvs}
-        self.U_cmd = {u: float(self.scenario.component(u).parameters.get("U0", 1.5)) for u in self.usvs}
-        summary = {u: self.filters[u].summary() for u in self.usvs}
+        for u, v in self.vehicles.items():
+            v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], s.T_range, s.T_scale, s.tolerance_m)
+        summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
         cx, cy = self.centre()
         obs, infos = {}, {}
         for u in self.agents:
-            truth = self._truth(u, usv[u], probe[u])
-            self.metrics[u].swept.update(usv[u]["x"], usv[u]["y"], cx, cy)
-            self.prev[u] = {"theta": truth["theta"], "K": self._K(u, summary[u].mean), "e": truth["e"],
-                            "x": usv[u]["x"], "y": usv[u]["y"], "tangent": truth["tangent"], "U": usv[u]["U"]}
-            obs[u] = self._observe(u, summary[u], usv[u], truth)
-            infos[u] = self._info(u, summary[u], usv[u], truth)
-            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
+            v, st = self.vehicles[u], usv[u]
+            truth = self._truth(v, st, probe[u])
+            v.metrics.swept.update(st["x"], st["y"], cx, cy)
+            v.prev = LastDecision(truth["theta"], self._K(v, summary[u].mean), truth["e"], st["x"], st["y"],
+                                  truth["tangent"], st["U"])
+            obs[u] = self._observe(v, summary[u], st, truth)
+            infos[u] = self._info(v, summary[u], st, truth)
+            v.path.append((st["x"], st["y"]))
         return obs, infos
 
     def step(self, actions: dict[str, np.ndarray]):
         s = self.settings
         usv = self.usv_state()
         for u in self.agents:
+            v = self.vehicles[u]
             a = float(np.clip(np.asarray(actions[u], dtype=float).reshape(-1)[0], -1.0, 1.0))
-            self.last_action[u] = a
-            if self.backing[u] and self.back_target[u] is not None:
-                tx, ty = self.back_target[u]
-                self.psi_cmd[u] = math.atan2(ty - usv[u]["y"], tx - usv[u]["x"])
+            v.last_action = a
+            if v.backing and v.back_target is not None:
+                tx, ty = v.back_target
+                v.psi_cmd = math.atan2(ty - usv[u]["y"], tx - usv[u]["x"])
             else:
-                self.psi_cmd[u] = usv[u]["psi"] + self.direction[u] * a * math.radians(s.heading_range_deg)
-        self.usv_writer.write([v for u in self.usvs for v in (self.psi_cmd[u], self.U_cmd[u])])
-        self.advance(self.filters)
+                v.psi_cmd = usv[u]["psi"] + v.direction * a * math.radians(s.heading_range_deg)
+        self.write_commands()
+        self.advance()
         usv, probe = self.usv_state(), self.probe_state()
         cx, cy = self.centre()
         t = self.master.time
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
         truncated = self.truncated_now
         for u in list(self.agents):
-            summary = self.filters[u].summary()
-            truth = self._truth(u, usv[u], probe[u])
-            if self.metrics[u].update(t, truth["e"], usv[u]["x"], usv[u]["y"], cx, cy, usv[u]["energy_used"]):
-                self.emit("acquired", f"{u} acquired its isotherm ({self.T_target[u]:.3f} degC)", agent=u,
+            v, st = self.vehicles[u], usv[u]
+            summary = v.filter.summary()
+            truth = self._truth(v, st, probe[u])
+            if v.metrics.update(t, truth["e"], st["x"], st["y"], cx, cy, st["energy_used"]):
+                self.emit("acquired", f"{u} acquired its isotherm ({v.T_target:.3f} degC)", agent=u,
                           cross_track_m=truth["e"])
-            reward = self._reward(u, summary, usv[u], truth)
-            self._update_back(u, reward, summary, usv[u])
-            obs[u] = self._observe(u, summary, usv[u], truth)
+            reward = self._reward(v, summary, st, truth)
+            self._update_back(v, reward, summary, st)
+            obs[u] = self._observe(v, summary, st, truth)
             rewards[u] = float(reward)
             lost = s.lost_m > 0 and abs(truth["e"]) > s.lost_m
-            empty = usv[u]["soc"] <= 0.0
+            empty = st["soc"] <= 0.0
             if lost:
                 self.emit("lost", f"{u} is {abs(truth['e']):.0f} m from its isotherm", level="warning", agent=u)
             if empty:
                 self.emit("battery_empty", f"{u} battery empty", level="warning", agent=u)
             terms[u] = bool(lost or empty)
             truncs[u] = bool(truncated and not terms[u])
-            infos[u] = self._info(u, summary, usv[u], truth)
-            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
-            self.prev[u].update(x=usv[u]["x"], y=usv[u]["y"], tangent=truth["tangent"], U=usv[u]["U"])
+            infos[u] = self._info(v, summary, st, truth)
+            v.path.append((st["x"], st["y"]))
+            v.prev.x, v.prev.y, v.prev.tangent, v.prev.U = st["x"], st["y"], truth["tangent"], st["U"]
             if terms[u] or truncs[u]:
-                infos[u]["metrics"] = self.metrics[u].result()
+                infos[u]["metrics"] = v.metrics.result()
         self.agents = [u for u in self.agents if not (terms[u] or truncs[u])]
         if not self.agents:
-            summary_all = mean_over([self.metrics[u].result() for u in self.usvs])
+            summary_all = mean_over([v.metrics.result() for v in self.vehicles.values()])
             for u in infos:
                 infos[u]["episode_metrics"] = summary_all
         return obs, rewards, terms, truncs, infos
 
     # ---- pieces ----
 
-    def _K(self, u: str, T: float) -> float:
-        return float(np.clip((T - self.T_lo[u]) / (self.T_hi[u] - self.T_lo[u]), 0.0, 1.0))
+    def _K(self, v: IsothermUsv, T: float) -> float:
+        return float(np.clip((T - v.T_lo) / (v.T_hi - v.T_lo), 0.0, 1.0))
 
-    def _truth(self, u: str, state: dict, probe: dict) -> dict[str, float]:
-        d = self.direction[u]
-        e = cross_track(probe["T_true"], self.T_target[u], probe["dTdx"], probe["dTdy"], self.pol)
+    def _truth(self, v: IsothermUsv, state: dict, probe: dict) -> dict[str, float]:
+        d = v.direction
+        e = cross_track(probe["T_true"], v.T_target, probe["dTdx"], probe["dTdy"], self.pol)
         e = float(np.clip(e, -1e9, 1e9))
         psi_d = los_heading(e, probe["dTdx"], probe["dTdy"], self.pol, d, self.lookahead)
         return {"e": e, "theta": wrap(psi_d - state["psi"]) / math.pi,
                 "tangent": tangent_heading(probe["dTdx"], probe["dTdy"], self.pol, d)}
 
-    def _observe(self, u: str, summary, state: dict, truth: dict) -> np.ndarray:
+    def _observe(self, v: IsothermUsv, summary: SensorSummary, state: dict, truth: dict) -> np.ndarray:
         s = self.settings
         if s.observation == "paper":
-            return np.array([truth["theta"], self._K(u, summary.mean)], dtype=np.float32)
-        return onboard_observation(summary, self.T_target[u], self.pol, self.direction[u], state["r"],
-                                   self.r_max[u], self.last_action[u], s.T_scale, self.horizon, s.fine_T,
-                                   state["U"], s.tolerance_m)
+            return np.array([truth["theta"], self._K(v, summary.mean)], dtype=np.float32)
+        return onboard_observation(summary, v.T_target, self.pol, v.direction, state["r"], v.r_max, v.last_action,
+                                   s.T_scale, self.horizon, s.fine_T, state["U"], s.tolerance_m)
 
-    def _info(self, u: str, summary, state: dict, truth: dict) -> dict[str, Any]:
+    def _info(self, v: IsothermUsv, summary: SensorSummary, state: dict, truth: dict) -> dict[str, Any]:
         return {
-            "sensor": sensor_info(summary, self.T_target[u], self.pol, self.direction[u], state),
+            "sensor": sensor_info(summary, v.T_target, self.pol, v.direction, state),
             "cross_track_m": truth["e"],
             "position": (state["x"], state["y"]),
-            "backing": self.backing[u],
+            "backing": v.backing,
         }
 
-    def _reward(self, u: str, summary, state: dict, truth: dict) -> float:
-        s, prev = self.settings, self.prev[u]
+    def _reward(self, v: IsothermUsv, summary: SensorSummary, state: dict, truth: dict) -> float:
+        s, prev = self.settings, v.prev
         if s.reward == "paper":
-            K = self._K(u, summary.mean)
-            if abs(summary.mean - self.T_target[u]) <= s.K_goal:
+            K = self._K(v, summary.mean)
+            if abs(summary.mean - v.T_target) <= s.K_goal:
                 r = s.r_arrive
             else:
-                r = s.w1 * (truth["theta"] - prev["theta"]) - s.w2 * abs(K - prev["K"])
-            prev["theta"], prev["K"] = truth["theta"], K
+                r = s.w1 * (truth["theta"] - prev.theta) - s.w2 * abs(K - prev.K)
+            prev.theta, prev.K = truth["theta"], K
             return r
-        dx, dy = state["x"] - prev["x"], state["y"] - prev["y"]
-        along = dx * math.cos(prev["tangent"]) + dy * math.sin(prev["tangent"])
-        nominal = max(prev["U"], 0.1) * s.control_period
+        dx, dy = state["x"] - prev.x, state["y"] - prev.y
+        along = dx * math.cos(prev.tangent) + dy * math.sin(prev.tangent)
+        nominal = max(prev.U, 0.1) * s.control_period
         e, e0 = truth["e"], s.tolerance_m
-        prev["theta"] = truth["theta"]
+        prev.theta = truth["theta"]
         weight = math.exp(-((e / e0) ** 2))
         if s.precision < 1.0:
             weight = 0.5 * (weight + math.exp(-((e / (s.precision * e0)) ** 2)))
         r = along / nominal * weight - 0.05 * min(abs(e) / e0, 10.0)
         if s.approach > 0.0:
-            closer = (abs(prev["e"]) - abs(e)) / nominal
+            closer = (abs(prev.e) - abs(e)) / nominal
             r += s.approach * (1.0 - weight) * closer
-        prev["e"] = e
+        prev.e = e
         return r
 
-    def _update_back(self, u: str, reward: float, summary, state: dict) -> None:
-        s = self.settings
+    def _update_back(self, v: IsothermUsv, reward: float, summary: SensorSummary, state: dict) -> None:
+        s, u = self.settings, v.name
         if not s.back:
             return
-        if abs(summary.mean - self.T_target[u]) <= s.K_goal:
-            self.back_target[u] = (state["x"], state["y"])
-        if self.backing[u]:
-            tx, ty = self.back_target[u]
+        if abs(summary.mean - v.T_target) <= s.K_goal:
+            v.back_target = (state["x"], state["y"])
+        if v.backing:
+            tx, ty = v.back_target  # (backing has a target)
             if math.hypot(tx - state["x"], ty - state["y"]) <= max(s.tolerance_m, state["U"] * s.control_period):
-                self.backing[u] = False
-                self.back_count[u] = 0
+                v.backing = False
+                v.back_count = 0
                 self.emit("back_done", f"{u} is back where it last met its isotherm", agent=u)
             return
-        self.back_count[u] = self.back_count[u] + 1 if reward < s.back_threshold else 0
-        if self.back_count[u] >= s.back_patience and self.back_target[u] is not None:
-            self.backing[u] = True
-            tx, ty = self.back_target[u]
-            self.emit("back", f"{u} steers back to ({tx:.1f}, {ty:.1f}) after {self.back_count[u]} poor decisions",
+        v.back_count = v.back_count + 1 if reward < s.back_threshold else 0
+        if v.back_count >= s.back_patience and v.back_target is not None:
+            v.backing = True
+            tx, ty = v.back_target
+            self.emit("back", f"{u} steers back to ({tx:.1f}, {ty:.1f}) after {v.back_count} poor decisions",
                       agent=u, x=tx, y=ty)
 
     def state(self) -> np.ndarray:

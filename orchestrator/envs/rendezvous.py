@@ -33,17 +33,19 @@ its isotherm meets the UAV's path and it is read when the UAV comes by.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
+from ..master import Reader, Writer
 from ..scenario import Scenario, ScenarioError
 from .actions import action_speed
-from .base import MissionEnv
+from .base import MissionEnv, UsvState
 from .comms import BeidouSchedule, DataLink, Report, decode, encode
-from .sensing import onboard_observation, sensor_info
+from .sensing import SensorSummary, onboard_observation, sensor_info
 from .settings import RendezvousSettings
 
 UAV_OUTPUTS = ("x", "y", "V", "phase", "energy_used", "soc", "distance")
@@ -51,7 +53,54 @@ ON_DECK, TAKE_OFF, OUTBOUND, INBOUND, LANDED, EMPTY = range(6)
 OBS_LIMIT = 10.0
 
 
-class RendezvousEnv(MissionEnv):
+@dataclass(slots=True, kw_only=True)
+class RendezvousUsv(UsvState):
+    """One USV in mission 2: UsvState's fields, its speed range, then the rendezvous' (set by `reset_mission`)."""
+
+    U_limits: tuple[float, float]     # speed range [m/s] its speed action spans
+    read_time: float | None = None    # when the UAV had read all its data [s]; None while unread
+    min_distance: float = math.inf    # the UAV's closest approach this episode [m]
+    prev_distance: float = math.nan   # from the UAV at the last decision [m]
+    prev_off_course: float = math.nan  # from the UAV's course line at the last decision [m]
+    knowledge: dict[str, Report] = field(default_factory=dict)  # the others' last reports it received
+
+    def reset_mission(self, T_true: float, T: float, psi: float, distance: float, off_course: float) -> None:
+        """Start an episode (UsvState.reset) from the first distances from the UAV and from its course."""
+        UsvState.reset(self, T_true, T, psi)  # (slots dataclasses cannot use the bare super())
+        self.read_time = None
+        self.min_distance = self.prev_distance = distance
+        self.prev_off_course = off_course
+        self.knowledge = {}
+
+
+@dataclass(slots=True)
+class UavState:
+    """The UAV's episode in mission 2 (its model and course, fixed, are the env's: V_limits, E_bat, course...)."""
+
+    V_cmd: float = 0.0            # airspeed command [m/s]
+    last_action: float = 0.0      # the last speed action
+    action_change: float = 0.0    # |change of the speed action| in the last decision
+    prev_V: float = 0.0           # airspeed at the last decision [m/s]
+    launched: bool = False        # the launch command was given
+    turned: bool = False          # the early turn-back command was given
+    phase: int = ON_DECK          # the flight phase last seen, for the phase events
+    path: list[tuple[float, float]] = field(default_factory=list)
+    cruise_prev: tuple[int, float, float] = (ON_DECK, 0.0, 0.0)  # phase, energy used, distance at the last decision
+    energy_account: float = 0.0   # the shaped reward's energy account at the last decision [Wh]
+    knowledge: dict[str, Report] = field(default_factory=dict)  # the USVs' last reports it received
+
+    def reset(self, uav: dict[str, Any], V_cmd: float, energy_account: float) -> None:
+        """Start an episode from the UAV's first readings."""
+        self.V_cmd, self.last_action, self.action_change, self.prev_V = V_cmd, 0.0, 0.0, 0.0
+        self.launched = self.turned = False
+        self.phase = uav["phase"]
+        self.path = [(uav["x"], uav["y"])]
+        self.cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
+        self.energy_account = energy_account
+        self.knowledge = {}
+
+
+class RendezvousEnv(MissionEnv[RendezvousUsv]):
     metadata = {"render_modes": ["rgb_array"], "name": "seaair_rendezvous_v0", "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario, settings: RendezvousSettings, render_mode: str | None = None):
@@ -63,19 +112,36 @@ class RendezvousEnv(MissionEnv):
         self.possible_agents = [*self.usvs, self.uav]
         self.agents: list[str] = []
         self.horizon = 10.0 * settings.control_period
-        par = scenario.parameter  # the scenario's value, else the FMU's start value
-        self.limits = {u: (float(par(u, "U_min", 0.5)), float(par(u, "U_max", 2.5))) for u in self.usvs}
-        self.r_max = {u: float(par(u, "r_max", 0.17453292519943295)) for u in self.usvs}
-        self.V_limits = (float(par(self.uav, "V_min", 12.0)), float(par(self.uav, "V_max", 28.0)))
-        self.course_origin = (float(par(self.uav, "x0", 0.0)), float(par(self.uav, "y0", 0.0)))
-        self.course = float(par(self.uav, "heading", 0.0))
-        self.E_bat = float(par(self.uav, "E_bat", 600.0))
-        self.home = (self.course_origin if bool(par(self.uav, "return_home", True))
-                     else (float(par(self.uav, "return_x", 0.0)), float(par(self.uav, "return_y", 0.0))))
-        c1, c2 = float(par(self.uav, "c1", 0.01125)), float(par(self.uav, "c2", 1800.0))
+        par, uav = self.start_value, self.uav
+        self.V_limits = (float(par(uav, "V_min", "its speed range")), float(par(uav, "V_max", "its speed range")))
+        self.course_origin = (float(par(uav, "x0", "its course")), float(par(uav, "y0", "its course")))
+        self.course = float(par(uav, "heading", "its course"))
+        self.range_out = float(par(uav, "range_out", "how far it flies out"))
+        self.E_bat = float(par(uav, "E_bat", "its battery capacity, the scale of the energy reward"))
+        home = "where it lands, for the shaped reward's energy account"
+        self.home = (self.course_origin if bool(par(uav, "return_home", home))
+                     else (float(par(uav, "return_x", home)), float(par(uav, "return_y", home))))
+        c1, c2 = float(par(uav, "c1", "its cruise power")), float(par(uav, "c2", "its cruise power"))
         V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
         self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
         self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
+        self.aircraft = UavState()
+        self.link = DataLink(self.usvs, settings.d_max, settings.link_rate, settings.data_volume)
+        self._last_msg_time = -1.0
+        self.lower_bound_m = math.nan
+        self.uav_reader: Reader | None = None  # bound with the others (MissionEnv._bind)
+        self.uav_speed: Writer | None = None
+        self.uav_launch: Writer | None = None
+        self.uav_turn: Writer | None = None
+
+    def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
+        u = shared["name"]
+        return RendezvousUsv(**shared, U_limits=(float(self.start_value(u, "U_min", "the range of its speed action")),
+                                                 float(self.start_value(u, "U_max", "the range of its speed action"))))
+
+    @property
+    def uav_path(self) -> list[tuple[float, float]]:
+        return self.aircraft.path
 
     @cache  # noqa: B019 - cached per env and agent, as PettingZoo recommends
     def observation_space(self, agent: str) -> spaces.Box:
@@ -119,56 +185,36 @@ class RendezvousEnv(MissionEnv):
         s = self.settings
         self.agents = list(self.possible_agents)
         usv, probe, uav = self.usv_state(), self.probe_state(), self.uav_state()
-        self.T_target = {u: probe[u]["T_true"] if self.targets_setting[u] == "start" else float(self.targets_setting[u])
-                         for u in self.usvs}
-        self.filters = self.new_filters()
-        for u in self.usvs:
-            self.filters[u].reset(probe[u]["T"])
+        d = self._distances(usv, uav)
+        for u, v in self.vehicles.items():
+            v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d[u], self._off_course(usv[u]))
         self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
-        self.psi_cmd = {u: usv[u]["psi"] for u in self.usvs}
-        self.U_cmd = {u: float(self.scenario.parameter(u, "U0", 1.5)) for u in self.usvs}
-        self.V_cmd = float(np.clip(20.0, *self.V_limits))
-        self.last_action = dict.fromkeys(self.usvs, 0.0)
-        self.last_uav_action = 0.0
-        self.prev_V = 0.0
-        self.launched = self.turned = False
-        self.phase = uav["phase"]
-        self.read_time: dict[str, float] = {}
-        self.unread_at_end: list[str] = []
-        self.uav_path: list[tuple[float, float]] = [(uav["x"], uav["y"])]
-        self.knowledge: dict[str, dict[str, Report]] = {a: {} for a in self.possible_agents}
+        self.aircraft.reset(uav, float(np.clip(20.0, *self.V_limits)), self._energy_account(uav))
         self._last_msg_time = -1.0
         self._exchange_messages(usv, uav)
-        self.prev_d = self._distances(usv, uav)
-        self.prev_cross = {u: self._off_course(usv[u]) for u in self.usvs}
-        self.E_start = uav["energy_used"]
-        self._cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
-        self._E_prev = self._energy_account(uav)  # the shaped reward's energy baseline, per episode
-        self.min_distance = dict(self.prev_d)
         self.lower_bound_m = self._distance_lower_bound()
         obs, infos = {}, {}
-        summary = {u: self.filters[u].summary() for u in self.usvs}
+        summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
         for a in self.agents:
             obs[a] = self._observe(a, usv, uav)
             infos[a] = self._info(a, usv, uav, summary)
-        for u in self.usvs:
-            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
+        for u, v in self.vehicles.items():
+            v.path.append((usv[u]["x"], usv[u]["y"]))
         return obs, infos
 
     def _distance_lower_bound(self, spacing: float = 100.0) -> float:
         """The paper's objective, as a bound: twice the along-course distance of the nearest point from
         which every USV's (true, initial) isotherm is within radio range of the course. NaN when the eddy
         FMU has no spare probe to read the field along the course, or an isotherm never nears it."""
-        range_out = float(self.scenario.parameter(self.uav, "range_out", 100e3))
-        s_along = np.arange(0.0, range_out + spacing, spacing)
+        s_along = np.arange(0.0, self.range_out + spacing, spacing)
         x0, y0 = self.course_origin
         xs, ys = x0 + s_along * math.cos(self.course), y0 + s_along * math.sin(self.course)
         T = self.true_field(xs, ys)
         if T is None:
             return math.nan
         needed = 0.0
-        for u in self.usvs:
-            side = np.sign(T - self.T_target[u])
+        for v in self.vehicles.values():
+            side = np.sign(T - v.T_target)
             cross = np.nonzero(side[1:] != side[:-1])[0]
             if cross.size == 0:
                 return math.nan
@@ -185,6 +231,10 @@ class RendezvousEnv(MissionEnv):
         st = usv[agent]
         return Report(k, self.master.time, st["x"], st["y"], st["U"], 0, st["soc"], self.link.fraction_left(agent))
 
+    def _knowledge(self, agent: str) -> dict[str, Report]:
+        """The others' last reports that `agent` received."""
+        return self.aircraft.knowledge if agent == self.uav else self.vehicles[agent].knowledge
+
     def _exchange_messages(self, usv: dict, uav: dict) -> None:
         """Who knows what about whom: ideal comms, or the BeiDou reports sent since the last call."""
         t = self.master.time
@@ -195,35 +245,36 @@ class RendezvousEnv(MissionEnv):
                     report = decode(encode(report, self.settings.beidou_bytes))
                 for receiver in self.possible_agents:
                     if receiver != sender:
-                        self.knowledge[receiver][sender] = report
+                        self._knowledge(receiver)[sender] = report
         self._last_msg_time = t
 
     def _known(self, agent: str, other: str, usv: dict, uav: dict) -> tuple[Report, float]:
         """What `agent` knows of `other` and how old it is [s]; an agent knows itself exactly."""
         if agent == other:
             return self._report(other, usv, uav), 0.0
-        rep = self.knowledge[agent].get(other)
+        rep = self._knowledge(agent).get(other)
         if rep is None:
             return Report(0, 0.0, math.nan, math.nan, 0.0, 0, 0.0, 1.0), math.inf
         return rep, self.master.time - rep.time
 
     def step(self, actions: dict[str, np.ndarray]):
-        s = self.settings
+        s, air = self.settings, self.aircraft
         usv = self.usv_state()
         for a in self.agents:
             act = np.clip(np.asarray(actions[a], dtype=float).reshape(-1), -1.0, 1.0)
             if a == self.uav:
-                self.V_cmd = action_speed(act[0], *self.V_limits)
-                self.uav_action_change = abs(act[0] - self.last_uav_action)
-                self.last_uav_action = float(act[0])
+                air.V_cmd = action_speed(act[0], *self.V_limits)
+                air.action_change = abs(act[0] - air.last_action)
+                air.last_action = float(act[0])
             else:
-                self.last_action[a] = float(act[0])
-                self.psi_cmd[a] = usv[a]["psi"] + self.direction[a] * act[0] * math.radians(s.heading_range_deg)
-                self.U_cmd[a] = action_speed(act[1], *self.limits[a])
+                v = self.vehicles[a]
+                v.last_action = float(act[0])
+                v.psi_cmd = usv[a]["psi"] + v.direction * act[0] * math.radians(s.heading_range_deg)
+                v.U_cmd = action_speed(act[1], *v.U_limits)
         if self.uav not in self.agents:
-            self.uav_action_change = 0.0
-        self.usv_writer.write([v for u in self.usvs for v in (self.psi_cmd[u], self.U_cmd[u])])
-        self.uav_speed.write([self.V_cmd])
+            air.action_change = 0.0
+        self.write_commands()
+        self.uav_speed.write([air.V_cmd])
         read_now: list[str] = []
         h = self.scenario.step_size
 
@@ -231,31 +282,32 @@ class RendezvousEnv(MissionEnv):
             t = self.master.time
             usv_s, uav_s = self.usv_state(), self.uav_state()
             self._flight_events(uav_s)
-            if not self.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
+            if not air.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
                 self.uav_launch.write([1.0])
-                self.launched = True
+                air.launched = True
             d = self._distances(usv_s, uav_s)
-            for u in self.usvs:
-                self.min_distance[u] = min(self.min_distance[u], d[u])
+            for u, v in self.vehicles.items():
+                v.min_distance = min(v.min_distance, d[u])
             flying = uav_s["phase"] in (OUTBOUND, INBOUND)
-            for kind, u in self.link.update({u: d[u] for u in self.usvs if u not in self.read_time}, flying, h):
+            unread = {u: d[u] for u, v in self.vehicles.items() if v.read_time is None}
+            for kind, u in self.link.update(unread, flying, h):
                 if kind == "data_read":
-                    self.read_time[u] = t
+                    self.vehicles[u].read_time = t
                     read_now.append(u)
                     self.emit("data_read", f"{u}: all data read by {self.uav}", agent=u, distance_m=d[u])
                 else:
                     self.emit(kind, f"{kind.replace('_', ' ')}: {self.uav} - {u}", agent=u, distance_m=d[u])
-            if (len(self.read_time) == len(self.usvs) and not self.turned and uav_s["phase"] == OUTBOUND
+            if (self._all_read() and not air.turned and uav_s["phase"] == OUTBOUND
                     and self.uav_turn is not None):
                 self.uav_turn.write([1.0])
-                self.turned = True
+                air.turned = True
             self._exchange_messages(usv_s, uav_s)
-            self.uav_path.append((uav_s["x"], uav_s["y"]))
+            air.path.append((uav_s["x"], uav_s["y"]))
 
-        self.advance(self.filters, on_step)
+        self.advance(on_step)
         usv, uav = self.usv_state(), self.uav_state()
         self._flight_events(uav)
-        summary = {u: self.filters[u].summary() for u in self.usvs}
+        summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
         d = self._distances(usv, uav)
         over = uav["phase"] in (LANDED, EMPTY)
         truncated = self.truncated_now and not over
@@ -264,13 +316,13 @@ class RendezvousEnv(MissionEnv):
         for a in list(self.agents):
             obs[a] = self._observe(a, usv, uav)
             infos[a] = self._info(a, usv, uav, summary)
-            done = (a in self.read_time) or over
+            done = self._is_read(a) or over
             terms[a] = bool(done)
             truncs[a] = bool(truncated and not done)
-        for u in self.usvs:
-            self.paths[u].append((usv[u]["x"], usv[u]["y"]))
-        self.prev_d = d
-        self.prev_V = uav["V"]
+        for u, v in self.vehicles.items():
+            v.path.append((usv[u]["x"], usv[u]["y"]))
+            v.prev_distance = d[u]
+        air.prev_V = uav["V"]
         self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
         if not self.agents:
             m = self.metrics(uav)
@@ -278,9 +330,19 @@ class RendezvousEnv(MissionEnv):
                 infos[a]["episode_metrics"] = m
         return obs, rewards, terms, truncs, infos
 
+    def _is_read(self, agent: str) -> bool:
+        """Whether the agent is a USV whose data the UAV has read."""
+        return agent in self.vehicles and self.vehicles[agent].read_time is not None
+
+    def _all_read(self) -> bool:
+        return all(v.read_time is not None for v in self.vehicles.values())
+
+    def _unread(self) -> list[str]:
+        return [u for u, v in self.vehicles.items() if v.read_time is None]
+
     def _flight_events(self, uav: dict) -> None:
         phase = uav["phase"]
-        if phase == self.phase:
+        if phase == self.aircraft.phase:
             return
         names = {TAKE_OFF: ("launched", "took off"), OUTBOUND: ("outbound", "is wing-borne, outbound"),
                  INBOUND: ("turned_back", "turned back"), LANDED: ("landed", "landed"),
@@ -289,16 +351,16 @@ class RendezvousEnv(MissionEnv):
         level = "error" if phase == EMPTY else "info"
         self.emit(name, f"{self.uav} {text}", level=level, agent=self.uav, x=uav["x"], y=uav["y"],
                   energy_wh=uav["energy_used"])
-        self.phase = phase
+        self.aircraft.phase = phase
 
     def _off_course(self, st: dict) -> float:
         """A USV's distance from the UAV's course line [m]."""
         return abs(self.along_cross(st["x"], st["y"])[1])
 
     def _rewards(self, d: dict, uav: dict, read_now: list[str], ending: bool, usv: dict) -> dict[str, float]:
-        s = self.settings
-        unread = [u for u in self.usvs if u not in self.read_time]
-        dV = uav["V"] - self.prev_V
+        s, air = self.settings, self.aircraft
+        unread = self._unread()
+        dV = uav["V"] - air.prev_V
         if s.reward == "paper":
             if any(d[u] <= s.d_max for u in unread) or read_now:
                 r = 1.0
@@ -307,8 +369,8 @@ class RendezvousEnv(MissionEnv):
             return dict.fromkeys(self.agents, r)
         if s.reward == "paper-local":
             local = {}
-            for u in self.usvs:
-                local[u] = 1.0 if d[u] <= s.d_max else (-s.lambda1 * (d[u] - self.prev_d[u]) / 1000.0
+            for u, v in self.vehicles.items():
+                local[u] = 1.0 if d[u] <= s.d_max else (-s.lambda1 * (d[u] - v.prev_distance) / 1000.0
                                                          - s.lambda2 * abs(dV))
             out = {a: local[a] for a in self.agents if a != self.uav}
             if self.uav in self.agents:
@@ -316,18 +378,18 @@ class RendezvousEnv(MissionEnv):
             return out
         r = 10.0 * len(read_now)
         account = self._energy_account(uav)
-        r -= s.energy_weight * (account - self._E_prev) / self.E_bat
-        r -= s.speed_penalty * self.uav_action_change
-        self._E_prev = account
-        phase0, E0, dist0 = self._cruise_prev
+        r -= s.energy_weight * (account - air.energy_account) / self.E_bat
+        r -= s.speed_penalty * air.action_change
+        air.energy_account = account
+        phase0, E0, dist0 = air.cruise_prev
         if s.efficiency_weight > 0 and phase0 in (OUTBOUND, INBOUND) and uav["phase"] in (OUTBOUND, INBOUND):
             excess = (uav["energy_used"] - E0) - self.wh_per_m * (uav["distance"] - dist0)
             r -= s.efficiency_weight * excess / self.E_bat
-        self._cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
+        air.cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
         for u in [*unread, *read_now]:  # in the mission during this decision
-            off = self._off_course(usv[u])
-            r -= s.approach_weight * (off - self.prev_cross[u]) / s.d_scale
-            self.prev_cross[u] = off
+            v, off = self.vehicles[u], self._off_course(usv[u])
+            r -= s.approach_weight * (off - v.prev_off_course) / s.d_scale
+            v.prev_off_course = off
         if ending:
             r -= 10.0 * len(unread)
             if uav["phase"] == LANDED and not unread:
@@ -350,7 +412,7 @@ class RendezvousEnv(MissionEnv):
         for u in self.usvs:
             rep, age = self._known(agent, u, usv, uav)
             ages.append(age)
-            if u in self.read_time:
+            if self._is_read(u):
                 dists.append(0.0)
                 along.append(0.0)
                 cross.append(0.0)
@@ -372,42 +434,43 @@ class RendezvousEnv(MissionEnv):
         else:
             a_, c_ = self.along_cross(usv[agent]["x"], usv[agent]["y"])
             uav_along = self.along_cross(uav_rep.x, uav_rep.y)[0] / scale
-            vec = [*dists, a_ / scale, c_ / scale, uav_along, usv[agent]["U"] / self.limits[agent][1],
+            vec = [*dists, a_ / scale, c_ / scale, uav_along, usv[agent]["U"] / self.vehicles[agent].U_limits[1],
                    self.master.time / self.scenario.duration, uav_rep.phase / 5.0, uav_rep.soc,
                    self.link.fraction_left(agent), min(uav_age, 1e6) / s.beidou_period]
         arr = np.nan_to_num(np.asarray(vec, dtype=np.float64), nan=OBS_LIMIT, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
         return np.clip(arr, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
 
-    def _info(self, agent: str, usv: dict, uav: dict, summary: dict) -> dict[str, Any]:
+    def _info(self, agent: str, usv: dict, uav: dict, summary: dict[str, SensorSummary]) -> dict[str, Any]:
         info: dict[str, Any] = {"knowledge": {o: self._known(agent, o, usv, uav)[0] for o in self.possible_agents}}
         if agent == self.uav:
             info["state"] = dict(uav)
         else:
-            st = usv[agent]
+            st, v = usv[agent], self.vehicles[agent]
             info["state"] = dict(st)
             info["heading_obs"] = onboard_observation(
-                summary[agent], self.T_target[agent], self.pol, self.direction[agent], st["r"], self.r_max[agent],
-                self.last_action[agent], self.settings.T_scale, self.horizon, U=st["U"],
-                e_scale=self.settings.tolerance_m)
-            info["sensor"] = sensor_info(summary[agent], self.T_target[agent], self.pol, self.direction[agent], st)
+                summary[agent], v.T_target, self.pol, v.direction, st["r"], v.r_max, v.last_action,
+                self.settings.T_scale, self.horizon, U=st["U"], e_scale=self.settings.tolerance_m)
+            info["sensor"] = sensor_info(summary[agent], v.T_target, self.pol, v.direction, st)
             info["data_left"] = self.link.fraction_left(agent)
         return info
 
     def plan(self) -> dict[str, Any]:
-        """What every agent knows before the mission (the UAV's flight plan and the vehicles' limits)."""
-        par = self.scenario.parameter
+        """What every agent knows before the mission (the UAV's flight plan and the vehicles' limits). Only a
+        planner asks for it: what only it needs (t_vtol, the eddy's start) is read here, not required of every run."""
+        par, uav = self.start_value, self.uav
         return {"launch_time": self.settings.launch_time, "course_origin": self.course_origin, "course": self.course,
-                "V_limits": self.V_limits, "t_vtol": float(par(self.uav, "t_vtol", 60.0)),
-                "c1": float(par(self.uav, "c1", 0.01125)), "c2": float(par(self.uav, "c2", 1800.0)),
-                "range_out": float(par(self.uav, "range_out", 100e3)), "d_max": self.settings.d_max,
+                "V_limits": self.V_limits, "t_vtol": float(par(uav, "t_vtol", "the plan's take-off time")),
+                "c1": float(par(uav, "c1", "its cruise power")), "c2": float(par(uav, "c2", "its cruise power")),
+                "range_out": self.range_out, "d_max": self.settings.d_max,
                 "link_time": self.settings.data_volume * 8.0 / self.settings.link_rate,
-                "usv_limits": dict(self.limits), "direction": dict(self.direction),
-                "eddy_centre": (float(par(self.eddy, "x0", 0.0)), float(par(self.eddy, "y0", 0.0))),
+                "usv_limits": {u: v.U_limits for u, v in self.vehicles.items()}, "direction": self.direction,
+                "eddy_centre": (float(par(self.eddy, "x0", "the plan's eddy centre")),
+                                float(par(self.eddy, "y0", "the plan's eddy centre"))),
                 "control_period": self.settings.control_period, "usvs": list(self.usvs), "uav": self.uav}
 
     def metrics(self, uav: dict | None = None) -> dict[str, Any]:
         uav = uav or self.uav_state()
-        n_read = len(self.read_time)
+        n_read = sum(v.read_time is not None for v in self.vehicles.values())
         landed = uav["phase"] == LANDED
         return {
             "usvs_read": n_read,
@@ -420,8 +483,8 @@ class RendezvousEnv(MissionEnv):
             "uav_landed": landed,
             "uav_battery_empty": uav["phase"] == EMPTY,
             "mission_time_s": self.master.time,
-            "read_times_s": {u: self.read_time.get(u, math.nan) for u in self.usvs},
-            "min_distance_m": dict(self.min_distance),
+            "read_times_s": {u: math.nan if v.read_time is None else v.read_time for u, v in self.vehicles.items()},
+            "min_distance_m": {u: v.min_distance for u, v in self.vehicles.items()},
         }
 
     def state(self) -> np.ndarray:
