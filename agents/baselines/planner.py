@@ -148,14 +148,16 @@ class SchedulePlanner:
     def reset(self, env: Any) -> None:
         self.env = env
         p = self.plan = env.plan()
-        eddy = env.scenario.component(env.eddy).parameters
-        uav = env.scenario.component(p["uav"]).parameters
-        a, b = float(eddy.get("a", 1.0)), float(eddy.get("b", eddy.get("a", 1.0)))
-        self.model = IsothermModel(tuple(p["eddy_centre"]), (float(eddy.get("drift_u", 0.0)),
-                                   float(eddy.get("drift_v", 0.0))), a, b, float(eddy.get("theta", 0.0)))
+        # the eddy's shape and drift as the run sees them (the scenario's values, else the FMU's start values)
+        eddy = {n: float(env.start_value(env.eddy, n, "the planner's isotherm model"))
+                for n in ("a", "b", "theta", "drift_u", "drift_v")}
+        self.model = IsothermModel(tuple(p["eddy_centre"]), (eddy["drift_u"], eddy["drift_v"]), eddy["a"], eddy["b"],
+                                   eddy["theta"])
         self.V_min, self.V_max = p["V_limits"]
         self.V_star = float(np.clip((p["c2"] / p["c1"]) ** 0.25, self.V_min, self.V_max))
-        self.a_max = float(uav.get("a_max", 1.0))
+        self.a_max = float(env.start_value(p["uav"], "a_max", "the planner's acceleration model"))
+        self.m, self.eta = (float(env.start_value(p["uav"], n, "the planner's acceleration energy"))
+                            for n in ("m", "eta"))
         self.t_out = p["launch_time"] + p["t_vtol"]  # wing-borne, at V_min
         self.T = p["control_period"]
         self.latency = 0.0 if env.settings.comms == "ideal" else self.T
@@ -323,8 +325,7 @@ class SchedulePlanner:
         e_star = self._power(self.V_star) / self.V_star / 3600.0  # Wh per metre at best range
         E = float(np.sum([self._power(v) for v in V[:k_end]]) * dt / 3600.0)
         if V_after > V_now:
-            par = self.env.scenario.component(p["uav"]).parameters
-            E += float(par.get("m", 15.0)) * (V_after**2 - V_now**2) / 2.0 / float(par.get("eta", 0.7)) / 3600.0
+            E += self.m * (V_after**2 - V_now**2) / 2.0 / self.eta / 3600.0
         unread = int(np.sum(left > 0))
         E += along[k_end] * e_star  # home from here
         if unread:
