@@ -1,18 +1,18 @@
 """One FMU behind a small typed interface, for FMI 2.0 and FMI 3.0 co-simulation FMUs from any tool.
 
 `describe(path)` reads what an FMU offers (variables, units, capabilities, GUID, SHA-256); `Instance`
-runs one instance of it through fmpy's FMU2Slave / FMU3Slave. Archives are extracted once per process
-(keyed by content hash) and shared by all instances. Hot-path calls go straight to the ctypes functions
+runs one instance of it through fmpy's FMU2Slave / FMU3Slave. The FMU file is read once (orchestrator.archive):
+its SHA-256, its model description and the binaries every instance loads all come from those same bytes,
+extracted into the private, verified per-user cache. Hot-path calls go straight to the ctypes functions
 with value-reference arrays prepared once (`Port`), and every status is checked: anything worse than a
 warning raises `FmuError` with the messages the FMU logged.
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import hashlib
-import shutil
-import tempfile
+import os
+import stat
 import threading
 from collections import deque
 from collections.abc import Iterable, Sequence
@@ -22,6 +22,8 @@ from pathlib import Path
 import fmpy
 import numpy as np
 from fmpy import fmi2, fmi3
+
+from . import archive
 
 REAL_TYPES = ("Real", "Float64", "Float32")
 INTEGER_TYPES = ("Integer", "Int32", "Int64", "Int16", "Int8", "UInt32", "UInt64", "UInt16", "UInt8", "Enumeration")
@@ -114,31 +116,38 @@ def _start(kind: str, raw: object) -> float | int | bool | None:
 
 
 def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """SHA-256 of a regular file (FIFOs and devices are refused, the size is capped)."""
+    return hashlib.sha256(archive.read_file(path, what="FMU")[0]).hexdigest()
 
 
-_describe_cache: dict[tuple[str, int, int], FmuInfo] = {}
-_extract_cache: dict[str, str] = {}
+_describe_cache: dict[tuple, FmuInfo] = {}
+_extract_cache: dict[str, str] = {}  # sha256 -> the verified extraction of those bytes
 _cache_lock = threading.Lock()
 
 
+def _version(path: Path, st: os.stat_result) -> tuple:
+    # inode and ctime too: a file replaced by rename, or rewritten with its mtime put back, is a new version
+    return (str(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
 def describe(path: str | Path) -> FmuInfo:
-    """What an FMU offers: variables, units, capabilities, identity. Cached per file version."""
+    """What an FMU offers: variables, units, capabilities, identity. Cached per file version.
+
+    `sha256` is the hash of the bytes that were read, and the model description and the binaries instances
+    load come from the extraction of those same bytes, so a pin checked against it holds for what runs."""
     path = Path(path).resolve()
     if not path.exists():
         raise FileNotFoundError(f"FMU not found: {path}")
-    st = path.stat()
-    key = (str(path), st.st_mtime_ns, st.st_size)
     with _cache_lock:
-        if key in _describe_cache:
-            return _describe_cache[key]
+        info = _describe_cache.get(_version(path, path.stat()))
+        if info is not None:
+            return info
+    unpacked = archive.unpack(path, what="FMU")  # ArchiveError is a ValueError naming the FMU
+    if "modelDescription.xml" not in unpacked.members:
+        raise ValueError(f"{path} is not a readable FMU: it has no modelDescription.xml")
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises several types for broken archives and XML
+        md = fmpy.read_model_description(str(unpacked.folder), validate=False)
+    except Exception as exc:  # fmpy raises several types for broken XML
         raise ValueError(f"{path} is not a readable FMU: {exc}") from exc
     cs = md.coSimulation
     if cs is None:
@@ -171,7 +180,7 @@ def describe(path: str | Path) -> FmuInfo:
         )
     info = FmuInfo(
         path=path,
-        sha256=file_sha256(path),
+        sha256=unpacked.sha256,
         fmi_version=md.fmiVersion,
         guid=md.guid if md.fmiVersion.startswith("2") else md.instantiationToken,
         model_name=md.modelName,
@@ -186,20 +195,43 @@ def describe(path: str | Path) -> FmuInfo:
         model_description=md,
     )
     with _cache_lock:
-        _describe_cache[key] = info
+        _describe_cache[_version(path, unpacked.stat)] = info  # the version that was read, not the one stat()ed
+        _extract_cache[info.sha256] = str(unpacked.folder)
     return info
 
 
 def extract_once(info: FmuInfo) -> str:
-    """Folder holding the extracted FMU; extracted once per process per content hash."""
+    """Folder holding the verified extraction of the bytes `info` was described from, with a binary for
+    this platform; a ValueError names the FMU and what is missing."""
     with _cache_lock:
         folder = _extract_cache.get(info.sha256)
-        if folder is None:
-            folder = tempfile.mkdtemp(prefix=f"seaair-{info.model_identifier}-{info.sha256[:8]}-")
-            fmpy.extract(str(info.path), folder)
+    if folder is None or not os.path.isdir(folder):
+        # An FmuInfo made elsewhere, or a cache entry removed since: extract again, only the same content.
+        unpacked = archive.unpack(info.path, what="FMU")
+        if unpacked.sha256 != info.sha256:
+            raise ValueError(f"{info.path} changed since it was described (sha256 {info.sha256}, now "
+                             f"{unpacked.sha256}); describe it again")
+        folder = str(unpacked.folder)
+        with _cache_lock:
             _extract_cache[info.sha256] = folder
-            atexit.register(shutil.rmtree, folder, ignore_errors=True)  # the process's own copy only
+    _check_binary(info, Path(folder))
     return folder
+
+
+def _check_binary(info: FmuInfo, folder: Path) -> None:
+    """fmpy looks for binaries/<platform>/<modelIdentifier><ext>; say plainly when it is not there."""
+    platform = fmpy.platform if info.fmi_version.startswith("2") else fmpy.platform_tuple
+    rel = f"binaries/{platform}/{info.model_identifier}{fmpy.sharedLibraryExtension}"
+    try:
+        regular = stat.S_ISREG(os.lstat(folder / rel).st_mode)
+        problem = None if regular else "is not a regular file"
+    except (FileNotFoundError, NotADirectoryError):
+        problem = "is missing"
+    if problem is not None:
+        binaries = folder / "binaries"
+        present = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
+        raise ValueError(f"{info.path}: {rel} {problem}: the FMU has no binary for this platform ({platform}); "
+                         f"platforms present: {', '.join(present) or 'none'}")
 
 
 def unit_conversion(src: FmuInfo, src_unit: str | None, dst: FmuInfo, dst_unit: str | None) -> tuple[float, float]:
@@ -294,10 +326,13 @@ class Instance:
         self.version = info.fmi_version[0]
         if self.version not in ("2", "3"):
             raise ValueError(f"{info.path}: FMI {info.fmi_version} is not supported (use FMI 2.0 or 3.0)")
+        try:
+            folder = extract_once(info)
+        except ValueError as exc:  # no binary for this platform, or the file changed: a failed load of this one
+            raise FmuError(name, "load", None, [str(exc)]) from None
         self._key = f"{name}#{_instance_counter}".encode()
         self.log: deque[str] = deque(maxlen=50)
         _messages[self._key] = self.log
-        folder = extract_once(info)
         cls = fmi2.FMU2Slave if self.version == "2" else fmi3.FMU3Slave
         self.slave = cls(
             guid=info.guid,

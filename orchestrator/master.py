@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from .fmu import FmuError, FmuInfo, Instance, Port, describe, unit_conversion
+from .scenario_schema import MAX_STEPS
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 RESET_STRATEGIES = ("snapshot", "reset", "reinstantiate")
@@ -166,8 +167,7 @@ class Master:
     ):
         if algorithm not in ALGORITHMS:
             raise MasterError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
-        if not step_size > 0:
-            raise MasterError(f"step size must be positive, not {step_size}")
+        _check_timing(step_size, start_time, stop_time)
         self.step_size, self.start_time, self.stop_time, self.algorithm = step_size, start_time, stop_time, algorithm
         self._components: dict[str, Component] = {}
         for spec in components:
@@ -188,6 +188,9 @@ class Master:
         self.tick = 0
         self.started = False
         self._readers: list[Reader | Writer] = []
+        # Where a supervising process can see which component is in a call when the process dies (a
+        # segfault in native code): int32 slot 0 = 1 + the component's index in `order`, 0 = none.
+        self.marker: memoryview | None = None
 
     # ---- structure ----
 
@@ -287,7 +290,13 @@ class Master:
         for c in names:
             port = self._src_ports.get(c)
             if port is not None:
-                self._src_values[self._src_slices[c]] = port.read()
+                values = port.read()
+                # A NaN or inf passed on would be blamed on whoever reads it: name its producer here.
+                if not np.isfinite(values).all():
+                    bad = next(i for i, x in enumerate(values) if not np.isfinite(x))
+                    raise MasterError(f"{c}: output {port.names[bad]} is {values[bad]} at t = {self.time:g} s "
+                                      f"(the FMU returned a non-finite value)")
+                self._src_values[self._src_slices[c]] = values
 
     def _write_targets(self, names: Iterable[str]) -> None:
         for c in names:
@@ -346,25 +355,32 @@ class Master:
     def step(self, n: int = 1) -> None:
         """Advance n communication steps."""
         h = self.step_size
+        marker = self.marker
         for _ in range(n):
             t = self.start_time + self.tick * h
             if self.algorithm == "jacobi":
-                for name in self.order:
+                for i, name in enumerate(self.order):
                     comp = self._components[name]
                     d = comp.spec.decimation
                     if self.tick % d == 0:
+                        if marker is not None:
+                            marker[0] = i + 1
                         comp.instance.do_step(t, d * h)
                 self.tick += 1
                 self._propagate_all()
             else:
-                for name in self.order:
+                for i, name in enumerate(self.order):
                     comp = self._components[name]
                     d = comp.spec.decimation
                     if self.tick % d == 0:
+                        if marker is not None:
+                            marker[0] = i + 1
                         comp.instance.do_step(t, d * h)
                         self._read_sources((name,))
                         self._write_targets(self._feeds[name])
                 self.tick += 1
+            if marker is not None:
+                marker[0] = 0
 
     def reset(self, parameters: Mapping[str, float | int | bool] | None = None) -> None:
         """Back to the start time, with optional parameter changes ("component.variable" -> value)."""
@@ -494,3 +510,23 @@ class Master:
             by_comp.setdefault(cname, {})[comp.variable(var).name] = value
         for cname, vals in by_comp.items():
             self._components[cname].instance.set_values(vals)
+
+
+def _check_timing(step_size: float, start_time: float, stop_time: float | None) -> None:
+    """Refuse step sizes and durations a run could never finish with: t + h == t stalls the clock, a
+    non-finite time never ends, and more than MAX_STEPS steps is a run of days."""
+    import math
+
+    if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0):
+        raise MasterError(f"step size must be a positive finite number of seconds, not {step_size!r}")
+    if not math.isfinite(start_time):
+        raise MasterError(f"start time must be finite, not {start_time!r}")
+    end = start_time if stop_time is None else stop_time
+    if not math.isfinite(end):
+        raise MasterError(f"stop time must be finite, not {stop_time!r}")
+    if end + step_size == end or start_time + step_size == start_time:
+        raise MasterError(f"step size {step_size!r} s is too small to advance the clock at t = {end!r} s "
+                          f"(t + h == t in double precision)")
+    if (end - start_time) / step_size > MAX_STEPS:
+        raise MasterError(f"{(end - start_time) / step_size:.3g} steps of {step_size!r} s: more than "
+                          f"{MAX_STEPS:.0e} communication steps; use a larger step size or a shorter run")

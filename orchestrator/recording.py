@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import platform
+from collections.abc import Callable
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
@@ -54,8 +55,10 @@ def run_attachments(scenario: Scenario) -> list[tuple[str, bytes, str]]:
     return out
 
 
-def open_run_trace(path: str | Path, scenario: Scenario, master: Master, **extra: Any) -> TraceWriter:
-    return TraceWriter(
+def open_run_trace(path: str | Path, scenario: Scenario, master: Master, *,
+                   writer: Callable[..., TraceWriter] = TraceWriter, **extra: Any) -> TraceWriter:
+    """The trace of a run; `writer` makes it (a supervised run's child passes one that forwards each call)."""
+    return writer(
         path,
         start_time_ns=parse_start_time(scenario.start_time),
         metadata=run_metadata(scenario, master, **extra),

@@ -6,6 +6,7 @@ is finished and readable, and the result says what happened. Ctrl-C does the sam
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from .fmu import FmuError
 from .master import MasterError
 from .recording import OutputRecorder, open_run_trace
 from .scenario import Scenario
+from .trace import TraceWriter
 
 AGENT_STEP_SCHEMA = {
     "type": "object",
@@ -47,15 +49,18 @@ class RunResult:
     metrics: dict[str, Any] = field(default_factory=dict)
 
 
-def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = False) -> RunResult:
-    """Run with inputs at their start values (no mission, no policy)."""
+def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = False,
+              writer: Callable[..., TraceWriter] = TraceWriter, marker: memoryview | None = None) -> RunResult:
+    """Run with inputs at their start values (no mission, no policy). `writer` makes the trace and `marker`
+    is the master's crash marker (both for a supervised run: seaair.supervise)."""
     trace_path = Path(trace_path)
     trace_path.parent.mkdir(parents=True, exist_ok=True)
     master = scenario.master()
+    master.marker = marker
     decimation = int(scenario.trace.get("decimation", 1))
     scene_every = max(decimation, int(math.ceil(SCENE_PERIOD_S / scenario.step_size)))
     steps_done, error = 0, None
-    with open_run_trace(trace_path, scenario, master, mode="plain") as trace:
+    with open_run_trace(trace_path, scenario, master, writer=writer, mode="plain") as trace:
         try:
             master.start()
             recorder = OutputRecorder(trace, master, scenario.roles)
@@ -85,7 +90,8 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
 
 
 def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | None = None,
-                progress: bool = False, policy_label: str | None = None) -> RunResult:
+                progress: bool = False, policy_label: str | None = None,
+                writer: Callable[..., TraceWriter] = TraceWriter) -> RunResult:
     """One episode of a mission env with a policy (anything with reset(env) and act(obs, infos)), into a
     trace: every co-simulation step's FMU outputs, every decision's observations, actions and rewards, the
     mission's events and its metrics. The caller builds both, so the orchestrator never imports agents."""
@@ -97,7 +103,8 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
     scene_every = max(decimation, int(math.ceil(SCENE_PERIOD_S / scenario.step_size)))
     error, metrics, decisions = None, {}, 0
     seed = scenario.seed if seed is None else seed
-    with open_run_trace(trace_path, scenario, env.master, mode="mission", policy=policy_spec, seed=seed) as trace:
+    with open_run_trace(trace_path, scenario, env.master, writer=writer, mode="mission", policy=policy_spec,
+                        seed=seed) as trace:
         try:
             for agent in env.possible_agents:
                 trace.add_channel(f"/agents/{agent}", "seaair.AgentStep", AGENT_STEP_SCHEMA)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -43,6 +44,7 @@ from .master import ComponentSpec, Master
 from .roles import check_role, contract, role_of
 from .scenario_schema import (
     DEFAULT_START_TIME,
+    NAME_PATTERN,
     TABLES,
     ComponentTable,
     ScenarioError,
@@ -74,6 +76,7 @@ class Scenario:
     trace: dict[str, Any]
     raw: dict[str, Any] = field(repr=False)
     dropped: list[str] = field(default_factory=list)
+    pins: dict[str, str] = field(default_factory=dict)  # component -> the sha256 its [components.X] table pins
 
     @property
     def steps(self) -> int:
@@ -95,8 +98,16 @@ class Scenario:
         return var.start if var is not None and var.start is not None else fallback
 
     def master(self, **kwargs: Any) -> Master:
-        return Master(self.components, self.connections, step_size=self.step_size,
-                      stop_time=self.duration, algorithm=self.algorithm, **kwargs)
+        master = Master(self.components, self.connections, step_size=self.step_size,
+                        stop_time=self.duration, algorithm=self.algorithm, **kwargs)
+        # The master describes each FMU again (a file replaced since loading is read anew) and its instances
+        # load the extraction of exactly the bytes hashed into info.sha256: refuse before anything loads.
+        for name, pinned in self.pins.items():
+            comp = master.components.get(name)
+            if comp is not None and comp.info.sha256 != pinned:
+                raise _err(self.path, f"components.{name}.sha256", f"the SHA-256 of {comp.info.path} (it changed "
+                           f"after the scenario was loaded and is now {comp.info.sha256}; not run)", pinned)
+        return master
 
     def resolved(self) -> dict[str, Any]:
         """Everything that determines a run, as plain JSON-able data (for traces and run hashes)."""
@@ -221,7 +232,7 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     connections, dropped = _check_roles(comps, infos, connections, path)
     params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, path)
     return Scenario(
-        name=spec.name or (path.stem if path else "scenario"), path=path, description=spec.description,
+        name=spec.name or _default_name(path), path=path, description=spec.description,
         system_path=system_path, connections=connections, seed=spec.seed, step_size=spec.step_size,
         components=[ComponentSpec(n, comps[n].source, params[n], comps[n].aliases, comps[n].decimation)
                     for n in infos],
@@ -229,6 +240,7 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
         start_time=spec.start_time, algorithm=spec.algorithm, mission=dict(spec.mission),
         trace=spec.trace.model_dump(exclude_unset=True),  # as written: absent keys stay out of run hashes
         raw=raw, dropped=dropped,
+        pins={n: t.sha256.lower() for n, t in spec.components.items() if t.sha256 is not None},
     )
 
 
@@ -258,7 +270,12 @@ def _components(tables: Mapping[str, ComponentTable], system: System, system_pat
         comp.role = table.role or comp.role
         comp.aliases, comp.decimation, comp.enabled = dict(table.aliases), table.decimation, table.enabled
         if table.sha256 is not None:
-            pinned, actual = table.sha256.lower(), file_sha256(comp.source)
+            # The hash of the bytes describe() read and extracted (what will run), not of a second read.
+            try:
+                actual = describe(comp.source).sha256 if comp.enabled else file_sha256(comp.source)
+            except (ValueError, FileNotFoundError) as exc:
+                raise ScenarioError(f"{_where(path)}: component {name}: {exc}") from None
+            pinned = table.sha256.lower()
             if actual != pinned:
                 raise _err(path, f"{where}.sha256", f"the SHA-256 of {comp.source} ({actual})", pinned)
     return comps
@@ -363,3 +380,13 @@ def _probes_used(connections: list[Connection]) -> dict[str, int]:
 
 __all__ = ["DEFAULT_START_TIME", "Scenario", "ScenarioError", "load_scenario", "resolve", "parse_sets",
            "apply_overrides", "contract", "find_scenario"]
+
+
+def _default_name(path: Path | None) -> str:
+    """The file's stem, when it is a safe name (it names the output files)."""
+    if path is None:
+        return "scenario"
+    if re.fullmatch(NAME_PATTERN, path.stem) is None:
+        raise ScenarioError(f"{path}: missing key 'name': the file name {path.stem!r} cannot name output files; "
+                            f"expected a name of letters, digits, '.', '_' and '-'")
+    return path.stem

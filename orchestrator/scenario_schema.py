@@ -46,6 +46,11 @@ def unknown_key_error(where: str, prefix: str, key: str, allowed: Iterable[str])
 # `X | None = None` below means "absent" (TOML has no null); the exported schema leaves null out.
 NonEmpty = Annotated[str, Field(min_length=1)]
 Seconds = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+# A scenario's name names its output files (out/NAME-seedN.mcap): a plain file name, never a path.
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"
+SafeName = Annotated[str, Field(pattern=NAME_PATTERN)]
+MAX_DURATION_S = 366 * 86400.0  # a year of simulated time: longer is a typo (an eddy lives months)
+MAX_STEPS = 10**9  # the master's limit too: a billion communication steps is days of computing
 Every = Annotated[int, Field(ge=1)]
 
 
@@ -88,12 +93,15 @@ class ScenarioFile(_Table):
 
     model_config = ConfigDict(title="seaair scenario")
 
-    name: NonEmpty | None = Field(None, description="a non-empty string (default: the file's name)")
+    name: SafeName | None = Field(
+        None, description="a name of letters, digits, '.', '_' and '-', starting with a letter or digit, at most "
+                          "128 characters: it names the output files (default: the file's name)")
     description: str = Field("", description="a string")
     system: NonEmpty = Field(description="a path to an .ssd or .ssp file, relative to the scenario")
     seed: int = Field(0, ge=0, lt=2**31, description="a non-negative integer")
     step_size: Seconds = Field(description="a positive number of seconds")
-    duration: Seconds = Field(description="a positive number of seconds")
+    duration: Annotated[float, Field(gt=0, le=MAX_DURATION_S, allow_inf_nan=False)] = Field(
+        description=f"a positive number of seconds, at most {MAX_DURATION_S:.0f} (366 days)")
     start_time: Annotated[str, AfterValidator(_utc_timestamp)] = Field(
         DEFAULT_START_TIME, description=f'a UTC timestamp from 1970 on, such as "{DEFAULT_START_TIME}"')
     algorithm: Literal["jacobi", "gauss-seidel"] = Field("jacobi", description='"jacobi" or "gauss-seidel"')
@@ -107,7 +115,15 @@ class ScenarioFile(_Table):
     @classmethod
     def _whole_steps(cls, duration: float, info: ValidationInfo) -> float:
         step = info.data.get("step_size")  # validated first (declared first); absent when it was refused
-        if step is not None and abs(duration / step - round(duration / step)) > 1e-9 * max(1.0, duration / step):
+        if step is None:
+            return duration
+        if duration + step == duration:  # the clock could not advance: t + h == t
+            expected = f"a duration that step_size = {step!r} s can advance (t + h == t at t = {duration!r} s)"
+            raise PydanticCustomError("scenario", "{expected}", {"expected": expected})
+        if duration / step > MAX_STEPS:
+            expected = f"at most {MAX_STEPS:.0e} steps of step_size = {step!r} s (got {duration / step:.3g})"
+            raise PydanticCustomError("scenario", "{expected}", {"expected": expected})
+        if abs(duration / step - round(duration / step)) > 1e-9 * max(1.0, duration / step):
             raise PydanticCustomError("scenario", "{expected}", {"expected": f"a whole number of step_size = {step} s"})
         return duration
 

@@ -10,13 +10,9 @@ Element and attribute names follow the normative SSP 1.0 XSDs bundled with fmpy 
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import numbers
 import os
-import shutil
-import tempfile
-import zipfile
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path, PurePosixPath
@@ -24,6 +20,8 @@ from urllib.parse import quote, unquote, urlsplit
 from urllib.request import url2pathname
 
 from lxml import etree
+
+from .archive import ArchiveError, unpack
 
 __all__ = [
     "Component",
@@ -410,45 +408,16 @@ class _Reader:
 # ------------------------------------------------------------------------------------------ .ssp archives
 
 
-def _ssp_cache_root() -> Path:
-    return Path(tempfile.gettempdir()) / "seaair-ssp"
-
-
 def _extract_ssp(archive: Path) -> Path:
-    """Unpack an .ssp once per content (sha256) and return its SystemStructure.ssd in the cache."""
+    """The SystemStructure.ssd of an .ssp, in the verified extraction of the very bytes read (see
+    orchestrator.archive); the FMUs in its resources/ come from that same extraction."""
     try:
-        digest = hashlib.sha256(archive.read_bytes()).hexdigest()
-    except OSError as exc:
-        raise SspError(f"{archive}: cannot be read: {exc}") from exc
-    target = _ssp_cache_root() / digest
-    ssd = target / SSP_DEFAULT_SSD
-    if ssd.is_file():
-        return ssd
-    try:
-        zf = zipfile.ZipFile(archive)
-    except zipfile.BadZipFile as exc:
-        raise SspError(f"{archive}: not an SSP archive (zip file): {exc}") from exc
-    with zf:
-        names = zf.namelist()
-        if SSP_DEFAULT_SSD not in names:
-            raise SspError(f"{archive}: expected a {SSP_DEFAULT_SSD} at the top of the archive")
-        for n in names:
-            member = PurePosixPath(n)
-            if member.is_absolute() or ".." in member.parts or ":" in n:
-                raise SspError(f"{archive}: member {n!r} would extract outside the archive folder")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        # Extract beside the cache entry and rename: concurrent batch workers never see a partial folder.
-        staging = Path(tempfile.mkdtemp(prefix=digest[:12] + "-", dir=target.parent))
-        try:
-            zf.extractall(staging)
-            try:
-                os.replace(staging, target)
-            except OSError:
-                if not ssd.is_file():  # lost the race to a worker that left a broken entry
-                    raise
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
-    return ssd
+        unpacked = unpack(archive, what="SSP archive")
+    except ArchiveError as exc:
+        raise SspError(str(exc)) from None
+    if SSP_DEFAULT_SSD not in unpacked.members:
+        raise SspError(f"{archive}: expected a {SSP_DEFAULT_SSD} at the top of the archive")
+    return unpacked.folder / SSP_DEFAULT_SSD
 
 
 def _ssd_file(path: str | Path) -> Path:

@@ -11,14 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from seaair.orchestrator.trace import TraceError, read_trace
+from seaair.orchestrator.trace import TRACE_METADATA, TraceError, read_trace
 
 from .pdf import Page, write_pdf
 
 __all__ = ["ReportError", "ReportResult", "make_report"]
 
 
-class ReportError(Exception):
+class ReportError(ValueError):
     """The input cannot be reported on; the message says which file and why."""
 
 
@@ -46,6 +46,9 @@ def _trace_pages(path: Path, footer: str | None = None) -> tuple[str, str, list[
         trace = read_trace(path)
         if nothing_readable(trace):
             raise ReportError(trace.problem or f"{path}: nothing in it is readable")
+        if TRACE_METADATA not in trace.metadata:  # a valid MCAP file another tool wrote
+            raise ReportError(f"{path} is not a seaair trace: an MCAP file without the {TRACE_METADATA!r} "
+                              f"metadata that seaair run, simulate, batch and train write")
         kind = trace_kind(trace)
         if kind == "training":
             from .figures_training import training_pages

@@ -5,9 +5,11 @@ role contracts. `seaair COMMAND --help` explains each command."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 DEFAULT_OUT = Path("out")
 
@@ -54,7 +56,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         sets["seed"] = args.seed
     scenario = load_scenario(args.scenario, sets)
     trace = Path(args.trace) if args.trace else DEFAULT_OUT / f"{scenario.name}-seed{scenario.seed}.mcap"
-    result = run(scenario, args.policy, trace, progress=not args.quiet)
+    result = run(scenario, args.policy, trace, progress=not args.quiet, isolate=not args.in_process)
+    if result.error:
+        print(f"seaair: error: {result.error}; the trace {result.trace} is finished and holds the run up to "
+              f"t = {result.sim_time:g} s", file=sys.stderr)
+        return 1
     if args.policy is None:
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, {result.steps} steps to "
               f"t = {result.sim_time:g} s with inputs at their start values (no --policy); trace {result.trace}")
@@ -62,9 +68,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{result.status}: {scenario.name}, seed {scenario.seed}, policy {args.policy}, "
               f"t = {result.sim_time:g} s; trace {result.trace}")
         print(format_metrics(result.metrics))
-    if result.error:
-        print(f"error: {result.error}", file=sys.stderr)
-        return 1
     return 0
 
 
@@ -191,7 +194,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"demo: {scenario.name}: {len(scenario.components)} FMUs ({', '.join(c.name for c in scenario.components)}),"
           f" {scenario.duration / 3600:g} h simulated, comms {mission.get('comms', 'beidou')}, "
           f"sensor noise {scenario.parameter('eddy', 'noise_std'):g} degC, policy {policy}")
-    result = run(scenario, policy, trace, progress=True)
+    result = run(scenario, policy, trace, progress=True, isolate=True)
     m = result.metrics
     if result.error:
         print(f"demo: the run failed: {result.error}", file=sys.stderr)
@@ -223,16 +226,19 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="seaair", description=__doc__,
+    from .arguments import Parser, count, seconds, seed
+
+    parser = Parser(prog="seaair", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("simulate", help="co-simulate one FMU or an SSP system, no mission",
                        description="Plain co-simulation of an FMU or an SSP system (.ssd/.ssp): inputs at their "
                                    "start values, every output at every communication point, t = 0 included.")
     p.add_argument("source", metavar="FMU_OR_SSD", help="an .fmu, .ssd or .ssp file")
-    p.add_argument("--stop-time", type=float, default=10.0, metavar="T", help="end time [s] (default 10)")
-    p.add_argument("--step-size", type=float, default=None, metavar="H",
+    p.add_argument("--stop-time", type=seconds, default=10.0, metavar="T", help="end time [s] (default 10)")
+    p.add_argument("--step-size", type=seconds, default=None, metavar="H",
                    help="communication step [s] (default: the FMU's default experiment step; required for systems)")
     p.add_argument("-o", "--output", metavar="out.csv|out.mcap",
                    help="CSV (columns: time, then every output) or MCAP trace (default: SOURCE.csv)")
@@ -243,12 +249,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run a scenario (a shipped name such as isotherm-paper, or a .toml path) "
                                    "from start to end and write its MCAP trace.")
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
-    p.add_argument("--seed", type=int, default=None, help="seed of this run (default: the scenario's)")
+    p.add_argument("--seed", type=seed, default=None, help="seed of this run (default: the scenario's)")
     p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
                    help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
                         "headings by contour), random, or a trained policy folder or name in agents/pretrained/; "
                         "without it the FMUs run with inputs at their start values")
+    p.add_argument("--in-process", action="store_true",
+                   help="run the FMUs in this process (for a debugger); by default they run in a child process, so "
+                        "that an FMU that crashes it still leaves a finished trace with every step before the crash")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sets(p)
     p.set_defaults(func=cmd_run)
@@ -259,8 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "training trace (OUT/training.mcap: per-episode return, length, losses, Q values).")
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
     p.add_argument("--algo", choices=("ddpg", "maddpg"), required=True, help="ddpg for mission 1, maddpg for mission 2")
-    p.add_argument("--episodes", type=int, default=None, help="training episodes (default: the preset's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of networks, exploration and episodes (default 0)")
+    p.add_argument("--episodes", type=count(1), default=None, help="training episodes (default: the preset's)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of networks, exploration and episodes (default 0)")
     p.add_argument("--preset", choices=("default", "paper", "scratch"), default="default",
                    help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
                         "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
@@ -279,8 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
     p.add_argument("--policy", required=True, metavar="DIR_OR_NAME",
                    help="contour, planner, random, or a trained policy folder / name in agents/pretrained/")
-    p.add_argument("--episodes", type=int, default=5, help="episodes (default 5)")
-    p.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
+    p.add_argument("--episodes", type=count(1), default=5, help="episodes (default 5)")
+    p.add_argument("--seed", type=seed, default=10_000, help="seed of the first episode (default 10000)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     _sets(p)
     p.set_defaults(func=cmd_eval)
@@ -292,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--role", required=True, choices=("eddy", "usv", "uav"), help="the role it should play")
     p.add_argument("--alias", action="append", default=[], metavar="OUR_NAME=FMU_NAME",
                    help="map one of our variable names to the FMU's (repeatable)")
-    p.add_argument("--probes", type=int, default=1, help="eddy role: how many probes it must serve (default 1)")
+    p.add_argument("--probes", type=count(1), default=1, help="eddy role: how many probes it must serve (default 1)")
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("demo", help="the demo `make demo` runs: mission 2 with shipped policies, trace and PDF",
@@ -300,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "policies into out/demo/: an MCAP trace, a PDF report, and a short summary.")
     p.add_argument("--scenario", default="rendezvous-eddy", help="scenario (default rendezvous-eddy)")
     p.add_argument("--policy", default=None, help="policy (default: the shipped SCENARIO-maddpg)")
-    p.add_argument("--duration", type=float, default=None, help="shorten the simulated time [s]")
+    p.add_argument("--duration", type=seconds, default=None, help="shorten the simulated time [s]")
     p.add_argument("--out", default=str(DEFAULT_OUT / "demo"), help="output folder (default out/demo)")
     p.set_defaults(func=cmd_demo)
 
@@ -326,22 +335,53 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    from .orchestrator.fmu import FmuError
-    from .orchestrator.master import MasterError
-    from .orchestrator.scenario import ScenarioError
-    from .orchestrator.ssp import SspError
-
-    handled: tuple[type[BaseException], ...] = (ScenarioError, SspError, FmuError, MasterError, FileNotFoundError,
-                                                 ValueError)
     func: Callable[[argparse.Namespace], int] = args.func
+    previous = _sigterm_as_interrupt()
     try:
         return func(args)
-    except handled as exc:
-        print(f"seaair {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        print(f"seaair {args.command}: interrupted", file=sys.stderr)
+        print(f"seaair: interrupted ({args.command})", file=sys.stderr)
         return 130
+    except Exception as exc:  # never a traceback for the user; --debug shows it
+        if args.debug:
+            import traceback
+
+            traceback.print_exc()
+        message, status = describe_error(exc)
+        print(f"seaair: error: {message}", file=sys.stderr)
+        return status
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def describe_error(exc: BaseException) -> tuple[str, int]:
+    """One line for the user and the exit status: 2 for what the user can fix in their input, 1 otherwise."""
+    from .orchestrator.fmu import FmuError
+    from .orchestrator.master import MasterError
+    from .orchestrator.ssp import SspError
+    from .orchestrator.trace import TraceError
+
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, (ValueError, SspError, FmuError, MasterError, TraceError, FileNotFoundError)):
+        return text, 2  # ScenarioError, BatchError, CheckpointError, PolicyMismatch, ReportError are ValueErrors
+    if isinstance(exc, OSError):
+        where = f" ({exc.filename})" if exc.filename else ""
+        return f"{exc.strerror or text}{where}; nothing already written was replaced", 1
+    return f"{type(exc).__name__}: {text} (a bug in seaair? run with --debug for the traceback)", 1
+
+
+def _sigterm_as_interrupt() -> Any:
+    """SIGTERM (a scheduler's kill, `timeout`) ends a command the way Ctrl-C does: traces get finished."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt("SIGTERM")
+
+    return signal.signal(signal.SIGTERM, interrupt)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """`seaair report`: PDF reports from traces, training traces and batch folders.
 
-orchestrator/cli.py adds the command with ``reports.cli.register(sub)``; everything about it lives here.
+seaair/cli.py adds the command with ``register(sub)``; everything about it lives here.
 """
 from __future__ import annotations
 
@@ -58,20 +58,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     source = Path(args.source)
     output = Path(args.output) if args.output else default_output(source)
     if output.resolve() == source.resolve():
-        print(f"seaair report: error: the output {output} would overwrite the input", file=sys.stderr)
-        return 2
+        raise ReportError(f"the output {output} would overwrite the input")
     started = time.monotonic()
-    try:
-        result = make_report(source, output, figures_dir=args.figures)
-    except ReportError as exc:
-        print(f"seaair report: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # e.g. the output folder is not writable
-        print(f"seaair report: error: {exc}", file=sys.stderr)
-        return 2
-    except Exception as exc:  # a report must never end in a traceback; say what failed instead
-        print(f"seaair report: error: could not report on {source}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    result = make_report(source, output, figures_dir=args.figures)  # errors: one line by seaair.cli.main
     took = time.monotonic() - started
     print(f"wrote {result.output}: {result.kind} report, {result.pages} pages, from {len(result.sources)} "
           f"source{'s' if len(result.sources) != 1 else ''} in {took:.1f} s"
@@ -81,16 +70,3 @@ def cmd_report(args: argparse.Namespace) -> int:
     for warning in result.warnings:
         print(f"  warning: a page could not be drawn: {warning}", file=sys.stderr)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run `report` on its own (``python -m reports.cli``), before orchestrator/cli.py registers it."""
-    parser = argparse.ArgumentParser(prog="seaair")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    register(sub)
-    args = parser.parse_args(["report", *(sys.argv[1:] if argv is None else argv)])
-    return int(args.func(args))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

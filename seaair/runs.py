@@ -7,7 +7,7 @@ they cannot drift apart.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +15,7 @@ from .agents.policy import Policy, PolicyInfo, load_policy, policy_info
 from .orchestrator.envs import make
 from .orchestrator.runner import RunResult, run_mission, run_plain
 from .orchestrator.scenario import Scenario, load_scenario
+from .orchestrator.trace import TraceWriter
 
 __all__ = ["PolicyMismatch", "build", "run", "scenario_of"]
 
@@ -37,11 +38,7 @@ def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy
 
     `settings` are mission settings on top of the policy's own (they win)."""
     info = policy_info(policy)
-    kind = scenario.mission.get("kind")
-    if kind not in info.missions:
-        raise PolicyMismatch(f"policy {policy!r} acts in mission {_missions(info)}, but scenario {scenario.name!r} "
-                             f"is mission {_mission_label(kind)}"
-                             + (f" (the policy was trained on {info.trained_on})" if info.folder else ""))
+    _check_mission(scenario, info, policy)
     env = make(scenario, **{**info.env, **settings})
     try:
         _check_fit(info, env, scenario)
@@ -51,13 +48,33 @@ def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy
         raise
 
 
-def run(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False) -> RunResult:
+def run(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False, isolate: bool = False,
+        trace_writer: Callable[..., TraceWriter] = TraceWriter, marker: memoryview | None = None) -> RunResult:
     """One episode of `scenario` (its seed) into `trace`: with a policy, the mission env's episode; without,
-    the plain co-simulation with inputs at their start values."""
+    the plain co-simulation with inputs at their start values.
+
+    `isolate` runs it in a child process while this one writes the trace, so that an FMU that crashes its
+    process still leaves a finished trace with every step before the crash (seaair.supervise)."""
+    if isolate:
+        from .supervise import run_isolated
+
+        if policy is not None:
+            _check_mission(scenario, policy_info(policy), policy)  # refuse the obvious before starting a process
+        return run_isolated(scenario, policy, trace, progress=progress)
     if policy is None:
-        return run_plain(scenario, trace, progress=progress)
+        return run_plain(scenario, trace, progress=progress, writer=trace_writer, marker=marker)
     env, acting = build(scenario, policy)
-    return run_mission(env, acting, trace, seed=scenario.seed, progress=progress, policy_label=policy)
+    env.master.marker = marker
+    return run_mission(env, acting, trace, seed=scenario.seed, progress=progress, policy_label=policy,
+                       writer=trace_writer)
+
+
+def _check_mission(scenario: Scenario, info: PolicyInfo, policy: str) -> None:
+    kind = scenario.mission.get("kind")
+    if kind not in info.missions:
+        raise PolicyMismatch(f"policy {policy!r} acts in mission {_missions(info)}, but scenario {scenario.name!r} "
+                             f"is mission {_mission_label(kind)}"
+                             + (f" (the policy was trained on {info.trained_on})" if info.folder else ""))
 
 
 def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:

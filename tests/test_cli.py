@@ -90,7 +90,7 @@ def test_simulate_writes_an_mcap_trace(tmp_path):
 
 def test_simulate_refuses_an_unknown_variable(tmp_path, capsys):
     assert cli.main(["simulate", str(built_fmu("USV")), "--set", "speed=3", "-o", str(tmp_path / "x.csv")]) == 2
-    assert "seaair simulate: error: --set speed: USV.fmu has no variable 'speed'" in capsys.readouterr().err
+    assert "seaair: error: --set speed: USV.fmu has no variable 'speed'" in capsys.readouterr().err
 
 
 def test_run_writes_a_trace_and_returns_0(tmp_path, capsys):
@@ -133,8 +133,10 @@ def test_run_that_fails_returns_1(tmp_path, capsys):
             str(tmp_path / "f.mcap"), "-q"]
     assert cli.main(argv) == 1
     captured = capsys.readouterr()
-    assert captured.out.startswith("failed: isotherm-paper")
-    assert "error: usv_0: fmi2ExitInitializationMode returned Error" in captured.err
+    assert captured.out == ""
+    (line,) = captured.err.splitlines()  # one line: what failed, and that the trace is finished
+    assert line.startswith("seaair: error: usv_0: fmi2ExitInitializationMode returned Error")
+    assert line.endswith(f"the trace {tmp_path / 'f.mcap'} is finished and holds the run up to t = 0 s")
 
 
 def test_run_writes_to_out_by_default(tmp_path, monkeypatch):
@@ -144,7 +146,7 @@ def test_run_writes_to_out_by_default(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["run", "nowhere"], "seaair run: error: no scenario 'nowhere'"),
+    (["run", "nowhere"], "seaair: error: no scenario 'nowhere'"),
     (["run", "isotherm-paper", "--set", "sead=3"], "did you mean 'seed'?"),
     (["run", "isotherm-paper", "--set", "noise"], "expected NAME=VALUE"),
 ])

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from seaair import cli
 from seaair.orchestrator.trace import TraceWriter, read_trace
-from seaair.report_cli import main as report_main
 from seaair.reports import ReportError, make_report
 from seaair.reports.data import load_run
 from seaair.reports.figures_run import title_page
@@ -219,11 +219,11 @@ def test_unreadable_inputs_give_clear_errors(traces: dict[str, Path], tmp_path: 
 def test_cli(traces: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_text("hello")
-    assert report_main([str(junk)]) == 2
+    assert cli.main(["report", str(junk)]) == 2
     err = capsys.readouterr().err
-    assert "seaair report: error:" in err and "not an MCAP trace" in err and "Traceback" not in err
+    assert "seaair: error:" in err and "not an MCAP trace" in err and "Traceback" not in err
     out = tmp_path / "r.pdf"
-    assert report_main([str(traces["m1"]), "-o", str(out)]) == 0
+    assert cli.main(["report", str(traces["m1"]), "-o", str(out)]) == 0
     assert "wrote" in capsys.readouterr().out and out.exists()
 
 

@@ -61,7 +61,7 @@ def test_a_batch_gives_per_seed_exactly_the_metrics_of_a_single_run(policy, tmp_
 def test_a_policy_for_another_mission_is_refused_naming_both(scenario, policy, fragments, capsys):
     assert cli.main(["run", scenario, "--policy", policy, "-q", "--trace", "unused.mcap"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("seaair run: error: ")
+    assert err.startswith("seaair: error: ")
     for fragment in fragments:
         assert fragment in err, (fragment, err)
     assert "unknown key" not in err

@@ -164,9 +164,18 @@ def test_set_overrides_name_only_schema_keys(schema):
     ({"seed": 2**31}, ["key 'seed': expected a non-negative integer, got 2147483648"]),
     ({"seed": 1.0}, ["key 'seed': expected a non-negative integer, got 1.0"]),
     ({"step_size": math.inf}, ["key 'step_size': expected a positive number of seconds, got inf"]),
-    ({"duration": math.nan}, ["key 'duration': expected a positive number of seconds, got nan"]),
-    ({"duration": True}, ["key 'duration': expected a positive number of seconds, got True"]),
-    ({"name": ""}, ["key 'name': expected a non-empty string", "got ''"]),
+    ({"duration": math.nan}, ["key 'duration': expected a positive number of seconds, at most 31622400 (366 days), "
+                              "got nan"]),
+    ({"duration": True}, ["key 'duration': expected a positive number of seconds, at most 31622400 (366 days), "
+                          "got True"]),
+    ({"name": ""}, ["key 'name': expected a name of letters, digits", "got ''"]),
+    ({"name": "../../../tmp/x"}, ["key 'name': expected a name of letters, digits, '.', '_' and '-'",
+                                  "it names the output files", "got '../../../tmp/x'"]),
+    ({"name": "/etc/x"}, ["key 'name': expected a name of letters", "got '/etc/x'"]),
+    ({"duration": 1e300}, ["key 'duration': expected a positive number of seconds, at most 31622400 (366 days)"]),
+    ({"step_size": 1e-300, "duration": 1000.0}, ["key 'duration': expected a duration that step_size = 1e-300 s can "
+                                                 "advance", "t + h == t"]),
+    ({"step_size": 1e-6, "duration": 3e6}, ["key 'duration': expected at most 1e+09 steps of step_size = 1e-06 s"]),
     ({"trace": {"decimation": True}}, ["key 'trace.decimation': expected an integer >= 1", "got True"]),
     ({"trace": 3}, ["key 'trace': expected a table", "got 3"]),
     ({"components": {"usv_1": 3}}, ["key 'components.usv_1': expected a table", "got 3"]),
@@ -187,7 +196,8 @@ def test_messages_name_the_key_and_what_was_expected(tmp_path, change, pieces):
 
 def test_a_missing_key_says_what_it_expects(tmp_path):
     message = refused({k: v for k, v in BASE.items() if k != "duration"}, tmp_path)
-    assert message.endswith("missing key 'duration': expected a positive number of seconds")
+    assert message.endswith("missing key 'duration': expected a positive number of seconds, at most 31622400 "
+                            "(366 days)")
 
 
 # ---- start_time: the trace's parser decides ---------------------------------------------------------------

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import pytest
 from conftest import SCENARIOS, built_fmu
 from fmpy import read_model_description
 
+from seaair.orchestrator.archive import cache_root
 from seaair.orchestrator.ssp import (
     Component,
     Connection,
@@ -367,7 +367,7 @@ def test_ssp_archive_is_read_from_a_cache_folder(tmp_path: Path, eddy_fmu: Path,
                                                     "resources/USV.fmu": usv_fmu})
     assert validate_ssd(archive) == []
     system = read_ssd(archive)
-    cache = Path(tempfile.gettempdir()).resolve()
+    cache = cache_root().resolve()  # the user's private cache, not a shared folder
     assert system.path is not None and system.path.name == "SystemStructure.ssd"
     assert cache in system.path.resolve().parents
     for comp in system.components.values():

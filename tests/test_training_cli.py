@@ -211,7 +211,7 @@ def test_load_policy_and_the_cli_report_a_foreign_checkpoint(tmp_path, capsys):
     assert cli.main(["eval", "isotherm-paper", "--policy", str(folder), "--episodes", "1", "--set",
                      "duration=5"]) == 2
     err = capsys.readouterr().err
-    assert "seaair eval: error:" in err and str(folder / "policy.pt") in err
+    assert "seaair: error:" in err and str(folder / "policy.pt") in err
 
 
 # ---- seaair eval --json ----

@@ -1,0 +1,47 @@
+"""Argument types for the command line: a count, a seed or a time that is out of range is refused by
+argparse itself, with the option named (`seaair run: error: argument --episodes: ...`), before any work."""
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+MAX_SEED = 2**31 - 1  # what every seed parameter of the FMUs and numpy's generators take
+
+
+def count(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An integer in [minimum, maximum]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            upper = f" and at most {maximum}" if maximum is not None else ""
+            raise argparse.ArgumentTypeError(f"expected at least {minimum}{upper}, got {value}")
+        return value
+
+    parse.__name__ = "count"  # argparse names the type in its messages
+    return parse
+
+
+seed = count(0, MAX_SEED)
+
+
+def seconds(text: str) -> float:
+    """A positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive, finite number of seconds, got {text!r}")
+    return value
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line like every other error (`seaair: error: ...`, exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"seaair: error: {self.prog}: {message} (see {self.prog} --help)\n")
