@@ -100,9 +100,18 @@ int main(int argc, char **argv) {
         return 2;
     }
     for (size_t i = 0; i < MODEL.nvars; i++) {
-        const char *u = MODEL.vars[i].unit;
-        if (u && !find_unit(u)) {
-            fprintf(stderr, "%s: variable %s has unknown unit %s\n", MODEL.name, MODEL.vars[i].name, u);
+        const VarInfo *v = &MODEL.vars[i];
+        if (v->unit && !find_unit(v->unit)) {
+            fprintf(stderr, "%s: variable %s has unknown unit %s\n", MODEL.name, v->name, v->unit);
+            return 1;
+        }
+        /* A start value the FMU itself would refuse, or a least outside the declared range, is a table
+         * error: fail the build rather than every initialization. */
+        if (v->causality == CAUS_OUTPUT) continue;
+        double lo = v->causality == CAUS_PARAMETER ? fmax(v->min, v->least) : v->min;
+        if (!(v->least <= v->max) || !(v->start >= lo && v->start <= v->max)) {
+            fprintf(stderr, "%s: variable %s: start %g is not in [%g, %g] (declared [%g, %g], least %g)\n", MODEL.name,
+                    v->name, v->start, lo, v->max, v->min, v->max, v->least);
             return 1;
         }
     }

@@ -43,4 +43,9 @@ static inline double wrap_pi(double a) {
 
 static inline double clamp(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
 
+/* x, or a zero of its sign where |x| < tiny: a state decaying towards zero would otherwise end up
+ * subnormal (and stay there: RK4 increments of a tiny value round away), where arithmetic and libm calls
+ * on it cost many times more on many CPUs. */
+static inline double flush_tiny(double x, double tiny) { return fabs(x) < tiny ? copysign(0.0, x) : x; }
+
 #endif

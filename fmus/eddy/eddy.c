@@ -40,26 +40,34 @@ typedef struct {
     double centre_x, centre_y;
 } Eddy;
 
-#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, unit, desc}
-#define PI_(name, start, lo, hi, desc) {#name, VT_INTEGER, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, NULL, desc}
+/* Positions (centre, probes) within +-XY_MAX: the squared distances in the eddy frame, divided by the
+ * semi-axes (>= A_LEAST), stay far from overflow. */
+#define XY_MAX 1e9    /* m: 25 times around the Earth */
+#define A_LEAST 1.0   /* m: a smaller eddy is no eddy; tiny a, b overflow (x/a)^2; >= 1 also keeps r2 > 0 in field() */
+#define A_MAX 1e7     /* m: the Earth's radius; unbounded, a b (in L = sqrt(a b)) would overflow */
+
+#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, unit, desc, NO_LEAST}
+#define PL(name, start, lo, least, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, unit, desc, least}
+#define PI_(name, start, lo, hi, desc) {#name, VT_INTEGER, CAUS_PARAMETER, F(Eddy, name), start, lo, hi, NULL, desc, NO_LEAST}
 #define PROBE_IN(i)                                                                                          \
-    {"probe[" #i "].x", VT_REAL, CAUS_INPUT, F(Eddy, px[i - 1]), 0, -INF, INF, "m", "Probe " #i " position x"}, \
-    {"probe[" #i "].y", VT_REAL, CAUS_INPUT, F(Eddy, py[i - 1]), 0, -INF, INF, "m", "Probe " #i " position y"}
+    {"probe[" #i "].x", VT_REAL, CAUS_INPUT, F(Eddy, px[i - 1]), 0, -XY_MAX, XY_MAX, "m", "Probe " #i " position x", NO_LEAST}, \
+    {"probe[" #i "].y", VT_REAL, CAUS_INPUT, F(Eddy, py[i - 1]), 0, -XY_MAX, XY_MAX, "m", "Probe " #i " position y", NO_LEAST}
+#define OUT(name, field, unit, desc) {name, VT_REAL, CAUS_OUTPUT, F(Eddy, field), 0, -INF, INF, unit, desc, NO_LEAST}
 #define PROBE_OUT(i)                                                                                                  \
-    {"probe[" #i "].T", VT_REAL, CAUS_OUTPUT, F(Eddy, T[i - 1]), 0, -INF, INF, "degC", "Measured temperature at probe " #i " (with sensor noise)"}, \
-    {"probe[" #i "].T_true", VT_REAL, CAUS_OUTPUT, F(Eddy, T_true[i - 1]), 0, -INF, INF, "degC", "True temperature at probe " #i}, \
-    {"probe[" #i "].dTdx", VT_REAL, CAUS_OUTPUT, F(Eddy, dTdx[i - 1]), 0, -INF, INF, "K/m", "True temperature gradient, x, at probe " #i}, \
-    {"probe[" #i "].dTdy", VT_REAL, CAUS_OUTPUT, F(Eddy, dTdy[i - 1]), 0, -INF, INF, "K/m", "True temperature gradient, y, at probe " #i}, \
-    {"probe[" #i "].u", VT_REAL, CAUS_OUTPUT, F(Eddy, u[i - 1]), 0, -INF, INF, "m/s", "Surface current, x, at probe " #i}, \
-    {"probe[" #i "].v", VT_REAL, CAUS_OUTPUT, F(Eddy, v[i - 1]), 0, -INF, INF, "m/s", "Surface current, y, at probe " #i}
+    OUT("probe[" #i "].T", T[i - 1], "degC", "Measured temperature at probe " #i " (with sensor noise)"), \
+    OUT("probe[" #i "].T_true", T_true[i - 1], "degC", "True temperature at probe " #i), \
+    OUT("probe[" #i "].dTdx", dTdx[i - 1], "K/m", "True temperature gradient, x, at probe " #i), \
+    OUT("probe[" #i "].dTdy", dTdy[i - 1], "K/m", "True temperature gradient, y, at probe " #i), \
+    OUT("probe[" #i "].u", u[i - 1], "m/s", "Surface current, x, at probe " #i), \
+    OUT("probe[" #i "].v", v[i - 1], "m/s", "Surface current, y, at probe " #i)
 
 static const VarInfo VARS[] = {
-    P(x0, 300, -INF, INF, "m", "Eddy centre x at t = 0"),
-    P(y0, 200, -INF, INF, "m", "Eddy centre y at t = 0"),
+    P(x0, 300, -XY_MAX, XY_MAX, "m", "Eddy centre x at t = 0"),
+    P(y0, 200, -XY_MAX, XY_MAX, "m", "Eddy centre y at t = 0"),
     P(drift_u, 0, -10, 10, "m/s", "Drift velocity of the centre, x (westward is negative)"),
     P(drift_v, 0, -10, 10, "m/s", "Drift velocity of the centre, y"),
-    P(a, 300, 0, INF, "m", "Semi-axis along the eddy's own x axis (Gaussian: e-folding radius)"),
-    P(b, 150, 0, INF, "m", "Semi-axis along the eddy's own y axis (Gaussian: e-folding radius)"),
+    PL(a, 300, 0, A_LEAST, A_MAX, "m", "Semi-axis along the eddy's own x axis (Gaussian: e-folding radius)"),
+    PL(b, 150, 0, A_LEAST, A_MAX, "m", "Semi-axis along the eddy's own y axis (Gaussian: e-folding radius)"),
     P(theta, 0, -INF, INF, "rad", "Orientation of the a axis, from +x counter-clockwise"),
     PI_(profile, 1, 1, 2, "Temperature profile: 1 = linear cone (paper), 2 = Gaussian"),
     P(T_core, 15, -5, 40, "degC", "Core temperature (profile 1)"),
@@ -70,15 +78,17 @@ static const VarInfo VARS[] = {
     P(v_max, 0, -5, 5, "m/s", "Peak swirl speed; > 0 counter-clockwise, < 0 clockwise"),
     P(wiggle_amp, 0, 0, 0.9, "1", "Relative isotherm deformation amplitude"),
     PI_(wiggle_mode, 3, 0, 64, "Azimuthal wavenumber m of the isotherm deformation"),
-    P(wiggle_omega, 0, -INF, INF, "rad/s", "Angular frequency of the isotherm deformation"),
+    P(wiggle_omega, 0, -10, 10, "rad/s", "Angular frequency of the isotherm deformation"),  /* a period under 0.6 s is no eddy's */
     P(noise_std, 0, 0, 100, "K", "Standard deviation of the temperature sensor noise"),
     PI_(seed, 1, 0, 2147483647, "Seed of the sensor noise"),
     PROBE_IN(1), PROBE_IN(2), PROBE_IN(3), PROBE_IN(4), PROBE_IN(5), PROBE_IN(6), PROBE_IN(7), PROBE_IN(8),
     PROBE_OUT(1), PROBE_OUT(2), PROBE_OUT(3), PROBE_OUT(4), PROBE_OUT(5), PROBE_OUT(6), PROBE_OUT(7), PROBE_OUT(8),
-    {"centre_x", VT_REAL, CAUS_OUTPUT, F(Eddy, centre_x), 0, -INF, INF, "m", "Eddy centre x"},
-    {"centre_y", VT_REAL, CAUS_OUTPUT, F(Eddy, centre_y), 0, -INF, INF, "m", "Eddy centre y"},
+    OUT("centre_x", centre_x, "m", "Eddy centre x"),
+    OUT("centre_y", centre_y, "m", "Eddy centre y"),
 };
 
+/* The glue has checked each parameter's range (a, b >= A_LEAST); this is what relates them. The positivity
+ * test stays for its message, which names both semi-axes. */
 static int check(const void *mv, ModelMsg *msg) {
     const Eddy *m = mv;
     if (!(m->a > 0) || !(m->b > 0))
@@ -130,7 +140,7 @@ static Sample field(const Eddy *m, double t, double x, double y) {
     if (q > 0.0) {
         double dq_xe = xe / (m->a * m->a * q), dq_ye = ye / (m->b * m->b * q);
         double w = 1.0, dw_xe = 0.0, dw_ye = 0.0;
-        if (m->wiggle_amp != 0.0) {
+        if (m->wiggle_amp != 0.0) {  /* r2 > 0 here: with a, b >= 1, q > 0 needs xe^2 + ye^2 > 0 */
             double r2 = xe * xe + ye * ye, arg = m->wiggle_mode * atan2(ye, xe) + m->wiggle_omega * t;
             double k = m->wiggle_amp * m->wiggle_mode * cos(arg);
             w = 1.0 + m->wiggle_amp * sin(arg);

@@ -37,52 +37,54 @@ typedef struct {
     int landing;
 } Uav;
 
-#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Uav, name), start, lo, hi, unit, desc}
-#define O(name, unit, desc) {#name, VT_REAL, CAUS_OUTPUT, F(Uav, name), 0, -INF, INF, unit, desc}
+#define XY_MAX 1e9    /* m: positions, as the Eddy's probes */
+/* kg/m, W.m/s: far below any aircraft's; above it, range_left = energy / (P(V*) / V*) stays finite. */
+#define C_LEAST 1e-6
+
+#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Uav, name), start, lo, hi, unit, desc, NO_LEAST}
+#define PL(name, start, lo, least, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Uav, name), start, lo, hi, unit, desc, least}
+#define O(name, unit, desc) {#name, VT_REAL, CAUS_OUTPUT, F(Uav, name), 0, -INF, INF, unit, desc, NO_LEAST}
 
 static const VarInfo VARS[] = {
-    P(x0, 0, -INF, INF, "m", "Start x: the mother ship"),
-    P(y0, 0, -INF, INF, "m", "Start y: the mother ship"),
+    P(x0, 0, -XY_MAX, XY_MAX, "m", "Start x: the mother ship"),
+    P(y0, 0, -XY_MAX, XY_MAX, "m", "Start y: the mother ship"),
     P(heading, 0, -INF, INF, "rad", "Fixed outbound course, from +x counter-clockwise"),
-    P(range_out, 100e3, 0, INF, "m", "Along-course distance at which the UAV turns back at the latest"),
+    PL(range_out, 100e3, 0, POSITIVE, INF, "m", "Along-course distance at which the UAV turns back at the latest"),
     {"return_home", VT_BOOLEAN, CAUS_PARAMETER, F(Uav, return_home), 1, -INF, INF, NULL,
-     "Return to the start (x0, y0); false: fly to (return_x, return_y)"},
-    P(return_x, 0, -INF, INF, "m", "Return target x when return_home is false"),
-    P(return_y, 0, -INF, INF, "m", "Return target y when return_home is false"),
-    P(V_min, 12, 0, 200, "m/s", "Lowest airspeed in wing-borne flight"),
+     "Return to the start (x0, y0); false: fly to (return_x, return_y)", NO_LEAST},
+    P(return_x, 0, -XY_MAX, XY_MAX, "m", "Return target x when return_home is false"),
+    P(return_y, 0, -XY_MAX, XY_MAX, "m", "Return target y when return_home is false"),
+    PL(V_min, 12, 0, POSITIVE, 200, "m/s", "Lowest airspeed in wing-borne flight"),
     P(V_max, 28, 0, 200, "m/s", "Highest airspeed"),
-    P(a_max, 1.0, 0, 100, "m/s2", "Acceleration limit"),
-    P(T_speed, 2.0, 0, 1000, "s", "Time constant of the speed loop"),
+    PL(a_max, 1.0, 0, POSITIVE, 100, "m/s2", "Acceleration limit"),
+    PL(T_speed, 2.0, 0, POSITIVE, 1000, "s", "Time constant of the speed loop"),
     P(m, 15, 0, 1e4, "kg", "Take-off mass"),
-    P(c1, 0.01125, 0, INF, "kg/m", "Parasitic power coefficient: P = c1 V^3 + c2 / V"),
-    P(c2, 1800, 0, INF, "W.m/s", "Induced power coefficient: P = c1 V^3 + c2 / V"),
-    P(eta, 0.7, 0, 1, "1", "Propulsive efficiency for acceleration energy"),
+    PL(c1, 0.01125, 0, C_LEAST, INF, "kg/m", "Parasitic power coefficient: P = c1 V^3 + c2 / V"),
+    PL(c2, 1800, 0, C_LEAST, INF, "W.m/s", "Induced power coefficient: P = c1 V^3 + c2 / V"),
+    PL(eta, 0.7, 0, POSITIVE, 1, "1", "Propulsive efficiency for acceleration energy"),
     P(E_vtol, 20, 0, 1e5, "Wh", "Energy of one vertical take-off or landing"),
-    P(t_vtol, 60, 0, 3600, "s", "Duration of one vertical take-off or landing"),
-    P(E_bat, 600, 0, 1e6, "Wh", "Battery capacity"),
-    {"V_cmd", VT_REAL, CAUS_INPUT, F(Uav, V_cmd), 20, -INF, INF, "m/s", "Airspeed command, saturated to [V_min, V_max]"},
-    {"launch", VT_BOOLEAN, CAUS_INPUT, F(Uav, launch), 0, -INF, INF, NULL, "Start the flight (take off) while on deck"},
-    {"turn_back", VT_BOOLEAN, CAUS_INPUT, F(Uav, turn_back), 0, -INF, INF, NULL, "Head home now, before range_out"},
+    PL(t_vtol, 60, 0, POSITIVE, 3600, "s", "Duration of one vertical take-off or landing"),
+    PL(E_bat, 600, 0, POSITIVE, 1e6, "Wh", "Battery capacity"),
+    {"V_cmd", VT_REAL, CAUS_INPUT, F(Uav, V_cmd), 20, -INF, INF, "m/s", "Airspeed command, saturated to [V_min, V_max]", NO_LEAST},
+    {"launch", VT_BOOLEAN, CAUS_INPUT, F(Uav, launch), 0, -INF, INF, NULL, "Start the flight (take off) while on deck", NO_LEAST},
+    {"turn_back", VT_BOOLEAN, CAUS_INPUT, F(Uav, turn_back), 0, -INF, INF, NULL, "Head home now, before range_out", NO_LEAST},
     O(x, "m", "Position x"),
     O(y, "m", "Position y"),
     O(V, "m/s", "Airspeed (0 on deck and in vertical flight)"),
     {"phase", VT_INTEGER, CAUS_OUTPUT, F(Uav, phase), 0, -INF, INF, NULL,
-     "0 on deck, 1 take-off, 2 outbound, 3 inbound, 4 landed, 5 battery empty"},
+     "0 on deck, 1 take-off, 2 outbound, 3 inbound, 4 landed, 5 battery empty", NO_LEAST},
     O(distance, "m", "Distance flown"),
     O(energy_used, "Wh", "Battery energy used"),
     O(soc, "1", "Battery state of charge, 0..1"),
     O(range_left, "m", "Distance the energy left (less the landing) buys at best-range speed"),
 };
 
+/* The glue has checked each parameter's range (the divisors V_min, a_max, T_speed, t_vtol, eta, E_bat and
+ * range_out > 0; c1, c2 >= C_LEAST); this is what relates them. */
 static int check(const void *mv, ModelMsg *msg) {
     const Uav *m = mv;
-    if (!(m->V_min > 0) || m->V_min > m->V_max)
-        return snprintf(msg->text, sizeof msg->text, "need 0 < V_min <= V_max (V_min = %g, V_max = %g)", m->V_min, m->V_max), 1;
-    if (!(m->a_max > 0) || !(m->T_speed > 0) || !(m->t_vtol > 0) || !(m->eta > 0))
-        return snprintf(msg->text, sizeof msg->text, "a_max, T_speed, t_vtol and eta must be positive"), 1;
-    if (!(m->E_bat > 0) || !(m->range_out > 0))
-        return snprintf(msg->text, sizeof msg->text, "E_bat and range_out must be positive"), 1;
-    if (!(m->c1 > 0) || !(m->c2 > 0)) return snprintf(msg->text, sizeof msg->text, "c1 and c2 must be positive"), 1;
+    if (m->V_min > m->V_max)
+        return snprintf(msg->text, sizeof msg->text, "need V_min <= V_max (V_min = %g, V_max = %g)", m->V_min, m->V_max), 1;
     return 0;
 }
 

@@ -8,6 +8,8 @@
  *   dx/dt = U cos psi + u_c,  dy/dt = U sin psi + v_c     (the paper's eqs. 15-16 misprint this)
  *   dE/dt = (P_hotel + c_prop U^3) / 3600                 [Wh/s]
  * With K_psi <= 1/(4 T_yaw) the linear heading loop is critically damped or slower: no overshoot.
+ * U and r decay towards zero (after the battery empties; once the heading error rounds to zero): below
+ * TINY they are set to exactly zero rather than left to become subnormal, where every step costs more.
  */
 #include <stdio.h>
 
@@ -16,6 +18,15 @@
 #include "ode.h"
 
 enum { SX, SY, SPSI, SR, SU, SE, NSTATE };
+
+#define MAX_DT 0.05     /* s: RK4 substep */
+#define T_LEAST MAX_DT  /* s: shorter lags are not resolved by the substep (and below 0.018 s RK4 is unstable) */
+#define XY_MAX 1e9      /* m: positions, as the Eddy's probes */
+#define ANGLE_MAX 1e9   /* rad: psi_cmd - psi cannot overflow */
+/* m/s, rad/s: far below any physical speed or rate, and far above the subnormals (2.2e-308) even cubed
+ * (U^3 in the power). Over a 0.05 s substep x, y and psi would move by under 5e-32, below half an ulp of
+ * any |value| > 1e-15, so the flush changes no other output but near zero. */
+#define TINY 1e-30
 
 typedef struct {
     /* parameters */
@@ -28,25 +39,26 @@ typedef struct {
     double s[NSTATE];
 } Usv;
 
-#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Usv, name), start, lo, hi, unit, desc}
-#define I(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_INPUT, F(Usv, name), start, lo, hi, unit, desc}
-#define O(name, unit, desc) {#name, VT_REAL, CAUS_OUTPUT, F(Usv, name), 0, -INF, INF, unit, desc}
+#define P(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Usv, name), start, lo, hi, unit, desc, NO_LEAST}
+#define PL(name, start, lo, least, hi, unit, desc) {#name, VT_REAL, CAUS_PARAMETER, F(Usv, name), start, lo, hi, unit, desc, least}
+#define I(name, start, lo, hi, unit, desc) {#name, VT_REAL, CAUS_INPUT, F(Usv, name), start, lo, hi, unit, desc, NO_LEAST}
+#define O(name, unit, desc) {#name, VT_REAL, CAUS_OUTPUT, F(Usv, name), 0, -INF, INF, unit, desc, NO_LEAST}
 
 static const VarInfo VARS[] = {
-    P(x0, 0, -INF, INF, "m", "Initial x position (east)"),
-    P(y0, 0, -INF, INF, "m", "Initial y position (north)"),
-    P(psi0, 0, -INF, INF, "rad", "Initial heading, from +x counter-clockwise"),
+    P(x0, 0, -XY_MAX, XY_MAX, "m", "Initial x position (east)"),
+    P(y0, 0, -XY_MAX, XY_MAX, "m", "Initial y position (north)"),
+    P(psi0, 0, -ANGLE_MAX, ANGLE_MAX, "rad", "Initial heading, from +x counter-clockwise"),
     P(U0, 1.5, 0, 20, "m/s", "Initial speed through water"),
     P(U_min, 0.5, 0, 20, "m/s", "Lowest commanded speed through water"),
     P(U_max, 2.5, 0, 20, "m/s", "Highest commanded speed through water"),
-    P(T_yaw, 1.0, 0, 100, "s", "Nomoto yaw time constant"),
-    P(r_max, 0.17453292519943295, 0, 10, "rad/s", "Yaw-rate limit (10 deg/s)"),
-    P(K_psi, 0.25, 0, 100, "1/s", "Heading autopilot gain: desired yaw rate per heading error"),
-    P(T_surge, 5.0, 0, 1000, "s", "Surge time constant"),
+    PL(T_yaw, 1.0, 0, T_LEAST, 100, "s", "Nomoto yaw time constant"),
+    PL(r_max, 0.17453292519943295, 0, POSITIVE, 10, "rad/s", "Yaw-rate limit (10 deg/s)"),
+    PL(K_psi, 0.25, 0, POSITIVE, 100, "1/s", "Heading autopilot gain: desired yaw rate per heading error"),
+    PL(T_surge, 5.0, 0, T_LEAST, 1000, "s", "Surge time constant"),
     P(P_hotel, 20.0, 0, 1e5, "W", "Hotel load: sensors, computer, radio"),
     P(c_prop, 24.0, 0, 1e6, "kg/m", "Propulsion power coefficient: P_prop = c_prop U^3"),
-    P(E_bat, 5000.0, 0, 1e7, "Wh", "Battery capacity"),
-    I(psi_cmd, 0, -INF, INF, "rad", "Heading set-point for the autopilot"),
+    PL(E_bat, 5000.0, 0, POSITIVE, 1e7, "Wh", "Battery capacity"),
+    I(psi_cmd, 0, -ANGLE_MAX, ANGLE_MAX, "rad", "Heading set-point for the autopilot"),
     I(U_cmd, 1.5, -INF, INF, "m/s", "Speed command, saturated to [U_min, U_max]"),
     I(u_c, 0, -10, 10, "m/s", "Ocean current, x component"),
     I(v_c, 0, -10, 10, "m/s", "Ocean current, y component"),
@@ -61,14 +73,12 @@ static const VarInfo VARS[] = {
     O(soc, "1", "Battery state of charge, 0..1"),
 };
 
+/* The glue has checked each parameter's range (T_yaw, T_surge >= T_LEAST; r_max, K_psi, E_bat > 0); this is
+ * what relates them. */
 static int check(const void *mv, ModelMsg *msg) {
     const Usv *m = mv;
     if (m->U_min > m->U_max) return snprintf(msg->text, sizeof msg->text, "U_min = %g > U_max = %g", m->U_min, m->U_max), 1;
     if (m->U0 > m->U_max) return snprintf(msg->text, sizeof msg->text, "U0 = %g > U_max = %g", m->U0, m->U_max), 1;
-    if (!(m->T_yaw > 0) || !(m->T_surge > 0))
-        return snprintf(msg->text, sizeof msg->text, "T_yaw and T_surge must be positive"), 1;
-    if (!(m->r_max > 0) || !(m->K_psi > 0)) return snprintf(msg->text, sizeof msg->text, "r_max and K_psi must be positive"), 1;
-    if (!(m->E_bat > 0)) return snprintf(msg->text, sizeof msg->text, "E_bat = %g must be positive", m->E_bat), 1;
     return 0;
 }
 
@@ -101,11 +111,12 @@ static void rhs(const void *mv, double t, const double *s, double *ds) {
 static int step(void *mv, double t, double h, ModelMsg *msg) {
     Usv *m = mv;
     (void)msg;
-    int n = ode_substeps(h, 0.05);
+    int n = ode_substeps(h, MAX_DT);
     double dt = h / n;
     for (int k = 0; k < n; k++) {
         rk4_step(rhs, m, t + k * dt, dt, m->s, NSTATE);
-        m->s[SR] = clamp(m->s[SR], -m->r_max, m->r_max);
+        m->s[SR] = flush_tiny(clamp(m->s[SR], -m->r_max, m->r_max), TINY);
+        m->s[SU] = flush_tiny(m->s[SU], TINY);
         m->s[SE] = fmin(m->s[SE], m->E_bat);
     }
     return 0;
