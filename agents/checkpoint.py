@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-import torch
 
 from .evaluate import json_safe
 
@@ -37,16 +36,26 @@ def policy_folder(spec: str | Path) -> Path | None:
     return shipped if shipped.is_dir() and Path(str(spec)).name == str(spec) else None
 
 
+def write_atomic(path: Path, write: Callable[[Path], object]) -> None:
+    """`write(tmp)` writes a hidden temporary beside `path`, which then replaces `path`: a failure (a full
+    disk, Ctrl-C) leaves the previous file as it was and no temporary behind."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def save_policy(folder: Path, state: dict[str, Any], config: dict[str, Any]) -> None:
     """Write policy.pt and config.json, each through a temporary file renamed on success."""
+    import torch
+
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / "policy.pt.tmp"
-    torch.save({"format": FORMAT, **state}, tmp)
-    tmp.replace(folder / "policy.pt")
+    write_atomic(folder / "policy.pt", lambda tmp: torch.save({"format": FORMAT, **state}, tmp))
     text = json.dumps(json_safe(config), indent=2, sort_keys=True, allow_nan=False) + "\n"
-    tmp = folder / "config.json.tmp"
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, folder / "config.json")
+    write_atomic(folder / "config.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def read_config(folder: Path) -> dict[str, Any]:
@@ -73,18 +82,28 @@ def read_config(folder: Path) -> dict[str, Any]:
     return config
 
 
+def load_tensors(path: Path, what: str) -> Any:
+    """torch.load(weights_only=True) of a file of ours; one that needs more (pickled code, a foreign file) is
+    refused naming the file, never with advice to load it unsafely."""
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # pickle and zip errors come in many types
+        first = (str(exc).strip().splitlines() or [""])[0][:200]
+        raise CheckpointError(f"{path} is not a {what} that loads safely (torch.load with weights_only=True "
+                              f"refused it: {type(exc).__name__}: {first})") from None
+
+
 def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """(tensors of policy.pt, config.json) of a policy folder."""
+
     folder = Path(folder)
     config = read_config(folder)
     pt = folder / "policy.pt"
     if not pt.is_file():
         raise CheckpointError(f"{folder} is not a seaair policy: it needs policy.pt and config.json")
-    try:
-        state = torch.load(pt, map_location="cpu", weights_only=True)
-    except Exception as exc:  # pickle and zip errors come in many types
-        raise CheckpointError(f"{pt} is not a seaair checkpoint (torch.load(weights_only=True) failed: "
-                              f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0][:200]})") from None
+    state = load_tensors(pt, "seaair checkpoint")
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         got = state.get("format") if isinstance(state, dict) else type(state).__name__
         raise CheckpointError(f"{pt} is not a seaair checkpoint: format {got!r}, expected {FORMAT!r}")

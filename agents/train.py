@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from seaair.orchestrator.trace import TraceWriter
 
-from .checkpoint import save_policy
+from .checkpoint import CheckpointError, load_tensors, save_policy, write_atomic
 from .evaluate import evaluate, json_safe
 
 EPISODE_SCHEMA = {"type": "object", "title": "One training episode",
@@ -66,7 +66,10 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
     if resume:
         if not state_file.exists():
             raise FileNotFoundError(f"--resume: {state_file} not found; train without --resume first")
-        saved = torch.load(state_file, map_location="cpu", weights_only=True)
+        saved = load_tensors(state_file, "training state")
+        if not (isinstance(saved, dict) and {"learner", "episode", "history"} <= set(saved)):
+            raise CheckpointError(f"{state_file} is not a seaair training state (expected learner, episode and "
+                                  f"history); train without --resume, or into a new --out folder")
         learner.load_training_state(saved["learner"])
         start_episode = int(saved["episode"])
         history = json.loads(saved["history"])
@@ -119,14 +122,14 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
                 trace.write("/train/eval_rewards", ep, {"episode": ep, "reward": step_rewards,
                                                         "control_period_s": eval_env.settings.control_period})
                 save_policy(out, learner.policy_state(), {**config, "episodes_trained": ep + 1, "eval": final_eval})
-                torch.save({"learner": learner.training_state(), "episode": ep + 1,
-                            "history": json.dumps(history)}, out / "training_state.pt.tmp")
-                (out / "training_state.pt.tmp").replace(state_file)
+                state = {"learner": learner.training_state(), "episode": ep + 1, "history": json.dumps(history)}
+                write_atomic(state_file, lambda tmp, state=state: torch.save(state, tmp))
             if on_episode is not None:
                 on_episode(ep + 1, learner)
         bar.close()
     env.close()
     eval_env.close()
     wall = time.monotonic() - wall0
-    (out / "history.json").write_text(json.dumps(json_safe(history), allow_nan=False) + "\n")
+    text = json.dumps(json_safe(history), allow_nan=False) + "\n"
+    write_atomic(out / "history.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return TrainResult(out, episodes, wall, final_eval)

@@ -12,19 +12,27 @@ Layout of a trace (what a run records in it: README.md, "Scenarios and partner F
   fields, to ``/events/detail`` as ``seaair.Event`` (for reports); the Log schema has no room for fields.
 * Chunked, indexed, with a summary section (the mcap Writer's defaults), so readers can seek.
 
-A trace cut short (crash, kill, full disk) lacks its summary; :func:`read_trace` then reads it as a
-stream, keeps every complete chunk, and reports ``complete=False`` with the reason.
+A trace is written to a hidden sibling (``.NAME.mcap.partial-<pid>``) and renamed onto its path only
+when it is finished (with an error status too: a finished trace recording an FMU failure is a result), so
+a run that cannot write or finish it (a full disk) never destroys the trace that was there before. A process
+that dies hard while writing (SIGKILL, a segfault) leaves its partial file behind; a supervising process can
+finish or rename it (:func:`partial_trace_path` names it).
+
+A trace cut short (that partial file of a crashed or killed writer) lacks its summary; :func:`read_trace`
+then reads it as a stream, keeps every complete chunk, and reports ``complete=False`` with the reason.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
+import os
 import re
 import time
 import warnings
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -57,6 +65,7 @@ __all__ = [
     "canonical_json",
     "format_time_ns",
     "parse_start_time",
+    "partial_trace_path",
     "polyline_entity",
     "read_trace",
     "scene_update_payload",
@@ -232,6 +241,12 @@ def _normalize_level(level: str | int) -> str:
 # --- writer ---------------------------------------------------------------------------------------
 
 
+def partial_trace_path(path: str | Path, pid: int | None = None) -> Path:
+    """Where the process `pid` (default: this one) writes the trace for `path` until it is finished."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.partial-{os.getpid() if pid is None else pid}")
+
+
 class TraceWriter:
     """Writes one MCAP trace. Use as a context manager so that any exit finishes the file::
 
@@ -244,6 +259,10 @@ class TraceWriter:
 
     ``decimate={"/topic": n}`` keeps every n-th message of that topic (the first one kept); events are
     never decimated. ``chunk_size`` bounds what a crash can lose: only the chunk being filled.
+
+    ``path`` is the final path; the file is written beside it (``partial_path``) and renamed onto it when
+    finished. If a write or finishing fails (a full disk), the partial file is removed, whatever was at
+    ``path`` before is kept, and the OSError (naming ``path``) propagates.
     """
 
     def __init__(
@@ -282,7 +301,12 @@ class TraceWriter:
         self._last_sim_ns = 0
         self._finished = False
 
-        self._stream = open(self.path, "wb")  # closed in _finish()
+        self.partial_path = partial_trace_path(self.path)
+        try:
+            self._stream = open(self.partial_path, "wb")  # closed in _finish()
+        except OSError as exc:
+            exc.filename = str(self.path)  # the file asked for, not the temporary name
+            raise
         try:
             self._writer = Writer(self._stream, chunk_size=chunk_size, compression=_pick_compression())
             self._writer.start(profile="", library=f"seaair.trace/{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
@@ -305,6 +329,7 @@ class TraceWriter:
             self.add_channel(EVENTS_DETAIL_TOPIC, "seaair.Event", EVENT_SCHEMA)
         except BaseException:
             self._stream.close()
+            self.partial_path.unlink(missing_ok=True)
             raise
 
     # -- setup ------------------------------------------------------------------------------------
@@ -312,12 +337,13 @@ class TraceWriter:
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
         """Add a metadata record (str -> str; other values are stored as canonical JSON text)."""
         self._check_open()
-        self._writer.add_metadata(name, _metadata_record(name, data))
+        self._io(self._writer.add_metadata, name, _metadata_record(name, data))
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         """Attach a file (scenario, system file). Its times are the start time, to stay reproducible."""
         self._check_open()
-        self._writer.add_attachment(
+        self._io(
+            self._writer.add_attachment,
             create_time=self.start_time_ns,
             log_time=self.start_time_ns,
             name=name,
@@ -338,9 +364,9 @@ class TraceWriter:
             return
         schema_id = self._schema_ids.get((schema_name, data))
         if schema_id is None:
-            schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema", data=data)
+            schema_id = self._io(self._writer.register_schema, name=schema_name, encoding="jsonschema", data=data)
             self._schema_ids[(schema_name, data)] = schema_id
-        channel_id = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+        channel_id = self._io(self._writer.register_channel, topic=topic, message_encoding="json", schema_id=schema_id)
         self._channels[topic] = (channel_id, schema_name, data)
 
     # -- messages ---------------------------------------------------------------------------------
@@ -376,7 +402,8 @@ class TraceWriter:
         channel_id = self._channels[topic][0]
         sequence = self._written.get(topic, 0)
         self._written[topic] = sequence + 1
-        self._writer.add_message(
+        self._io(
+            self._writer.add_message,
             channel_id=channel_id, log_time=log_time, publish_time=log_time, data=data, sequence=sequence
         )
 
@@ -430,7 +457,7 @@ class TraceWriter:
     def flush(self) -> None:
         """Close the current chunk and push it to disk, so that a crash after this loses nothing before it."""
         self._check_open()
-        self._writer.flush()
+        self._io(self._writer.flush)
 
     # -- finishing --------------------------------------------------------------------------------
 
@@ -470,10 +497,35 @@ class TraceWriter:
             }
             if error is not None:
                 run["error"] = error
-            self._writer.add_metadata(RUN_METADATA, run)
-            self._writer.finish()
-        finally:
+            try:
+                self._writer.add_metadata(RUN_METADATA, run)
+                self._writer.finish()
+                self._stream.flush()
+                os.fsync(self._stream.fileno())  # the data on disk before the rename makes it the trace
+            finally:
+                self._stream.close()
+            os.replace(self.partial_path, self.path)
+        except BaseException as exc:
+            self._abort(exc)
+            raise
+
+    def _io(self, call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """`call` on the MCAP writer; a write that fails (a full disk) abandons the file."""
+        try:
+            return call(*args, **kwargs)
+        except OSError as exc:
+            self._abort(exc)
+            raise
+
+    def _abort(self, exc: BaseException) -> None:
+        # The file cannot be finished (a failed write leaves the MCAP writer mid-record): drop the partial
+        # file and keep whatever trace was at the path before. Later calls say the trace is closed.
+        self._finished = True
+        with contextlib.suppress(OSError):
             self._stream.close()
+        self.partial_path.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(self.path)  # "[Errno 28] No space left on device: 'runs/x.mcap'"
 
     def _check_open(self) -> None:
         if self._finished:

@@ -53,13 +53,14 @@ def _slug(text: str) -> str:
 def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: str = "",
               figures_dir: str | Path | None = None) -> Written:
     """Draw every page into ``output`` (and a PNG of each into ``figures_dir``). The PDF is written to a
-    temporary name and moved into place, so a failure never leaves a half-written report behind."""
+    temporary name beside it and moved into place, so a failure (a page that raises, a full disk) never
+    leaves a half-written report and never destroys the one that was there; the PNGs likewise."""
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     png_dir = Path(figures_dir) if figures_dir is not None else None
     if png_dir is not None:
         png_dir.mkdir(parents=True, exist_ok=True)
-    partial = output.with_name(output.name + ".part")
+    partial = _partial(output)  # hidden and per process: two reports into one folder do not collide
     written = Written()
     try:
         with matplotlib.rc_context(RC_PARAMS), PdfPages(partial, metadata={**PDF_METADATA, "Title": title}) as pdf:
@@ -73,12 +74,25 @@ def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: 
                     if png_dir is not None:
                         suffix = f"-{j + 1}" if j else ""
                         png = png_dir / f"{written.pages:02d}-{_slug(page.name)}{suffix}.png"
-                        fig.savefig(png, dpi=PNG_DPI, metadata={"Software": "seaair reports"})
+                        _save_png(fig, png)
                         written.figures.append(png)
         os.replace(partial, output)
     finally:
         partial.unlink(missing_ok=True)
     return written
+
+
+def _partial(path: Path) -> Path:
+    return path.with_name(f".{path.name}.partial-{os.getpid()}")
+
+
+def _save_png(fig: Figure, png: Path) -> None:
+    tmp = _partial(png)
+    try:
+        fig.savefig(tmp, format="png", dpi=PNG_DPI, metadata={"Software": "seaair reports"})
+        os.replace(tmp, png)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _draw(page: Page, written: Written) -> list[Figure]:

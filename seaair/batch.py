@@ -5,8 +5,13 @@
                        policy="contour", out="out/noise", workers=2)
 
 A batch is a list of runs; a run is (scenario, overrides, seed, policy). Its id is a short hash of what
-determines it (the resolved scenario, the policy, the seed), so the same command run again into the same
-folder skips every run whose summary row says "ok" and redoes the rest.
+determines it (the resolved scenario, the policy, the seed, and the SHA-256 of every FMU it loads and of the
+policy's files), so the same command run again into the same folder skips every run whose summary row says
+"ok" and whose trace checks out (a complete seaair trace inside the folder, of that very run), and redoes
+the rest: a rebuilt FMU or a retrained policy gives new ids, so nothing stale is reported as finished.
+
+A full disk (or quota, or file size limit) stops the batch with DiskFull: the runs finished so far stay in
+the last summary.json written, and running the same command again resumes.
 
 Execution goes through a `concurrent.futures` executor: a local pool of N slots (`--workers`), or a
 Dask cluster's executor when a scheduler address is given. Either way every task (`run_task`) starts a
@@ -16,7 +21,9 @@ what happened. On Dask the task sends the trace back with its result, so the wor
 and FMUs at the same paths, but no storage shared with this machine.
 
 Output folder:
-    runs/<id>.mcap   one trace per run (a crashed run's trace is cut short; read_trace recovers it)
+    runs/<id>.mcap   one trace per run (a crashed run's trace is cut short; read_trace recovers it).
+                     A run writes .<id>.mcap.partial-<pid> until its trace is finished; run_task renames
+                     what a crashed run left onto runs/<id>.mcap, and a batch starting removes leftovers.
     summary.json     {"scenario": name, "batch": {...}, "runs": [row, ...]}, rewritten atomically after
                      each finished run
     summary.csv      the same rows, params.* and metrics.* flattened into columns
@@ -27,10 +34,12 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime as _dt
+import errno
 import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import signal
 import socket
@@ -46,17 +55,36 @@ from pathlib import Path
 from typing import Any
 
 from .agents.evaluate import json_safe
+from .batch_worker import BATCH_METADATA, DISK_FULL_EXIT
 from .orchestrator.scenario import SCENARIO_DIR
+from .orchestrator.trace import partial_trace_path, read_trace
 
 STATUSES = ("ok", "failed", "timeout", "pending")
 TAIL_LINES = 12  # of a crashed child's output kept in the error: enough for faulthandler's traceback
 ID_LENGTH = 12  # hex digits of SHA-256: collisions are negligible for any batch a person runs
+MAX_RUNS = 100_000  # runs in one batch: more is a typo in --seeds or --grid (and days of planning alone)
+PLAN_PROGRESS_AT = 200  # runs above which planning (loading every run's scenario) shows a progress bar
+DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)  # no space, over quota, over RLIMIT_FSIZE
 LEAD_COLUMNS = ("id", "scenario", "seed", "policy", "status", "error", "attempts", "wall_s", "steps",
                 "sim_time_s", "host", "trace")
 
 
 class BatchError(ValueError):
     """A batch that cannot start: a bad --seeds / --grid, an unknown scenario name, no scheduler."""
+
+
+class DiskFull(OSError):
+    """The batch stopped because a file could not be written (no space left, over quota, over the file size
+    limit). The message (one line) says which file, and that the runs finished so far are kept."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+def _disk_full(what: str | Path, exc: OSError | str, then: str) -> DiskFull:
+    why = exc if isinstance(exc, str) else (exc.strerror or str(exc))
+    code = errno.ENOSPC if isinstance(exc, str) else (exc.errno or errno.ENOSPC)
+    return DiskFull(code, f"cannot write {what} ({why}); {then}")
 
 
 # ---- planning: seeds x grid -> runs ---------------------------------------------------------------------
@@ -142,13 +170,64 @@ def parse_grid(items: Sequence[str] | None) -> dict[str, list[Any]]:
     return grid
 
 
-def run_id(resolved: Mapping[str, Any], policy: str | None, seed: int) -> str:
-    """Short hash of everything that determines a run. Paths inside the installation (scenarios, their FMUs,
+def run_id(resolved: Mapping[str, Any], policy: str | None, seed: int,
+           content: Mapping[str, Any] | None = None) -> str:
+    """Short hash of everything that determines a run: the resolved scenario, policy and seed, and what the
+    files it runs hold (`content`, default content_hashes()): paths alone would call a run with a rebuilt
+    FMU or a retrained policy "already finished". Paths inside the installation (scenarios, their FMUs,
     shipped policies) are taken relative to it, so the ids do not change when the checkout moves, differs
     between cluster machines, or is a wheel installed elsewhere."""
-    config = {"scenario": _portable(resolved), "policy": policy, "seed": seed}
+    content = content_hashes(resolved, policy) if content is None else content
+    config = {"scenario": _portable(resolved), "policy": policy, "seed": seed, "content": content}
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
+
+
+def content_hashes(resolved: Mapping[str, Any], policy: str | None,
+                   cache: dict[str, str] | None = None) -> dict[str, Any]:
+    """SHA-256 of every component's FMU file (as the resolved scenario lists them) and of the policy.
+    `cache` (path -> hash) spares hashing the same files again for every run of one batch."""
+    from .orchestrator.fmu import file_sha256
+
+    cache = {} if cache is None else cache
+    fmus = {}
+    for name, comp in dict(resolved.get("components") or {}).items():
+        source = str(comp["source"])
+        if source not in cache:
+            cache[source] = file_sha256(Path(source))
+        fmus[name] = cache[source]
+    key = f"policy:{policy}"
+    if key not in cache:
+        cache[key] = policy_hash(policy)
+    return {"fmus": fmus, "policy": cache[key]}
+
+
+def policy_hash(policy: str | None) -> str | None:
+    """A trained policy: SHA-256 of its policy.pt and config.json bytes. A built-in controller is its code,
+    so its name and the seaair version. None without a policy, or for an unknown one (the run says why)."""
+    from .agents.policy import BUILTIN
+
+    if policy is None:
+        return None
+    if policy in BUILTIN:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return f"{policy}@seaair-{version('seaair')}"
+        except PackageNotFoundError:
+            return f"{policy}@seaair"
+    from .agents.checkpoint import policy_folder
+
+    folder = policy_folder(policy)
+    if folder is None:
+        return None
+    h = hashlib.sha256()
+    for name in ("policy.pt", "config.json"):
+        file = folder / name
+        h.update(name.encode() + b"\0")
+        h.update(file.read_bytes() if file.is_file() else b"<missing>")
+        h.update(b"\0")
+    return h.hexdigest()
 
 
 def _portable(obj: Any) -> Any:
@@ -163,7 +242,7 @@ def _portable(obj: Any) -> Any:
 
 
 def expand(scenario: str | Path, *, seeds: Iterable[int] | None = None, grid: Mapping[str, Sequence[Any]] | None = None,
-           sets: Mapping[str, Any] | None = None, policy: str | None = None) -> list[RunSpec]:
+           sets: Mapping[str, Any] | None = None, policy: str | None = None, progress: bool = False) -> list[RunSpec]:
     """The runs of a batch: the cartesian product of the grid axes (in the order given) and the seeds
     (innermost). Without seeds, the scenario's own seed (or a --set seed=...). Every run's scenario is
     loaded here, so a bad name or value stops the batch before anything runs."""
@@ -174,7 +253,8 @@ def expand(scenario: str | Path, *, seeds: Iterable[int] | None = None, grid: Ma
     for name in grid:
         if name in sets:
             raise BatchError(f"{name} is both a --grid axis and a --set; give it once")
-    seed_list = list(seeds) if seeds is not None else None
+    # a range stays a range: --seeds 0:2**31 is refused by its length below, not after listing 2**31 ints
+    seed_list = seeds if seeds is None or isinstance(seeds, (range, list, tuple)) else list(seeds)
     if seed_list is not None and ("seed" in grid or "seed" in sets):
         raise BatchError("give the seeds either with --seeds or as --grid/--set seed=..., not both")
     try:
@@ -184,6 +264,15 @@ def expand(scenario: str | Path, *, seeds: Iterable[int] | None = None, grid: Ma
     names = list(grid)
     runs: list[RunSpec] = []
     seen: set[str] = set()
+    hashes: dict[str, str] = {}
+    total = math.prod(len(grid[n]) for n in names) * (len(seed_list) if seed_list is not None else 1)
+    if total > MAX_RUNS:
+        raise BatchError(f"{total} runs (seeds x grid): more than {MAX_RUNS} in one batch; split it into batches "
+                         f"of fewer seeds or grid values")
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, disable=not progress or total < PLAN_PROGRESS_AT, unit="run", desc="planning",
+               leave=False)
     for point in itertools.product(*(grid[n] for n in names)):
         params = {**sets, **dict(zip(names, point))}
         for seed in (seed_list if seed_list is not None else [None]):
@@ -193,13 +282,16 @@ def expand(scenario: str | Path, *, seeds: Iterable[int] | None = None, grid: Ma
             except ScenarioError as exc:
                 where = ", ".join(f"{k}={v!r}" for k, v in overrides.items()) or "no overrides"
                 raise BatchError(f"run with {where}: {exc}") from None
-            spec = RunSpec(run_id(sc.resolved(), policy, sc.seed), str(path), sc.name,
-                           {k: v for k, v in params.items() if k != "seed"}, sc.seed, policy,
+            resolved = sc.resolved()
+            spec = RunSpec(run_id(resolved, policy, sc.seed, content_hashes(resolved, policy, hashes)), str(path),
+                           sc.name, {k: v for k, v in params.items() if k != "seed"}, sc.seed, policy,
                            {**overrides, "seed": sc.seed})
+            bar.update()
             if spec.id in seen:  # e.g. --grid duration=60,60.0: the same run twice is run once
                 continue
             seen.add(spec.id)
             runs.append(spec)
+    bar.close()
     return runs
 
 
@@ -267,7 +359,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     trace = scratch / "trace.mcap" if ship else Path(task["out"]) / f"runs/{task['id']}.mcap"
     trace.parent.mkdir(parents=True, exist_ok=True)
     result_path = scratch / "result.json"
-    spec = {"scenario": task["scenario"], "overrides": task["overrides"], "seed": task["seed"],
+    spec = {"id": task["id"], "scenario": task["scenario"], "overrides": task["overrides"], "seed": task["seed"],
             "policy": task["policy"], "trace": str(trace), "result": str(result_path)}
     spec_path = scratch / "spec.json"
     spec_path.write_text(json.dumps(spec), encoding="utf-8")
@@ -298,6 +390,11 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
                     assert proc.stdin is not None
                     proc.stdin.close()
         rc = proc.returncode
+        partial = partial_trace_path(trace, proc.pid)
+        if partial.exists():
+            # The child died before finishing its trace (a crash, a kill): what it wrote, cut short, is the
+            # run's trace; read_trace recovers it.
+            os.replace(partial, trace)
         output = log_path.read_bytes()
         child: dict[str, Any] = {}
         if result_path.exists():
@@ -320,6 +417,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         else:
             out["error"] = (f"process exited with status {rc} without a result"
                             + (f"; last output:\n{_tail(output)}" if output.strip() else ""))
+        if rc == DISK_FULL_EXIT or child.get("disk_full"):  # the batch stops: the next runs would fail alike
+            out["disk_full"] = child.get("disk_full") or [str(trace), "no space left on device"]  # [file, why]
         if ship and trace.exists():
             out["trace_bytes"] = trace.read_bytes()
         out["wall_s"] = time.monotonic() - t0
@@ -352,11 +451,14 @@ def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
 def _atomic_write(path: Path, data: bytes) -> None:
     # Write beside, then rename: a reader (or a batch interrupted mid-write) sees the old file or the new one.
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)  # gone after the rename; after a failure, no half file is left behind
 
 
 def _csv_cell(value: Any) -> Any:
@@ -485,8 +587,46 @@ def _lock(out: Path) -> Iterator[None]:
         f.close()
 
 
+def untrusted(out: Path, spec: RunSpec, row: Mapping[str, Any]) -> str | None:
+    """Why a summary row that says "ok" is not taken as `spec`'s result, or None when it is. summary.json
+    is a file anyone can edit or copy between folders, so the row's trace must be a relative path that stays
+    inside the batch folder `out` (resolved), and a complete seaair trace of this very run: it records
+    `spec`'s id (batch_worker writes it), scenario name, seed and policy."""
+    rel = row.get("trace")
+    if not isinstance(rel, str) or not rel:
+        return "its row names no trace"
+    if Path(rel).is_absolute() or ".." in Path(rel).parts:
+        return f"its trace {rel!r} is not a relative path inside the batch folder"
+    try:
+        path = (out / rel).resolve(strict=True)
+    except (OSError, RuntimeError):  # missing, or a symlink loop
+        return f"its trace {rel} does not exist"
+    if not path.is_relative_to(out):
+        return f"its trace {rel} leads outside the batch folder (a symlink to {path})"
+    if not path.is_file():
+        return f"its trace {rel} is not a file"
+    try:
+        trace = read_trace(path)
+        complete, problem, metadata = trace.complete, trace.problem, trace.metadata
+    except Exception as exc:  # TraceError, or anything a damaged file makes a decoder raise
+        return f"its trace {rel} is not readable ({exc})"
+    if not complete:
+        return f"its trace {rel} is incomplete ({problem})"
+    if "seaair.trace" not in metadata or "seaair.scenario" not in metadata:
+        return f"its trace {rel} is not a seaair run trace"
+    if metadata.get("seaair.run", {}).get("status") != "ok":
+        return f"its trace {rel} records a run that did not end ok"
+    recorded = metadata.get(BATCH_METADATA, {}).get("run_id")
+    if recorded != spec.id:
+        return f"its trace {rel} is of another run ({recorded or 'no batch run id'})"
+    if (metadata["seaair.scenario"].get("name"), metadata.get("seaair.seeds", {}).get("scenario"),
+            metadata.get("seaair.invocation", {}).get("policy")) != (spec.scenario_name, str(spec.seed), spec.policy):
+        return f"its trace {rel} records another scenario, seed or policy"
+    return None
+
+
 def _finish_row(row: dict[str, Any], res: Mapping[str, Any], out: Path, attempts: int) -> None:
-    trace_rel = row["trace"] or f"runs/{row['id']}.mcap"
+    trace_rel = f"runs/{row['id']}.mcap"  # never a path from an earlier summary: see untrusted()
     if res.get("trace_bytes") is not None:
         _atomic_write(out / trace_rel, res["trace_bytes"])
     row.update(status=res.get("status", "failed"), error=res.get("error"), attempts=attempts,
@@ -508,14 +648,15 @@ def run_batch(scenario: str | Path, *, out: str | Path, seeds: Iterable[int] | N
         raise BatchError(f"--timeout {timeout}: expected a positive number of seconds")
     if workers is not None and workers < 1:
         raise BatchError(f"--workers {workers}: expected 1 or more")
-    seed_list = list(seeds) if seeds is not None else None
-    plan = expand(scenario, seeds=seed_list, grid=grid, sets=sets, policy=policy)
+    seed_list = seeds if seeds is None or isinstance(seeds, (range, list, tuple)) else list(seeds)
+    plan = expand(scenario, seeds=seed_list, grid=grid, sets=sets, policy=policy, progress=progress)
     if not plan:
         raise BatchError("the batch has no runs (an empty seed list?)")
     out = Path(out).resolve()
     (out / "runs").mkdir(parents=True, exist_ok=True)
     header = {"scenario": plan[0].scenario_name, "scenario_path": plan[0].scenario, "policy": policy,
-              "seeds": (f"{seeds.start}:{seeds.stop}" if isinstance(seeds, range) and seeds.step == 1 else seed_list),
+              "seeds": (f"{seeds.start}:{seeds.stop}" if isinstance(seeds, range) and seeds.step == 1
+                        else None if seed_list is None else list(seed_list)),
               "grid": {k: list(v) for k, v in (grid or {}).items()}, "sets": dict(sets or {}),
               "runs_planned": len(plan), "updated_utc": None}
     with _lock(out):
@@ -528,24 +669,48 @@ def _execute(plan: list[RunSpec], out: Path, *, header: dict[str, Any], workers:
     from tqdm import tqdm
 
     earlier = {r.get("id"): r for r in read_summary(out)["runs"] if isinstance(r, dict)}
+    for leftover in (out / "runs").glob(".*.mcap.partial-*"):  # of runs killed with an earlier batch (we hold the lock)
+        with contextlib.suppress(OSError):
+            leftover.unlink()
     rows: dict[str, dict[str, Any]] = {}
     todo: list[RunSpec] = []
+    redone: list[str] = []  # "id: why" of rows that said ok but could not be trusted
     for spec in plan:
         old = earlier.get(spec.id)
-        if old is not None and old.get("status") == "ok" and old.get("trace") and (out / old["trace"]).exists():
+        why = untrusted(out, spec, old) if old is not None and old.get("status") == "ok" else "not ok"
+        if why is None:
             rows[spec.id] = old
         else:
+            if why != "not ok":
+                redone.append(f"{spec.id}: {why}")
             rows[spec.id] = _pending_row(spec)
             todo.append(spec)
     # Rows of earlier invocations that this plan does not contain stay: the folder keeps all its results.
     others = [r for i, r in earlier.items() if i not in rows]
     skipped = len(plan) - len(todo)
+    saved_ok = [sum(r.get("status") == "ok" for r in earlier.values())]  # in the last summary.json written
+
+    def stop(what: str | Path, exc: OSError | str) -> DiskFull:
+        return _disk_full(what, exc, f"the batch stopped; the {saved_ok[0]} finished runs are in "
+                                     f"{out / 'summary.json'}: free some space and run the same command again "
+                                     "to resume")
 
     def save() -> None:
         header["updated_utc"] = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-        write_summary(out, header, [*rows.values(), *others])
+        kept = [*rows.values(), *others]
+        try:
+            write_summary(out, header, kept)
+        except OSError as exc:
+            if exc.errno in DISK_FULL_ERRNOS:  # the last summary written stands (atomic writes)
+                raise stop(out / "summary.json", exc) from None
+            raise
+        saved_ok[0] = sum(r.get("status") == "ok" for r in kept)
 
     save()
+    if redone and progress:
+        more = f" (and {len(redone) - 1} more)" if len(redone) > 1 else ""
+        print(f"batch: {len(redone)} runs marked ok in summary.json are run again, their results cannot be "
+              f"trusted: {redone[0]}{more}")
     if skipped and progress:
         print(f"batch: {skipped} of {len(plan)} runs already finished in {out}, {len(todo)} to run")
     bar = tqdm(total=len(todo), unit="run", desc="batch", disable=not progress, dynamic_ncols=True)
@@ -568,7 +733,14 @@ def _execute(plan: list[RunSpec], out: Path, *, header: dict[str, Any], workers:
                         except Exception as exc:  # the executor lost the task (a Dask worker died, ...)
                             res = {"status": "failed", "error": f"the executor lost the run: {type(exc).__name__}: "
                                                                 f"{exc}"}
-                        _finish_row(rows[spec.id], res, out, attempt)
+                        if res.get("disk_full"):  # its row stays pending in the last summary written
+                            raise stop(*res["disk_full"])
+                        try:
+                            _finish_row(rows[spec.id], res, out, attempt)
+                        except OSError as exc:  # writing a trace a Dask worker sent back
+                            if exc.errno in DISK_FULL_ERRNOS:
+                                raise stop(out / f"runs/{spec.id}.mcap", exc) from None
+                            raise
                         if res.get("status") != "ok" and attempt <= retries:
                             pending[submit(spec)] = (spec, attempt + 1)
                         else:
@@ -577,8 +749,8 @@ def _execute(plan: list[RunSpec], out: Path, *, header: dict[str, Any], workers:
                             bar.update()
                         save()
             except BaseException:
-                # Ctrl-C: drop what has not started and end what has (locally; a Dask worker finishes its
-                # current run and the result is dropped). Finished rows are already saved.
+                # Ctrl-C or a full disk: drop what has not started and end what has (locally; a Dask worker
+                # finishes its current run and the result is dropped). Finished rows are already saved.
                 for fut in pending:
                     fut.cancel()
                 if not ship:
@@ -596,19 +768,22 @@ def _execute(plan: list[RunSpec], out: Path, *, header: dict[str, Any], workers:
 
 def make_batch_report(out: Path, *, quiet: bool = False) -> Path | None:
     """report.pdf from the summary and traces. A report problem never turns a finished batch into a failed
-    one: it is said, and the summary stands."""
+    one: it is said, and the summary stands. A full disk is DiskFull, like anywhere in a batch."""
     from .reports import make_report
 
     pdf = out / "report.pdf"
     try:
         make_report(out, pdf)  # a folder with summary.json: the batch report
     except Exception as exc:
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL_ERRNOS:  # the previous report.pdf stands
+            raise _disk_full(pdf, exc, f"every run is in {out / 'summary.csv'}; free some space and run the "
+                                       "same command again to make the report") from None
         print(f"batch: the PDF report failed ({type(exc).__name__}: {exc}); the summary is in "
               f"{out / 'summary.csv'}", file=sys.stderr)
         return None
     return pdf if pdf.exists() else None
 
 
-__all__ = ["BatchError", "BatchResult", "RunSpec", "expand", "flatten", "kill_live_runs", "make_batch_report",
-           "parse_grid", "parse_seeds", "read_summary", "run_batch", "run_id", "run_task", "split_values",
-           "summary_csv", "write_summary"]
+__all__ = ["BatchError", "BatchResult", "DiskFull", "RunSpec", "content_hashes", "expand", "flatten",
+           "kill_live_runs", "make_batch_report", "parse_grid", "parse_seeds", "policy_hash", "read_summary",
+           "run_batch", "run_id", "run_task", "split_values", "summary_csv", "untrusted", "write_summary"]

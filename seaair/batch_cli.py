@@ -12,9 +12,11 @@ cartesian product), each run in its own process, so a crashing or hanging FMU co
 Into --out DIR go runs/<id>.mcap (a trace per run), summary.csv and summary.json (a row per run: id,
 seed, params, status, error, trace, metrics, wall_s; rewritten after every finished run) and, at the
 end, report.pdf when the reports package can make one. A run's id is a hash of its resolved scenario,
-policy and seed: run the same command again and the runs whose status is ok are skipped, the failed,
-timed-out and never-started ones run (resume after Ctrl-C, a crash or a reboot; add seeds or grid
-values to extend a batch).
+policy and seed and of the contents of its FMUs and policy files: run the same command again and the runs
+whose status is ok (and whose trace is a complete trace of that run) are skipped, the failed, timed-out
+and never-started ones run (resume after Ctrl-C, a crash or a reboot; add seeds or grid values to extend
+a batch); after an FMU is rebuilt or a policy retrained, its runs run again. A full disk stops the batch
+with one line; the finished runs stay in summary.json, and the same command resumes.
 
 Statuses: ok; failed (an FMU error, an exception, or the process killed by a signal: the error says
 which, with the run's last output lines); timeout (killed after --timeout seconds); pending (not run).
@@ -30,6 +32,8 @@ examples:
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add `batch` to an argparse sub-parser set (what build_parser's add_subparsers returns)."""
+    from .arguments import count, seconds
+
     p = subparsers.add_parser("batch", help="run seeds x parameter grid headless, crash-isolated and resumable",
                               description=DESCRIPTION, epilog=EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -46,15 +50,15 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--policy", metavar="P", default=None,
                    help="who acts: contour, planner, random, or a trained policy folder / name in agents/pretrained/; "
                         "without it every run is a plain co-simulation with inputs at their start values")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=count(1), default=None, metavar="N",
                    help="runs at a time on this machine (default: the number of CPU cores); ignored with "
                         "--scheduler, where the cluster's worker threads decide")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run on a Dask cluster (needs seaair[dask]; its workers need seaair installed and the "
                         "FMUs built at the same paths); traces come back to --out on this machine")
-    p.add_argument("--timeout", type=float, default=None, metavar="S",
+    p.add_argument("--timeout", type=seconds, default=None, metavar="S",
                    help="kill a run after S seconds of wall-clock time (process start included): status timeout")
-    p.add_argument("--retries", type=int, default=0, metavar="N",
+    p.add_argument("--retries", type=count(0, 100), default=0, metavar="N",
                    help="run a failed or timed-out run up to N more times (default 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="batch folder: traces, summary, report (resumable)")
     p.add_argument("--no-report", action="store_true", help="do not make report.pdf at the end")
@@ -64,13 +68,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from .batch import parse_grid, parse_seeds, run_batch
+    from .batch import DiskFull, parse_grid, parse_seeds, run_batch
     from .orchestrator.scenario import parse_sets
 
-    result = run_batch(args.scenario, out=args.out, seeds=parse_seeds(args.seeds), grid=parse_grid(args.grid),
-                       sets=parse_sets(args.sets), policy=args.policy, workers=args.workers,
-                       scheduler=args.scheduler, timeout=args.timeout, retries=args.retries,
-                       progress=not args.quiet, report=not args.no_report)
+    try:
+        result = run_batch(args.scenario, out=args.out, seeds=parse_seeds(args.seeds), grid=parse_grid(args.grid),
+                           sets=parse_sets(args.sets), policy=args.policy, workers=args.workers,
+                           scheduler=args.scheduler, timeout=args.timeout, retries=args.retries,
+                           progress=not args.quiet, report=not args.no_report)
+    except DiskFull as exc:  # its message is the whole story: what could not be written, what is kept
+        print(f"seaair: error: {exc}", file=sys.stderr)
+        return 1
     counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
     skipped = f" ({result.skipped} already done before)" if result.skipped else ""
     print(f"batch: {len(result.rows)} runs: {counts}{skipped}; summary {result.out / 'summary.csv'}"
@@ -83,21 +91,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m seaair.batch_cli ...`: the batch command on its own, with seaair's error handling."""
-    from .batch import BatchError
-    from .orchestrator.scenario import ScenarioError
+    """`python -m seaair.batch_cli batch ...`: the same as `seaair batch ...`."""
+    from .cli import main as seaair_main
 
-    parser = argparse.ArgumentParser(prog="seaair")
-    register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return cmd_batch(args)
-    except (BatchError, ScenarioError, ValueError) as exc:
-        print(f"seaair batch: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("seaair batch: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+    return seaair_main(sys.argv[1:] if argv is None else argv)
 
 
 if __name__ == "__main__":

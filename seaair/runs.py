@@ -8,6 +8,7 @@ they cannot drift apart.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -49,24 +50,33 @@ def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy
 
 
 def run(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False, isolate: bool = False,
+        metadata: Mapping[str, Mapping[str, Any]] | None = None,
         trace_writer: Callable[..., TraceWriter] = TraceWriter, marker: memoryview | None = None) -> RunResult:
     """One episode of `scenario` (its seed) into `trace`: with a policy, the mission env's episode; without,
     the plain co-simulation with inputs at their start values.
 
     `isolate` runs it in a child process while this one writes the trace, so that an FMU that crashes its
-    process still leaves a finished trace with every step before the crash (seaair.supervise)."""
+    process still leaves a finished trace with every step before the crash (seaair.supervise). `metadata`
+    records are added to the trace's (e.g. a batch's run id)."""
     if isolate:
         from .supervise import run_isolated
 
         if policy is not None:
             _check_mission(scenario, policy_info(policy), policy)  # refuse the obvious before starting a process
-        return run_isolated(scenario, policy, trace, progress=progress)
+        return run_isolated(scenario, policy, trace, progress=progress, metadata=metadata)
+    if metadata:
+        trace_writer = partial(_with_metadata, trace_writer, metadata)
     if policy is None:
         return run_plain(scenario, trace, progress=progress, writer=trace_writer, marker=marker)
     env, acting = build(scenario, policy)
     env.master.marker = marker
     return run_mission(env, acting, trace, seed=scenario.seed, progress=progress, policy_label=policy,
                        writer=trace_writer)
+
+
+def _with_metadata(writer: Callable[..., TraceWriter], extra: Mapping[str, Mapping[str, Any]], path: str | Path,
+                   *, metadata: Mapping[str, Any] | None = None, **kwargs: Any) -> TraceWriter:
+    return writer(path, metadata={**(metadata or {}), **extra}, **kwargs)
 
 
 def _check_mission(scenario: Scenario, info: PolicyInfo, policy: str) -> None:

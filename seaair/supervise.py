@@ -134,8 +134,9 @@ def send(fd: int, method: str, args: tuple, kwargs: Mapping[str, Any], *, strict
 # ---- the parent's side ----------------------------------------------------------------------------------
 
 
-def run_isolated(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False) -> RunResult:
-    """`seaair.runs.run` in a child process, with this process writing the trace."""
+def run_isolated(scenario: Scenario, policy: str | None, trace: str | Path, *, progress: bool = False,
+                 metadata: Mapping[str, Mapping[str, Any]] | None = None) -> RunResult:
+    """`seaair.runs.run` in a child process, with this process writing the trace (`metadata` added to it)."""
     from tqdm import tqdm
 
     trace = Path(trace)
@@ -159,8 +160,13 @@ def run_isolated(scenario: Scenario, policy: str | None, trace: str | Path, *, p
             bar = tqdm(total=scenario.duration, disable=not progress, unit="s", desc=scenario.name,
                        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]")
             interrupted: list[str] = []
-            with _forwarding_signals(proc, interrupted):
-                writer, outcome, exit_info = _apply_frames(read_fd, bar)
+            try:
+                with _forwarding_signals(proc, interrupted):
+                    writer, outcome, exit_info = _apply_frames(read_fd, bar, metadata or {})
+            except BaseException:  # e.g. the disk is full: the run cannot be recorded, so it stops here
+                proc.kill()
+                proc.wait()
+                raise
             rc = proc.wait()
             bar.close()
             component = components[marker[0] - 1] if 0 < marker[0] <= len(components) else None
@@ -179,7 +185,8 @@ def run_isolated(scenario: Scenario, policy: str | None, trace: str | Path, *, p
     return _died(scenario, trace, writer, rc, component, exit_info, interrupted, output)
 
 
-def _apply_frames(fd: int, bar: Any) -> tuple[TraceWriter | None, RunResult | BaseException | None, tuple | None]:
+def _apply_frames(fd: int, bar: Any, metadata: Mapping[str, Mapping[str, Any]]
+                  ) -> tuple[TraceWriter | None, RunResult | BaseException | None, tuple | None]:
     """Apply the child's trace calls until its end of the pipe closes. Returns the writer, the child's result
     (or the error that refused the run), and how the run's trace block ended if by an exception."""
     writer: TraceWriter | None = None
@@ -195,6 +202,7 @@ def _apply_frames(fd: int, bar: Any) -> tuple[TraceWriter | None, RunResult | Ba
                 break  # the child died mid-frame: what came before is all there is
             method, args, kwargs = pickle.loads(body)
             if method == "open":
+                kwargs["metadata"] = {**(kwargs.get("metadata") or {}), **metadata}
                 writer = TraceWriter(args[0], **kwargs)
             elif method in ("result", "error"):
                 outcome = args[0]

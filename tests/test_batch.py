@@ -65,7 +65,7 @@ def assert_rows_match_traces(out: Path, rows: list[dict[str, Any]]) -> None:
     for row in rows:
         assert row["trace"] == f"runs/{row['id']}.mcap"
         trace = read_trace(out / row["trace"])
-        clean = trace.complete and not any(e["name"] == "fmu_error" for e in trace.events())
+        clean = trace.complete and not any(e["name"] in ("fmu_error", "fmu_crash") for e in trace.events())
         assert (row["status"] == "ok") == clean, (row, trace.problem)
         if "/mission/metrics" in trace.topics:
             final = [p for _, p in trace.messages("/mission/metrics") if p.get("agent") == "all"]
@@ -160,11 +160,15 @@ def test_a_crashing_run_is_recorded_and_the_others_finish(faults):
     assert fine["status"] == "ok" and fine["error"] is None and fine["steps"] == 20
     assert error["status"] == "failed" and "injected failure: fail_at_time = 2 s" in error["error"]
     assert crash["status"] == "failed"
-    assert crash["error"].startswith("process killed by signal SIGSEGV (11)")
-    assert "Segmentation fault" in crash["error"] and "do_step" in crash["error"]  # faulthandler's stack
+    assert crash["error"] == "usv_0: the run's process died of SIGSEGV at t = 3 s (in an FMI call of usv_0)"
     # --retries 1: every failing run was tried twice, the fine one once
     assert [r["attempts"] for r in result.rows] == [1 if r["status"] == "ok" else 2 for r in result.rows]
-    assert read_trace(out / crash["trace"]).complete is False  # cut short, still readable
+    # the run was supervised: its trace is finished, holds every step before the crash, and says what happened
+    trace = read_trace(out / crash["trace"])
+    assert trace.complete and trace.message_count("/fmu/usv_0") == 7  # t = 0 .. 3 s
+    event = trace.events()[-1]
+    assert event["name"] == "fmu_crash" and event["fields"]["signal"] == "SIGSEGV"
+    assert "do_step" in event["fields"]["output_tail"]  # faulthandler's stack of the crashed process
     assert_rows_match_traces(out, result.rows)
 
 

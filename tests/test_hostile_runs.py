@@ -213,3 +213,56 @@ def test_the_lifeline_ends_an_orphaned_run(tmp_path):
         os.kill(int(c), signal.SIGKILL)
     assert not alive, "the child outlived its supervisor"
 
+
+
+@pytest.mark.parametrize(("argv", "fragment"), [
+    (["--seeds", "0:2147483648"], "2147483648 runs (seeds x grid): more than 100000 in one batch"),
+    (["--seeds", "0:400", "--grid", "usv_0.U0=1,1.5,2", "--grid", "eddy.noise_std=0,0.5,1,2"],
+     "4800 runs (seeds x grid): more than"),
+    (["--workers", "0"], "argument --workers: expected at least 1, got 0"),
+    (["--retries", "-1"], "argument --retries: expected at least 0"),
+    (["--timeout", "-4"], "argument --timeout: expected a positive, finite number of seconds"),
+])
+def test_absurd_batches_are_refused_before_planning(argv, fragment, tmp_path, capsys, monkeypatch):
+    import seaair.batch
+
+    monkeypatch.setattr(seaair.batch, "MAX_RUNS", 4000 if "4800" in fragment else seaair.batch.MAX_RUNS)
+    started = time.monotonic()
+    try:
+        code = cli.main(["batch", "isotherm-paper", *argv, "--out", str(tmp_path / "b"), "-q"])
+    except SystemExit as stop:
+        code = stop.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("seaair: error: ") and fragment in err and len(err.splitlines()) == 1, err
+    assert time.monotonic() - started < 5  # refused up front, not after loading thousands of scenarios
+    assert not (tmp_path / "b").exists()
+
+
+def test_a_large_batch_shows_its_planning_progress(tmp_path, capsys):
+    import seaair.batch
+
+    plan = seaair.batch.expand("isotherm-paper", seeds=range(seaair.batch.PLAN_PROGRESS_AT), policy="contour",
+                               progress=True)
+    assert len(plan) == seaair.batch.PLAN_PROGRESS_AT
+    assert "planning" in capsys.readouterr().err
+
+
+class _Payload:
+    def __reduce__(self):
+        return (print, ("this must never run",))
+
+
+def test_a_refused_training_state_names_the_file_and_never_advises_unsafe_loading(tmp_path, capsys):
+    import torch
+
+    out = tmp_path / "t"
+    out.mkdir()
+    torch.save({"learner": _Payload(), "episode": 1, "history": "[]"}, out / "training_state.pt")
+    code = cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "2", "--resume", "--out", str(out),
+                     "-q", "--set", "duration=10"])
+    captured = capsys.readouterr()
+    assert code == 2 and "this must never run" not in captured.out
+    (line,) = captured.err.splitlines()
+    assert line.startswith(f"seaair: error: {out / 'training_state.pt'} is not a training state that loads safely")
+    assert "weights_only=False" not in line and "Traceback" not in line
