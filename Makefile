@@ -9,7 +9,7 @@ FMU_DIR := scenarios/systems/resources
 FMUS   := $(FMU_DIR)/Eddy.fmu $(FMU_DIR)/USV.fmu $(FMU_DIR)/UAV.fmu
 # Test fixtures (fmus/testing), not models: `make SEAAIR_TEST_FMUS=OFF fmus` leaves them out.
 SEAAIR_TEST_FMUS ?= ON
-TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu)
+TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu build/fmus/testing/AllTypes3.fmu)
 FMU_SOURCES := $(shell find fmus -type f 2>/dev/null)
 
 .PHONY: all venv fmus test test-fast demo bench lint wheel clean

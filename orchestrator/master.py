@@ -9,7 +9,21 @@ conversion between the two variables' units:
 Reset between episodes restores an FMU-state snapshot taken after initialization, or calls fmi2Reset and
 initializes again, whichever the FMU supports; the chosen way is checked once against a fresh instance
 and replaced by re-instantiation when the FMU resets wrongly.
-The master knows nothing of missions: names are "component.variable" and values are numbers.
+The master knows nothing of missions: names are "component.variable" and values are numbers (or the
+strings, bytes and flat arrays of FMUs that have such variables).
+
+Types: a connection joins variables of one family (real, integer, boolean, string, binary) and one shape.
+Real values move as float64 through the transformation and arrive in the target's own type (a Float32
+input rounds them to single precision); integers and booleans are copied in their own C types, never
+through a float, so an Int64 or UInt64 arrives exactly, and a connection that could not carry every
+value of its source (UInt64 -> Int32) is refused; Strings and Binaries are passed through as they are.
+Array variables connect to arrays of the same shape, element by element.
+
+Termination: an FMU may ask to end the simulation (fmi2Discard, fmi3Discard or fmi3's terminateSimulation
+from its doStep). The master then finishes that communication step for every component, moves the values
+across, and stops at that communication point: `step()` returns False and `terminated` (a `Termination`)
+names the component that asked, the time and what it did. That is a normal end of the run, not an error;
+a further `step()` raises MasterError until `reset()`.
 """
 from __future__ import annotations
 
@@ -20,7 +34,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .fmu import FmuError, FmuInfo, Instance, Port, describe, unit_conversion
+from .fmu import FmuError, FmuInfo, Instance, Port, Variable, describe, unit_conversion
 from .scenario_schema import MAX_STEPS
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -97,6 +111,20 @@ class Component:
         return inst
 
 
+@dataclass(frozen=True)
+class Termination:
+    """An FMU asked to end the simulation, and the master stopped at the communication point `time`."""
+
+    component: str  # the (first) component that asked
+    time: float  # the communication point the master stopped at [s]
+    reason: str  # what the FMU did, e.g. "fmi3DoStep set terminateSimulation in the step from t = 8.5"
+    others: tuple[str, ...] = ()  # components that asked in the same step too
+
+    def message(self) -> str:
+        also = f" (and {', '.join(self.others)})" if self.others else ""
+        return f"{self.component}{also} asked to terminate the simulation at t = {self.time:g} s: {self.reason}"
+
+
 @dataclass
 class _Link:
     src: str
@@ -106,15 +134,18 @@ class _Link:
     factor: float
     offset: float
     kind: str
+    size: int = 1  # values carried: an array link carries every element
 
 
 class Reader:
-    """Reads a fixed list of "component.variable" values with one FMI call per component and kind."""
+    """Reads a fixed list of "component.variable" values with one FMI call per component and FMI type, as
+    one float64 each: scalars of a numeric or boolean type only (an Int64 beyond 2**53 is rounded; for
+    exact values, arrays, strings and binaries use Master.value_reader)."""
 
     def __init__(self, master: Master, names: Sequence[str]):
         self.names = list(names)
         self._master = master
-        self._plan = master._plan(self.names)
+        self._plan = master._plan(self.names, numbers=True)
         self._ports: list[tuple[Port, np.ndarray]] = []
         self.values = np.zeros(len(self.names))
         self._bind()
@@ -131,8 +162,32 @@ class Reader:
         return dict(zip(self.names, self.read().tolist()))
 
 
+class ValueReader:
+    """Reads a fixed list of "component.variable" values with one FMI call per component and FMI type, as
+    exact Python values: float, int (Int64 and UInt64 exact), bool, str, bytes, and for an array a flat
+    row-major list. What a trace records."""
+
+    def __init__(self, master: Master, names: Sequence[str]):
+        self.names = list(names)
+        self._master = master
+        self._plan = master._plan(self.names)
+        self._ports: list[tuple[Port, list[int]]] = []
+        self._bind()
+
+    def _bind(self) -> None:
+        self._ports = [(self._master._components[c].instance.port(vs), idx.tolist()) for c, vs, idx in self._plan]
+
+    def read(self) -> list:
+        out: list = [None] * len(self.names)
+        for port, idx in self._ports:
+            for i, x in zip(idx, port.python_values()):
+                out[i] = x
+        return out
+
+
 class Writer:
-    """Writes a fixed list of "component.variable" inputs with one FMI call per component and kind."""
+    """Writes a fixed list of "component.variable" inputs with one FMI call per component and FMI type,
+    from one float64 each (scalars of a numeric or boolean type; other values go through Master.set)."""
 
     def __init__(self, master: Master, names: Sequence[str]):
         self.names = list(names)
@@ -140,7 +195,7 @@ class Writer:
             if n in master._connected_inputs:
                 raise MasterError(f"{n} is fed by a connection; it cannot also be written directly")
         self._master = master
-        self._plan = master._plan(self.names)
+        self._plan = master._plan(self.names, numbers=True)
         self._ports: list[tuple[Port, np.ndarray]] = []
         self._bind()
 
@@ -187,7 +242,8 @@ class Master:
         self._connected_inputs = {f"{lk.dst}.{lk.dst_var}" for lk in self._links}
         self.tick = 0
         self.started = False
-        self._readers: list[Reader | Writer] = []
+        self.terminated: Termination | None = None  # set when an FMU asked to end the simulation
+        self._readers: list[Reader | ValueReader | Writer] = []
         # Where a supervising process can see which component is in a call when the process dies (a
         # segfault in native code): int32 slot 0 = 1 + the component's index in `order`, 0 = none.
         self.marker: memoryview | None = None
@@ -215,10 +271,25 @@ class Master:
             raise MasterError(f"connection source {src.name}.{c.start_connector} is an {sv.causality}, not an output")
         if dv.causality not in ("input", "parameter"):
             raise MasterError(f"connection target {dst.name}.{c.end_connector} is an {dv.causality}, not an input")
+        where = (f"connection {src.name}.{c.start_connector} ({sv.type_label()}) -> "
+                 f"{dst.name}.{c.end_connector} ({dv.type_label()})")
         if sv.kind != dv.kind:
-            raise MasterError(f"connection {src.name}.{c.start_connector} -> {dst.name}.{c.end_connector} joins "
-                              f"a {sv.kind} to a {dv.kind}")
+            if "string" in (sv.kind, dv.kind) or "binary" in (sv.kind, dv.kind):
+                why = "a String or Binary is passed only to a variable of its own type"
+            else:
+                why = f"it joins {_a(sv.kind)} to {_a(dv.kind)}"
+            raise MasterError(f"{where}: {why}")
+        if sv.shape != dv.shape:
+            raise MasterError(f"{where}: an array connects only to an array of the same shape")
         factor, offset = float(getattr(c, "factor", 1.0)), float(getattr(c, "offset", 0.0))
+        if sv.kind != "real" and (factor, offset) != (1.0, 0.0):
+            raise MasterError(f"{where}: a linear transformation (factor {factor:g}, offset {offset:g}) applies "
+                              f"to real values only")
+        if sv.kind == "integer":
+            (slo, shi), (dlo, dhi) = sv.int_range, dv.int_range
+            if slo < dlo or shi > dhi:  # copied exactly, never clipped or wrapped
+                raise MasterError(f"{where}: a {dv.type_name} ({dlo}..{dhi}) cannot hold every {sv.type_name} "
+                                  f"({slo}..{shi})")
         if sv.kind == "real" and not getattr(c, "suppress_unit_conversion", False):
             try:
                 uf, uo = unit_conversion(src.info, sv.unit, dst.info, dv.unit)
@@ -227,16 +298,21 @@ class Master:
                 raise MasterError(f"connection {where}: {exc}") from None
             # SSP: the linear transformation applies to the value in the source unit; then convert units
             factor, offset = factor * uf, offset * uf + uo
-        return _Link(src.name, sv.name, dst.name, dv.name, factor, offset, sv.kind)
+        return _Link(src.name, sv.name, dst.name, dv.name, factor, offset, sv.kind, sv.size)
 
-    def _plan(self, names: Sequence[str]) -> list[tuple[str, list[str], np.ndarray]]:
-        """Group qualified names by (component, kind): [(component, fmu names, indices into names)]."""
+    def _plan(self, names: Sequence[str], numbers: bool = False) -> list[tuple[str, list[str], np.ndarray]]:
+        """Group qualified names by (component, FMI call type): [(component, fmu names, indices into names)].
+        With `numbers`, every name must be a scalar one float64 can carry (a Reader's or Writer's)."""
         groups: dict[tuple[str, str], tuple[list[str], list[int]]] = {}
         for i, qn in enumerate(names):
             cname, var = split_name(qn)
             comp = self._component(cname)
             v = comp.variable(var)
-            vs, idx = groups.setdefault((cname, v.kind), ([], []))
+            if numbers and not v.scalar_number:
+                raise MasterError(f"{qn} is a {v.type_label()}: a Reader or Writer carries one number per name; "
+                                  f"read it with Master.value_reader or Master.get, set it with Master.set, "
+                                  f"or record the run into an MCAP trace")
+            vs, idx = groups.setdefault((cname, v.access), ([], []))
             vs.append(v.name)
             idx.append(i)
         return [(c, vs, np.array(idx, dtype=np.intp)) for (c, _), (vs, idx) in groups.items()]
@@ -244,6 +320,12 @@ class Master:
     def reader(self, names: Sequence[str]) -> Reader:
         self._require_started()
         r = Reader(self, names)
+        self._readers.append(r)
+        return r
+
+    def value_reader(self, names: Sequence[str]) -> ValueReader:
+        self._require_started()
+        r = ValueReader(self, names)
         self._readers.append(r)
         return r
 
@@ -260,53 +342,109 @@ class Master:
     # ---- connections ----
 
     def _prepare_links(self) -> None:
-        """Ports for every connection: per source component one read, per target component one write."""
-        src_vars: dict[str, list[str]] = {}
-        for lk in self._links:
-            if lk.kind == "real" and lk.src_var not in src_vars.setdefault(lk.src, []):
-                src_vars[lk.src].append(lk.src_var)
-        self._src_ports = {c: self._components[c].instance.port(vs) for c, vs in src_vars.items()}
-        offsets, pos = {}, 0
-        for c, vs in src_vars.items():
-            offsets[c] = pos
-            pos += len(vs)
-        self._src_slices = {c: slice(offsets[c], offsets[c] + len(vs)) for c, vs in src_vars.items()}
+        """Ports for every connection: per source component and FMI type one read, per target component and
+        FMI type one write.
+
+        Real links (the shipped models' only kind) share one float64 buffer: each source port's values land
+        in their slice of `_src_values`, and each target port takes factor * value + offset of its elements
+        from there, in its own type. Integer and boolean links copy elements from the source port's own
+        buffer into the target's, in their C types (exact). String and Binary links are read and set by name
+        (they are rare and have no numpy view)."""
+        comps = self._components
+
+        def var(c: str, name: str) -> Variable:
+            return comps[c].info.variables[name]
+
+        def unique_by_port(links: list[_Link], end: str) -> dict[tuple[str, str], list[str]]:
+            out: dict[tuple[str, str], list[str]] = {}
+            for lk in links:
+                c, name = (lk.src, lk.src_var) if end == "src" else (lk.dst, lk.dst_var)
+                names = out.setdefault((c, var(c, name).access), [])
+                if name not in names:
+                    names.append(name)
+            return out
+
+        def starts(port: Port) -> dict[str, int]:
+            return dict(zip(port.names, port.offsets))  # first element of each variable in the port's buffer
+
+        real = [lk for lk in self._links if lk.kind == "real"]
+        exact = [lk for lk in self._links if lk.kind in ("integer", "boolean")]
+        reads: dict[str, list[tuple[Port, slice | None]]] = {}
+        at: dict[tuple[str, str], int] = {}  # (component, variable) -> first element in _src_values
+        pos = 0
+        for (c, _), names in unique_by_port(real, "src").items():
+            port = comps[c].instance.port(names)
+            for name, start in starts(port).items():
+                at[(c, name)] = pos + start
+            reads.setdefault(c, []).append((port, slice(pos, pos + port.count)))
+            pos += port.count
         self._src_values = np.zeros(pos)
-        self._dst: dict[str, tuple[Port, np.ndarray, np.ndarray, np.ndarray]] = {}
-        dst_links: dict[str, list[_Link]] = {}
-        for lk in self._links:
-            if lk.kind == "real":
-                dst_links.setdefault(lk.dst, []).append(lk)
-        for c, lks in dst_links.items():
-            port = self._components[c].instance.port([lk.dst_var for lk in lks])
-            idx = np.array([offsets[lk.src] + src_vars[lk.src].index(lk.src_var) for lk in lks], dtype=np.intp)
-            self._dst[c] = (port, idx, np.array([lk.factor for lk in lks]), np.array([lk.offset for lk in lks]))
+        self._dst: dict[str, tuple[tuple[Port, np.ndarray, np.ndarray, np.ndarray], ...]] = {}
+        by_dst: dict[tuple[str, str], list[_Link]] = {}
+        for lk in real:
+            by_dst.setdefault((lk.dst, var(lk.dst, lk.dst_var).access), []).append(lk)
+        for (c, _), lks in by_dst.items():
+            port = comps[c].instance.port([lk.dst_var for lk in lks])
+            idx = np.concatenate([at[(lk.src, lk.src_var)] + np.arange(lk.size) for lk in lks]).astype(np.intp)
+            f = np.concatenate([np.full(lk.size, lk.factor) for lk in lks])
+            o = np.concatenate([np.full(lk.size, lk.offset) for lk in lks])
+            self._dst[c] = (*self._dst.get(c, ()), (port, idx, f, o))
+
+        src_ports: dict[tuple[str, str], Port] = {}
+        for key, names in unique_by_port(exact, "src").items():
+            src_ports[key] = port = comps[key[0]].instance.port(names)
+            reads.setdefault(key[0], []).append((port, None))  # read in place, no float64 buffer
+        self._src_reads = {c: tuple(r) for c, r in reads.items()}
+        self._exact_dst: dict[str, list[tuple[Port, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]]] = {}
+        by_dst = {}
+        for lk in exact:
+            by_dst.setdefault((lk.dst, var(lk.dst, lk.dst_var).access), []).append(lk)
+        for (c, _), lks in by_dst.items():
+            port = comps[c].instance.port([lk.dst_var for lk in lks])
+            dst_at = starts(port)
+            pieces: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+            for lk in lks:
+                key = (lk.src, var(lk.src, lk.src_var).access)
+                si, di = pieces.setdefault(key, ([], []))
+                si += range(starts(src_ports[key])[lk.src_var], starts(src_ports[key])[lk.src_var] + lk.size)
+                di += range(dst_at[lk.dst_var], dst_at[lk.dst_var] + lk.size)
+            self._exact_dst.setdefault(c, []).append((port, [
+                (src_ports[key].values, np.array(si, dtype=np.intp), np.array(di, dtype=np.intp))
+                for key, (si, di) in pieces.items()]))
         # which targets each source feeds, for Gauss-Seidel's immediate updates
         self._feeds = {c: sorted({lk.dst for lk in self._links if lk.src == c}, key=self.order.index)
                        for c in self._components}
-        self._discrete = [lk for lk in self._links if lk.kind != "real"]
+        self._passthrough = [lk for lk in self._links if lk.kind in ("string", "binary")]
 
     def _read_sources(self, names: Iterable[str]) -> None:
         for c in names:
-            port = self._src_ports.get(c)
-            if port is not None:
-                values = port.read()
-                # A NaN or inf passed on would be blamed on whoever reads it: name its producer here.
-                if not np.isfinite(values).all():
-                    bad = next(i for i, x in enumerate(values) if not np.isfinite(x))
-                    raise MasterError(f"{c}: output {port.names[bad]} is {values[bad]} at t = {self.time:g} s "
-                                      f"(the FMU returned a non-finite value)")
-                self._src_values[self._src_slices[c]] = values
+            reads = self._src_reads.get(c)
+            if reads is not None:
+                for port, sl in reads:
+                    values = port.read()
+                    if sl is not None:
+                        # A NaN or inf passed on would be blamed on whoever reads it: name its producer here.
+                        if not np.isfinite(values).all():
+                            bad = next(i for i, x in enumerate(values) if not np.isfinite(x))
+                            raise MasterError(f"{c}: output {_element_name(port, bad)} is {values[bad]} at "
+                                              f"t = {self.time:g} s (the FMU returned a non-finite value)")
+                        self._src_values[sl] = values
 
     def _write_targets(self, names: Iterable[str]) -> None:
         for c in names:
-            d = self._dst.get(c)
-            if d is not None:
-                port, idx, f, o = d
-                np.multiply(self._src_values[idx], f, out=port.values)
-                port.values += o
-                port.write()
-        for lk in self._discrete:
+            dsts = self._dst.get(c)
+            if dsts is not None:
+                for port, idx, f, o in dsts:
+                    np.multiply(self._src_values[idx], f, out=port.values)
+                    port.values += o
+                    port.write()
+        if self._exact_dst:
+            for c in names:
+                for port, pieces in self._exact_dst.get(c, ()):
+                    for src, si, di in pieces:
+                        port.values[di] = src[si]
+                    port.write()
+        for lk in self._passthrough:
             if lk.dst in names:
                 value = self._components[lk.src].instance.get_values([lk.src_var])[lk.src_var]
                 self._components[lk.dst].instance.set_values({lk.dst_var: value})
@@ -352,12 +490,17 @@ class Master:
             comp.instance.exit_initialization()
         self._propagate_all()
 
-    def step(self, n: int = 1) -> None:
-        """Advance n communication steps."""
+    def step(self, n: int = 1) -> bool:
+        """Advance n communication steps. True when all n were taken; False when an FMU asked to end the
+        simulation: that step was finished for every component and its values moved across, the master
+        stands at its communication point (`time`), and `terminated` says who asked and why."""
+        if self.terminated is not None:
+            raise MasterError(f"the simulation has ended: {self.terminated.message()}; reset() to run again")
         h = self.step_size
         marker = self.marker
         for _ in range(n):
             t = self.start_time + self.tick * h
+            asked: list[str] | None = None
             if self.algorithm == "jacobi":
                 for i, name in enumerate(self.order):
                     comp = self._components[name]
@@ -365,7 +508,8 @@ class Master:
                     if self.tick % d == 0:
                         if marker is not None:
                             marker[0] = i + 1
-                        comp.instance.do_step(t, d * h)
+                        if comp.instance.do_step(t, d * h):
+                            asked = [*(asked or ()), name]
                 self.tick += 1
                 self._propagate_all()
             else:
@@ -375,12 +519,19 @@ class Master:
                     if self.tick % d == 0:
                         if marker is not None:
                             marker[0] = i + 1
-                        comp.instance.do_step(t, d * h)
+                        if comp.instance.do_step(t, d * h):
+                            asked = [*(asked or ()), name]
                         self._read_sources((name,))
                         self._write_targets(self._feeds[name])
                 self.tick += 1
             if marker is not None:
                 marker[0] = 0
+            if asked is not None:
+                first = self._components[asked[0]].instance
+                self.terminated = Termination(asked[0], self.time, first.stop_reason or "it asked to stop",
+                                              tuple(asked[1:]))
+                return False
+        return True
 
     def reset(self, parameters: Mapping[str, float | int | bool] | None = None) -> None:
         """Back to the start time, with optional parameter changes ("component.variable" -> value)."""
@@ -391,6 +542,7 @@ class Master:
             self._component(cname).variable(var)
             overrides.setdefault(cname, {})[var] = value
         self.tick = 0
+        self.terminated = None
         fresh = []
         for comp in self._components.values():
             if not comp.verified:
@@ -443,8 +595,10 @@ class Master:
         def run(inst: Instance) -> list[dict]:
             out = [inst.get_values(outputs)]
             for k in range(steps):
-                inst.do_step(self.start_time + k * h, h)
+                stop = inst.do_step(self.start_time + k * h, h)
                 out.append(inst.get_values(outputs))
+                if stop:  # an FMU that asks to end so early is compared over the steps it takes
+                    break
             return out
 
         probe = comp.new_instance()
@@ -494,7 +648,8 @@ class Master:
 
     # ---- slow-path access by name ----
 
-    def get(self, names: Sequence[str]) -> dict[str, float | int | bool]:
+    def get(self, names: Sequence[str]) -> dict[str, object]:
+        """Values by name, exact (see ValueReader): the slow path, for setup, checks and tests."""
         out = {}
         for cname, vs, idx in self._plan(names):
             vals = self._components[cname].instance.get_values(vs)
@@ -502,7 +657,8 @@ class Master:
                 out[names[i]] = vals[v]
         return out
 
-    def set(self, values: Mapping[str, float | int | bool]) -> None:
+    def set(self, values: Mapping[str, object]) -> None:
+        """Set values by name, each checked against its variable's FMI type (Instance.set_values)."""
         by_comp: dict[str, dict] = {}
         for qn, value in values.items():
             cname, var = split_name(qn)
@@ -510,6 +666,18 @@ class Master:
             by_comp.setdefault(cname, {})[comp.variable(var).name] = value
         for cname, vals in by_comp.items():
             self._components[cname].instance.set_values(vals)
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[0] in 'aeiou' else 'a'} {word}"
+
+
+def _element_name(port: Port, element: int) -> str:
+    """The variable (and for an array the element, row-major) holding a port's buffer element."""
+    for v, start in zip(port.variables, port.offsets):
+        if element < start + v.size:
+            return v.name if not v.shape else f"{v.name}[{element - start}]"
+    return f"#{element}"
 
 
 def _check_timing(step_size: float, start_time: float, stop_time: float | None) -> None:

@@ -10,6 +10,7 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
+from . import units
 from .master import Master
 from .scenario import DEFAULT_START_TIME, Scenario
 from .trace import TraceWriter, parse_start_time, vehicle_entity
@@ -84,7 +85,30 @@ def open_simulation_trace(path: str | Path, source: str | Path, master: Master, 
                        attachments=attachments)
 
 
-_JSON_TYPES = {"real": "number", "integer": "integer", "boolean": "boolean"}
+_JSON_TYPES: dict[str, dict[str, str]] = {
+    "real": {"type": "number"}, "integer": {"type": "integer"}, "boolean": {"type": "boolean"},
+    "string": {"type": "string"},
+    "binary": {"type": "string", "contentEncoding": "base16"},  # JSON has no bytes: hex, as FMI's start values
+}
+
+
+def _schema(v: Any) -> dict[str, Any]:
+    """JSON schema of one output: its type, or for an array a list of them, flat row-major (FMI 3.0's order)."""
+    item = _JSON_TYPES[v.kind]
+    if not v.shape:
+        return {**item, "description": _describe(v)}
+    shape = "x".join(map(str, v.shape))
+    return {"type": "array", "items": item, "minItems": v.size, "maxItems": v.size,
+            "description": f"{_describe(v)} ({v.type_name}[{shape}], flattened row-major)"}
+
+
+def _payload_value(x: Any) -> Any:
+    """What a trace stores of one exact value: bytes as hex, everything else as it is (ints stay exact)."""
+    if isinstance(x, bytes):
+        return x.hex()
+    if isinstance(x, list) and x and isinstance(x[0], bytes):
+        return [b.hex() for b in x]
+    return x
 
 
 class OutputRecorder:
@@ -102,26 +126,26 @@ class OutputRecorder:
             schema = {
                 "type": "object",
                 "title": f"Outputs of {cname} ({comp.info.model_name})",
-                "properties": {v.name: {"type": _JSON_TYPES[v.kind], "description": _describe(v)} for v in outs},
+                "properties": {v.name: _schema(v) for v in outs},
             }
             trace.add_channel(f"/fmu/{cname}", f"seaair.fmu.{comp.info.model_name}", schema)
             self.groups.append((cname, [v.name for v in outs]))
             names += [f"{cname}.{v.name}" for v in outs]
-        self.kinds = [master.components[n.partition(".")[0]].variable(n.partition(".")[2]).kind for n in names]
-        self.reader = master.reader(names)
+        # exact values: an Int64 or UInt64 is not rounded through a float64, arrays come as lists
+        self.reader = master.value_reader(names)
+        self._binary = any(master.components[n.partition(".")[0]].variable(n.partition(".")[2]).kind == "binary"
+                           for n in names)
         self._poses = {c: p for c in master.components if self.roles.get(c) in VEHICLE_COLORS
                        and (p := _pose_outputs(master.components[c])) is not None}
 
     def values(self) -> dict[str, dict[str, Any]]:
         vals = self.reader.read()
+        if self._binary:
+            vals = [_payload_value(x) for x in vals]
         out, i = {}, 0
         for cname, vars_ in self.groups:
-            payload = {}
-            for v in vars_:
-                x, kind = vals[i], self.kinds[i]
-                payload[v] = float(x) if kind == "real" else int(x) if kind == "integer" else bool(x)
-                i += 1
-            out[cname] = payload
+            out[cname] = dict(zip(vars_, vals[i:i + len(vars_)]))
+            i += len(vars_)
         return out
 
     def record(self, t: float) -> dict[str, dict[str, Any]]:
@@ -135,26 +159,40 @@ class OutputRecorder:
         for cname, payload in values.items():
             role, pose = self.roles.get(cname), self._poses.get(cname)
             if pose is not None:
-                x, y, psi, to_m = pose
-                heading = payload[psi] if psi else 0.0
+                (x, fx, ox), (y, fy, oy), (psi, fp, op) = pose
+                heading = _in_role(payload[psi], fp, op) if psi else 0.0
                 size = (40.0, 16.0, 8.0) if role == "usv" else (60.0, 60.0, 10.0)
-                entities.append(vehicle_entity(cname, to_m * payload[x], to_m * payload[y], heading,
-                                               VEHICLE_COLORS[role], size=size,
+                entities.append(vehicle_entity(cname, _in_role(payload[x], fx, ox), _in_role(payload[y], fy, oy),
+                                               heading, VEHICLE_COLORS[role], size=size,
                                                shape="cube" if role == "usv" else "sphere"))
         if entities:
             self.trace.scene_update(t, entities)
 
 
-def _pose_outputs(comp: Any) -> tuple[str, str, str | None, float] | None:
+def _in_role(value: float, factor: float, offset: float) -> float:
+    # identity untouched, so a shipped FMU's scene is the same bytes as ever (even -0.0)
+    return value if factor == 1.0 and offset == 0.0 else factor * value + offset
+
+
+Pose = tuple[tuple[str, float, float], tuple[str, float, float], tuple[str | None, float, float]]
+
+
+def _pose_outputs(comp: Any) -> Pose | None:
     """A vehicle's position and heading outputs by the FMU's own names (a partner FMU's aliases applied),
-    and the factor that takes its position unit to metres (a partner may give km)."""
+    each with the (factor, offset) taking it to the role's unit, metres and radians (orchestrator.units:
+    the FMU's unit, else the scenario's `units`, else taken as the role's)."""
     outputs = {v.name: v for v in comp.info.outputs()}
     x, y = comp.fmu_name("x"), comp.fmu_name("y")
     if x not in outputs or y not in outputs:
         return None
     psi = next((comp.fmu_name(n) for n in ("psi", "cog") if comp.fmu_name(n) in outputs), None)
-    unit = comp.info.units.get(outputs[x].unit or "")
-    return x, y, psi, unit.factor if unit is not None else 1.0
+    declared = getattr(comp.spec, "units", {})  # a scenario's component declares them; a bare spec none
+    try:
+        (fx, ox), (fy, oy) = (units.conversion(comp.info, v, "m", declared) for v in (x, y))
+        fp, op = units.conversion(comp.info, psi, "rad", declared) if psi else units.IDENTITY
+    except units.UnitError:  # a position that is no length (a run the scenario did not check): no pose
+        return None
+    return (x, fx, ox), (y, fy, oy), (psi, fp, op)
 
 
 def _describe(v: Any) -> str:

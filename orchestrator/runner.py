@@ -2,6 +2,9 @@
 
 An FMU that fails mid-run ends the run cleanly: the error goes into the trace as an event, the trace
 is finished and readable, and the result says what happened. Ctrl-C does the same and then propagates.
+An FMU that asks to end the simulation (Master.step() returns False) ends the run there too, as a normal
+end: the outputs at that communication point are recorded, a `terminated` event names the component and
+the time, and the run's status is ok.
 """
 from __future__ import annotations
 
@@ -69,13 +72,18 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
             trace.event(master.time, "start", f"run of {scenario.name} started", seed=scenario.seed)
             bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=scenario.name)
             for k in range(1, scenario.steps + 1):
-                master.step()
+                more = master.step()
                 steps_done = k
-                if k % decimation == 0 or k == scenario.steps:
+                if k % decimation == 0 or k == scenario.steps or not more:  # the last values are always kept
                     values = recorder.record(master.time)
-                    if k % scene_every == 0:
+                    if k % scene_every == 0 or not more:
                         recorder.scene(master.time, values)
                 bar.update()
+                if not more:
+                    stop = master.terminated
+                    trace.event(master.time, "terminated", stop.message(), component=stop.component,
+                                time=stop.time, reason=stop.reason)
+                    break
             bar.close()
             trace.event(master.time, "end", f"run of {scenario.name} finished", steps=steps_done)
         except (FmuError, MasterError) as exc:
@@ -154,6 +162,8 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
                 bar.n = env.master.tick
                 bar.refresh()
             bar.close()
+            if env.master.terminated is not None and state["k"] % decimation:
+                recorder.record(env.master.time)  # the env recorded `terminated`; keep the last values too
             trace.write("/mission/metrics", env.master.time, {"agent": "all", **metrics})
             trace.event(env.master.time, "end", f"episode finished after {decisions} decisions", decisions=decisions)
         except (FmuError, MasterError) as exc:

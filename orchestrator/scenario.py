@@ -14,21 +14,26 @@ duration, seed and a mission block, validated and resolved into what the master 
     [components.usv_1]                    # swap in a partner FMU, map its names, pin its hash
     source = "partner/usv.fmu"
     aliases = { x = "pos_x" }
+    units = { hdg = "deg" }               # units the FMU does not declare, by the FMU's names
     sha256 = "..."
 
     [mission]                             # read by orchestrator.envs
     kind = "isotherm"
 
-Every error names the file, the key and what was expected. The file's shape (keys, types) is declared in
+Values the scenario gives for a role's variables (parameters by our names) are in the role's units
+(orchestrator.roles); the master gets them in the FMU's (orchestrator.units). Every error names the file, the
+key and what was expected. The file's shape (keys, types) is declared in
 orchestrator.scenario_schema, which also exports it as JSON Schema; this module checks what needs the system
 file and the FMUs: files exist, pinned hashes, role contracts, parameters against the FMU's variables.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +46,7 @@ else:  # pragma: no cover
 
 from .fmu import FmuInfo, describe, file_sha256
 from .master import ComponentSpec, Master
-from .roles import check_role, contract, role_of
+from .roles import check_role, contract, role_of, role_unit
 from .scenario_schema import (
     DEFAULT_START_TIME,
     NAME_PATTERN,
@@ -54,8 +59,19 @@ from .scenario_schema import (
     validate,
 )
 from .ssp import Connection, SspError, System, read_ssd
+from .units import IDENTITY, UnitAssumedWarning, UnitError, between, conversion, variable_unit
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+@dataclass
+class ScenarioComponent(ComponentSpec):
+    """A component as the scenario resolves it: the master's spec (`parameters` in the FMU's units), the
+    scenario's unit declarations (the FMU's variable name -> unit) and its parameters as the scenario gives
+    them (`given`, in the role's units)."""
+
+    units: dict[str, str] = field(default_factory=dict)
+    given: dict[str, float | int | bool] = field(default_factory=dict)
 
 
 @dataclass
@@ -89,13 +105,35 @@ class Scenario:
         raise KeyError(name)
 
     def parameter(self, component: str, name: str, fallback: Any = None) -> Any:
-        """A component's parameter as the run will see it: the scenario's value, else the FMU's start value
-        (through the component's aliases), else `fallback` (for a partner FMU without that parameter)."""
+        """A component's parameter as the run will see it, in its role's unit: the scenario's value, else the
+        FMU's start value (through the component's aliases, converted), else `fallback` (for a partner FMU
+        without that parameter)."""
         spec = self.component(component)
-        if name in spec.parameters:
-            return spec.parameters[name]
+        given = getattr(spec, "given", spec.parameters)
+        if name in given:
+            return given[name]
         var = describe(spec.path).variables.get(spec.aliases.get(name, name))
-        return var.start if var is not None and var.start is not None else fallback
+        if var is None or var.start is None:
+            return fallback
+        f, o = self.unit_conversion(component, name) or IDENTITY
+        return var.start if (f, o) == IDENTITY else f * var.start + o
+
+    def unit_conversion(self, component: str, name: str) -> tuple[float, float] | None:
+        """(factor, offset) taking `component`'s variable `name` (our name) from its FMU's unit to its role's:
+        role = factor * fmu + offset; identity where either has no unit, None where the FMU has no such variable."""
+        spec = self.component(component)
+        info = describe(spec.path)
+        fmu_name = spec.aliases.get(name, name)
+        if fmu_name not in info.variables:
+            return None
+        return conversion(info, fmu_name, role_unit(self.roles.get(component), name), getattr(spec, "units", {}))
+
+    def fmu_value(self, component: str, name: str, value: Any) -> Any:
+        """A value for `component`'s variable `name` given in the role's unit, in its FMU's unit."""
+        f, o = self.unit_conversion(component, name) or IDENTITY
+        if (f, o) == IDENTITY or not _is_number(value):
+            return value
+        return (value - o) / f
 
     def master(self, **kwargs: Any) -> Master:
         master = Master(self.components, self.connections, step_size=self.step_size,
@@ -122,8 +160,8 @@ class Scenario:
             "algorithm": self.algorithm,
             "components": {
                 c.name: {"source": str(c.path), "role": self.roles.get(c.name),
-                         "parameters": dict(sorted(c.parameters.items())), "aliases": c.aliases,
-                         "decimation": c.decimation}
+                         "parameters": dict(sorted(getattr(c, "given", c.parameters).items())), "aliases": c.aliases,
+                         "decimation": c.decimation, **({"units": c.units} if getattr(c, "units", None) else {})}
                 for c in self.components
             },
             "connections": [
@@ -219,6 +257,7 @@ class _Component:
     aliases: dict[str, str] = field(default_factory=dict)
     decimation: int = 1
     enabled: bool = True
+    units: dict[str, str] = field(default_factory=dict)  # the FMU's variable name -> unit (the scenario's `units`)
 
 
 def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
@@ -228,13 +267,16 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     system_path, system = _read_system(spec.system, base, path)
     comps = _components(spec.components, system, system_path, base, path)
     infos = _describe_enabled(comps, path)
+    _check_units(comps, infos, path)
     connections = [c for c in system.connections if comps[c.start_element].enabled and comps[c.end_element].enabled]
     connections, dropped = _check_roles(comps, infos, connections, path)
-    params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, path)
+    connections = [_with_declared_units(c, comps, infos, path) for c in connections]
+    given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, path)
     return Scenario(
         name=spec.name or _default_name(path), path=path, description=spec.description,
         system_path=system_path, connections=connections, seed=spec.seed, step_size=spec.step_size,
-        components=[ComponentSpec(n, comps[n].source, params[n], comps[n].aliases, comps[n].decimation)
+        components=[ScenarioComponent(n, comps[n].source, params[n], comps[n].aliases, comps[n].decimation,
+                                      units=comps[n].units, given=given[n])
                     for n in infos],
         roles={n: comps[n].role for n in infos if comps[n].role}, duration=spec.duration,
         start_time=spec.start_time, algorithm=spec.algorithm, mission=dict(spec.mission),
@@ -269,6 +311,7 @@ def _components(tables: Mapping[str, ComponentTable], system: System, system_pat
                 raise _err(path, f"{where}.source", f"an existing FMU file (looked for {comp.source})", table.source)
         comp.role = table.role or comp.role
         comp.aliases, comp.decimation, comp.enabled = dict(table.aliases), table.decimation, table.enabled
+        comp.units = dict(table.units)
         if table.sha256 is not None:
             # The hash of the bytes describe() read and extracted (what will run), not of a second read.
             try:
@@ -304,8 +347,12 @@ def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
         role = comps[name].role
         if role is None:
             continue
-        report = check_role(info, role, comps[name].aliases, probes=probes.get(name, 1))
+        report = check_role(info, role, comps[name].aliases, probes=probes.get(name, 1), units=comps[name].units)
         problems += [f"{name} ({info.path.name}) as {role}: {p}" for p in report.problems()]
+        assumed = report.assumption()
+        if assumed and report.ok:  # one line per component; the same scenario loaded again says it once
+            warnings.warn(f"{name} ({info.path.name}) as {role}: {assumed} (the role's units); if they are "
+                          f"not, declare them in [components.{name}] units", UnitAssumedWarning, stacklevel=3)
         absent = {r.requirement.name for r in report.rows if r.status == "optional, absent"}
         keep = []
         for c in connections:
@@ -322,18 +369,21 @@ def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
 
 def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_path: Path,
                 comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
-                path: Path | None) -> dict[str, dict[str, Any]]:
+                path: Path | None) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
     """Each enabled component's parameters: the system's defaults, the scenario seed for every integer `seed`
-    parameter, then the scenario's [parameters], each checked against the FMU's variable."""
+    parameter, then the scenario's [parameters], each checked against the FMU's variable. Returned twice: as
+    given (a role's variables in the role's units) and as the FMU gets them (in its units)."""
+    given: dict[str, dict[str, Any]] = {n: {} for n in infos}
     params: dict[str, dict[str, Any]] = {n: {} for n in infos}
     for qn, value in system.parameters.items():
         cname, _, var = qn.partition(".")
         if cname in params:
-            params[cname][var] = value
+            given[cname][var] = value
+            params[cname][var] = _to_fmu(infos[cname], comps[cname], var, value)
     for name, info in infos.items():
         seed_var = info.variables.get(comps[name].aliases.get("seed", "seed"))
         if seed_var is not None and seed_var.causality == "parameter" and seed_var.kind == "integer":
-            params[name]["seed"] = seed
+            given[name]["seed"] = params[name]["seed"] = seed
     for qn, value in overrides.items():
         key = f"parameters.{qn}"
         cname, _, var = qn.partition(".")  # the schema has made sure of the dot
@@ -341,16 +391,32 @@ def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_
             raise _err(path, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False)
         if cname in infos:  # a disabled component's parameters go with it
             fmu_name = comps[cname].aliases.get(var, var)
-            params[cname][var] = _checked_parameter(infos[cname], fmu_name, var, value, key, path)
-    return params
+            given[cname][var], params[cname][var] = _checked_parameter(
+                infos[cname], fmu_name, var, value, key, path,
+                lambda x, c=cname, v=var: _to_fmu(infos[c], comps[c], v, x))
+    return given, params
+
+
+def _to_fmu(info: FmuInfo, comp: _Component, var: str, value: Any) -> Any:
+    """A value given for our variable `var` (in its role's unit) in the FMU's unit; as it is where either
+    has no unit (a parameter the role does not name is in the FMU's own unit)."""
+    fmu_name = comp.aliases.get(var, var)
+    unit = role_unit(comp.role, var)
+    if unit is None or fmu_name not in info.variables or not _is_number(value):
+        return value
+    f, o = conversion(info, fmu_name, unit, comp.units)  # the role check has refused a wrong quantity
+    return value if (f, o) == IDENTITY else (value - o) / f
 
 
 _KIND_CHECKS = {"real": _is_number, "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-                "boolean": lambda v: isinstance(v, bool)}
+                "boolean": lambda v: isinstance(v, bool), "string": lambda v: isinstance(v, str),
+                "binary": lambda v: False}  # TOML has no bytes: a Binary parameter keeps its start value
 
 
-def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: str, path: Path | None) -> Any:
-    """A [parameters] value checked against the FMU variable it sets: causality, type and range."""
+def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: str, path: Path | None,
+                       to_fmu: Any = None) -> tuple[Any, Any]:
+    """A [parameters] value checked against the FMU variable it sets: causality, type and range (in the FMU's
+    unit, after `to_fmu`). Returns it as given and as the FMU gets it."""
     fmu_var = info.variables.get(fmu_name)
     if fmu_var is None:
         raise _err(path, key, f"a variable of {info.path.name}", var, show_got=False)
@@ -358,10 +424,62 @@ def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: 
         raise _err(path, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)
     if not _KIND_CHECKS[fmu_var.kind](value):
         raise _err(path, key, f"a {fmu_var.kind} value", value)
-    if fmu_var.kind != "boolean" and ((fmu_var.min is not None and value < fmu_var.min)
-                                      or (fmu_var.max is not None and value > fmu_var.max)):
-        raise _err(path, key, f"a value in [{fmu_var.min}, {fmu_var.max}]", value)
-    return float(value) if fmu_var.kind == "real" else value
+    if fmu_var.kind != "real":
+        fmu_value = value
+    else:
+        value = float(value)
+        fmu_value = float(to_fmu(value)) if to_fmu is not None else value
+    if fmu_var.kind != "boolean" and ((fmu_var.min is not None and fmu_value < fmu_var.min)
+                                      or (fmu_var.max is not None and fmu_value > fmu_var.max)):
+        converted = "" if fmu_value == value else f" in the FMU's unit ({fmu_value:g} {fmu_var.unit or ''})"
+        raise _err(path, key, f"a value in [{fmu_var.min}, {fmu_var.max}]{converted}", value)
+    return value, fmu_value
+
+
+def _check_units(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], path: Path | None) -> None:
+    """The scenario's `units`: each names a real variable of the FMU (by the FMU's name), and says what the
+    FMU declares, if it declares a unit at all."""
+    for name, info in infos.items():
+        comp = comps[name]
+        for var, unit in comp.units.items():
+            key = f"components.{name}.units.{var}"
+            fmu_var = info.variables.get(var)
+            if fmu_var is None:
+                alias = comp.aliases.get(var)
+                hint = f"; {var!r} is our name for {alias!r}" if alias else ""
+                raise _err(path, key, f"a variable of {info.path.name}, by the FMU's name{hint}", var, show_got=False)
+            if fmu_var.kind != "real":
+                raise _err(path, key, f"a Real variable (it is {fmu_var.kind}: it has no unit)", var, show_got=False)
+            try:
+                variable_unit(info, var, comp.units)
+            except UnitError as exc:
+                raise _err(path, key, f"the unit the FMU declares ({exc})", unit) from None
+
+
+def _with_declared_units(c: Connection, comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
+                         path: Path | None) -> Connection:
+    """A connection with an end whose unit only the scenario declares: the master sees only the FMUs' units, so
+    the conversion goes into the connection's linear transformation (applied to the value in the source's
+    unit, as SSP's), and the master converts no more."""
+    ends = []
+    for element, connector in ((c.start_element, c.start_connector), (c.end_element, c.end_connector)):
+        comp = comps[element]
+        ends.append((infos[element], comp.aliases.get(connector, connector), comp.units))
+    if c.suppress_unit_conversion or not any(var in declared for _, var, declared in ends):
+        return c
+    (si, sv, sd), (di, dv, dd) = ends
+    if sv not in si.variables or dv not in di.variables:
+        return c  # the master names the missing variable
+    a, b = variable_unit(si, sv, sd), variable_unit(di, dv, dd)
+    if a.unit is None or b.unit is None:
+        return c
+    try:
+        uf, uo = between(a.unit, b.unit)
+    except UnitError:
+        where = f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}"
+        raise ScenarioError(f"{_where(path)}: connection {where}: units {a.name!r} and {b.name!r} measure "
+                            f"different quantities") from None
+    return dataclasses.replace(c, factor=c.factor * uf, offset=c.offset * uf + uo, suppress_unit_conversion=True)
 
 
 def _probes_used(connections: list[Connection]) -> dict[str, int]:
@@ -378,8 +496,8 @@ def _probes_used(connections: list[Connection]) -> dict[str, int]:
     return out
 
 
-__all__ = ["DEFAULT_START_TIME", "Scenario", "ScenarioError", "load_scenario", "resolve", "parse_sets",
-           "apply_overrides", "contract", "find_scenario"]
+__all__ = ["DEFAULT_START_TIME", "Scenario", "ScenarioComponent", "ScenarioError", "load_scenario", "resolve",
+           "parse_sets", "apply_overrides", "contract", "find_scenario"]
 
 
 def _default_name(path: Path | None) -> str:

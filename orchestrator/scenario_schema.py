@@ -17,6 +17,7 @@ from pydantic.json_schema import GenerateJsonSchema
 from pydantic_core import PydanticCustomError, core_schema
 
 from .trace import parse_start_time
+from .units import UNIT_NAMES
 
 DEFAULT_START_TIME = "2026-01-01T00:00:00Z"
 TABLES = ("parameters", "components", "mission", "trace")  # top-level keys that are tables, not --set values
@@ -64,11 +65,17 @@ class _Table(BaseModel):
     model_config = ConfigDict(strict=True, extra="forbid")
 
 
+# A unit by name, from orchestrator.units' table (the exported schema lists them as an enum).
+UnitName = Annotated[Literal[UNIT_NAMES], Field(description=f"a unit name, one of {', '.join(UNIT_NAMES)}")]
+
+
 class ComponentTable(_Table):
     """a table (swap, rename, pin or remove one component of the system)"""
 
     source: str | None = Field(None, description="a path to an .fmu, relative to the scenario")
     aliases: dict[str, str] = Field({}, description="a table of our variable name = the FMU's variable name")
+    units: dict[str, UnitName] = Field(
+        {}, description="a table of the FMU's variable name = its unit, for variables the FMU declares no unit for")
     sha256: Annotated[str, Field(pattern=r"^[0-9a-fA-F]{64}$")] | None = Field(
         None, description="the FMU's SHA-256 as 64 hex digits")
     role: Literal["eddy", "usv", "uav"] | None = Field(None, description='"eddy", "usv" or "uav"')

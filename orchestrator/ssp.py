@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path, PurePosixPath
@@ -31,6 +32,7 @@ __all__ = [
     "System",
     "Unit",
     "read_ssd",
+    "ssd_document",
     "validate_ssd",
     "write_ssd",
 ]
@@ -474,19 +476,60 @@ def _source_uri(source: Path, folder: Path) -> str:
     return quote(PurePosixPath(*Path(rel).parts).as_posix(), safe="/")
 
 
-def write_ssd(system: System, path: str | Path) -> None:
+def write_ssd(system: System, path: str | Path, *, bindings: str = "system",
+              parameter_set: str = "parameters") -> None:
     """Write `system` as an SSP 1.0 `.ssd`; component sources are written relative to its folder.
 
     Connectors are those declared on each component; for a connection end that no connector declares,
     one is added with the kind the connection implies (output at the start, input at the end), so
-    that the document stays self-describing.
+    that the document stays self-describing. `bindings` and `parameter_set` are those of ssd_document.
     """
     path = Path(path).absolute()
+    root = ssd_document(system, path.parent, bindings=bindings, parameter_set=parameter_set, where=path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    etree.ElementTree(root).write(str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _owner(key: str, components: Mapping[str, Component]) -> str | None:
+    """The component a "component.variable" name belongs to (the longest name that prefixes it), or None."""
+    owners = [c for c in components if key.startswith(c + ".") and len(key) > len(c) + 1]
+    return max(owners, key=len) if owners else None
+
+
+def _parameter_bindings(parent: etree._Element, parameter_set: str,
+                        values: Iterable[tuple[str, ParameterValue]]) -> None:
+    bindings_el = etree.SubElement(parent, _q(SSD_NS, "ParameterBindings"))
+    binding = etree.SubElement(bindings_el, _q(SSD_NS, "ParameterBinding"))
+    values_el = etree.SubElement(binding, _q(SSD_NS, "ParameterValues"))
+    pset = etree.SubElement(values_el, _q(SSV_NS, "ParameterSet"), version="1.0", name=parameter_set)
+    params = etree.SubElement(pset, _q(SSV_NS, "Parameters"))
+    for name, value in values:
+        params.append(_parameter_element(name, value))
+
+
+def ssd_document(system: System, folder: str | Path, *, bindings: str = "system",
+                 parameter_set: str = "parameters", where: str | Path | None = None) -> etree._Element:
+    """The `<ssd:SystemStructureDescription>` root of `system`, component sources relative to `folder`
+    (the folder the .ssd will be in, which need not exist: an archive's root, say).
+
+    bindings="system" writes the parameters as one system-level binding named `component.variable`;
+    bindings="component" writes each component's own parameters as a binding on its <ssd:Component>,
+    named by the variable alone, which is what engines that apply a parameter set per FMU instance (ecos)
+    read. Both are SSP 1.0 and read back by read_ssd to the same `parameters`. The inline ssv:ParameterSet
+    is named `parameter_set`: ecos applies a set only when it is asked for it by that name.
+    """
+    if bindings not in ("system", "component"):
+        raise SspError(f"bindings must be 'system' or 'component', not {bindings!r}")
+    folder = Path(folder).absolute()
+    path = Path(where) if where is not None else folder / SSP_DEFAULT_SSD  # for messages
     components = system.components
+    owners: dict[str, str] = {}
     for key in system.parameters:
-        if not any(key.startswith(c + ".") and len(key) > len(c) + 1 for c in components):
+        owner = _owner(key, components)
+        if owner is None:
             raise SspError(f"{path}: parameter '{key}' must be named 'component.variable' with a component "
                            f"of system '{system.name}'")
+        owners[key] = owner
     connectors = {name: dict(c.connectors) for name, c in components.items()}
     for c in system.connections:
         for element, connector, kind in ((c.start_element, c.start_connector, "output"),
@@ -506,19 +549,13 @@ def write_ssd(system: System, path: str | Path) -> None:
                          name=system.name, generationTool="seaair orchestrator.ssp")
     system_el = etree.SubElement(root, _q(SSD_NS, "System"), name=system.name)
     # TSystem extends TElement: its ParameterBindings come before Elements and Connections.
-    if system.parameters:
-        bindings = etree.SubElement(system_el, _q(SSD_NS, "ParameterBindings"))
-        binding = etree.SubElement(bindings, _q(SSD_NS, "ParameterBinding"))
-        values = etree.SubElement(binding, _q(SSD_NS, "ParameterValues"))
-        pset = etree.SubElement(values, _q(SSV_NS, "ParameterSet"), version="1.0", name="parameters")
-        params = etree.SubElement(pset, _q(SSV_NS, "Parameters"))
-        for key, value in system.parameters.items():
-            params.append(_parameter_element(key, value))
+    if system.parameters and bindings == "system":
+        _parameter_bindings(system_el, parameter_set, system.parameters.items())
     if components:
         elements = etree.SubElement(system_el, _q(SSD_NS, "Elements"))
         for comp in components.values():
             comp_el = etree.SubElement(elements, _q(SSD_NS, "Component"), name=comp.name, type=comp.kind,
-                                       source=_source_uri(comp.source, path.parent))
+                                       source=_source_uri(comp.source, folder))
             if connectors[comp.name]:
                 conns_el = etree.SubElement(comp_el, _q(SSD_NS, "Connectors"))
                 for k in connectors[comp.name].values():
@@ -527,6 +564,10 @@ def write_ssd(system: System, path: str | Path) -> None:
                         type_el = etree.SubElement(k_el, _q(SSC_NS, k.type))
                         if k.unit is not None:
                             type_el.set("unit", k.unit)
+            own = [(key[len(comp.name) + 1:], value) for key, value in system.parameters.items()
+                   if owners[key] == comp.name]
+            if own and bindings == "component":  # TElement: ParameterBindings after Connectors
+                _parameter_bindings(comp_el, parameter_set, own)
     if system.connections:
         conns = etree.SubElement(system_el, _q(SSD_NS, "Connections"))
         for c in system.connections:
@@ -550,8 +591,7 @@ def write_ssd(system: System, path: str | Path) -> None:
                 base.set("factor", _format_double(u.factor))
             if u.offset != 0.0:
                 base.set("offset", _format_double(u.offset))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    etree.ElementTree(root).write(str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    return root
 
 
 @cache

@@ -529,8 +529,12 @@ def metrics_pages(run: RunData, banner: str | None) -> list[Figure]:
         cols.append("all")
     scalar_keys: list[str] = []
     dict_keys: list[str] = []
+    unavailable: dict[str, str] = {}  # metric -> why the run could not compute it ("all" last: its reasons merged)
     for a in cols:
         for k, v in run.metrics[a].items():
+            if k == "metrics_unavailable":
+                unavailable.update(v if isinstance(v, dict) else {})
+                continue
             keys = dict_keys if isinstance(v, dict) else scalar_keys
             if k not in keys:
                 keys.append(k)
@@ -555,6 +559,10 @@ def metrics_pages(run: RunData, banner: str | None) -> list[Figure]:
         rest = 0.5 / max(len(subs), 1)
         draw_table(ax, rows2, [0.3, 0.08] + [min(rest, 0.16)] * len(subs), header=["per USV", "unit"] + subs,
                    fontsize=9, top=1.0 - used - 0.05)
+    if unavailable:  # a partner FMU without an output a metric needs: say which, and why, under the tables
+        fig.text(0.04, 0.05, wrap("Not available: " + "; ".join(f"{metric_label(k, with_unit=False)} ({why})"
+                                                                for k, why in unavailable.items()), 150),
+                 fontsize=8, color="0.3", va="top")
     return [fig]
 
 

@@ -88,14 +88,3 @@ def cmd_batch(args: argparse.Namespace) -> int:
             first = (row["error"] or "").splitlines()[0] if row["error"] else ""
             print(f"  {row['id']} seed {row['seed']} {row['params'] or ''}: {row['status']}: {first}")
     return 0 if result.ok else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m seaair.batch_cli batch ...`: the same as `seaair batch ...`."""
-    from .cli import main as seaair_main
-
-    return seaair_main(sys.argv[1:] if argv is None else argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -22,7 +22,14 @@ def _sets(p: argparse.ArgumentParser) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .orchestrator.scenario import parse_sets
-    from .orchestrator.simulate import build_master, output_names, simulate, simulate_to_trace, write_csv
+    from .orchestrator.simulate import (
+        build_master,
+        column_kinds,
+        output_names,
+        simulate,
+        simulate_to_trace,
+        write_csv,
+    )
 
     sets = parse_sets(args.sets)
     master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time, sets=sets)
@@ -33,7 +40,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if out.suffix == ".mcap":
             error = simulate_to_trace(master, args.source, args.stop_time, out, sets)
         else:
-            row, close = write_csv(out, columns)
+            row, close = write_csv(out, columns, column_kinds(master, names))
             try:
                 simulate(master, args.stop_time, names, row)
             finally:
@@ -41,9 +48,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     finally:
         master.close()
     if error:
-        print(f"seaair simulate: error: {error}; the trace {out} holds the steps before it", file=sys.stderr)
+        print(f"seaair: error: {error}; the trace {out} holds the steps before it", file=sys.stderr)
         return 1
-    print(f"wrote {out} ({len(columns)} outputs, step {master.step_size:g} s, to t = {args.stop_time:g} s)")
+    stop = master.terminated
+    end = f"t = {stop.time:g} s, where {stop.message()}" if stop else f"t = {args.stop_time:g} s"
+    print(f"wrote {out} ({len(columns)} outputs, step {master.step_size:g} s, to {end})")
     return 0
 
 
@@ -154,6 +163,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     from .orchestrator.fmu import describe
     from .orchestrator.roles import check_role
+    from .orchestrator.units import UNIT_NAMES
 
     aliases = {}
     for item in args.alias:
@@ -162,10 +172,25 @@ def cmd_check(args: argparse.Namespace) -> int:
             raise SystemExit(f"--alias {item!r}: expected OUR_NAME=FMU_NAME, e.g. x=pos_x")
         aliases[ours] = theirs
     info = describe(args.fmu)
-    report = check_role(info, args.role, aliases, probes=args.probes)
+    units = {}
+    for item in args.unit:  # as a scenario's [components.X] units: the FMU's names
+        name, sep, unit = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--unit {item!r}: expected FMU_NAME=UNIT, e.g. hdg=deg")
+        if unit not in UNIT_NAMES:
+            raise SystemExit(f"--unit {item!r}: unknown unit {unit!r}; known units: {', '.join(UNIT_NAMES)}")
+        if name not in info.variables:
+            raise SystemExit(f"--unit {item!r}: {info.path.name} has no variable {name!r} (units go by the FMU's "
+                             "names, not ours)")
+        units[name] = unit
+    report = check_role(info, args.role, aliases, probes=args.probes, units=units)
     print(f"{info.path.name} ({info.model_name}, FMI {info.fmi_version}, {info.generation_tool or 'unknown tool'}) "
           f"as role '{args.role}':\n")
     print(report.table())
+    assumed = report.assumption()
+    if assumed:
+        print(f"\nwarning: {assumed} (the role's units); declare other units with --unit FMU_NAME=UNIT "
+              "(in a scenario: [components.NAME] units = {...})", file=sys.stderr)
     if report.ok:
         print(f"\nOK: {info.path.name} can play '{args.role}'.")
         return 0
@@ -222,6 +247,18 @@ def cmd_schema(args: argparse.Namespace) -> int:
         print(f"wrote {args.output}")
     else:
         sys.stdout.write(text)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .orchestrator.scenario import load_scenario, parse_sets
+    from .orchestrator.ssp_export import export_scenario
+
+    scenario = load_scenario(args.scenario, parse_sets(args.sets))
+    out = Path(args.output) if args.output else Path(f"{scenario.name}.ssp")
+    done = export_scenario(scenario, out)
+    print(f"wrote {out} ({len(done.components)} components, {len(done.resources)} FMUs, parameter set "
+          f"{done.parameter_set!r}, step {scenario.step_size:g} s, to t = {scenario.duration:g} s)")
     return 0
 
 
@@ -301,6 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--role", required=True, choices=("eddy", "usv", "uav"), help="the role it should play")
     p.add_argument("--alias", action="append", default=[], metavar="OUR_NAME=FMU_NAME",
                    help="map one of our variable names to the FMU's (repeatable)")
+    p.add_argument("--unit", action="append", default=[], metavar="FMU_NAME=UNIT",
+                   help="the unit of an FMU variable that declares none, e.g. hdg=deg (repeatable; as a scenario's "
+                        "[components.NAME] units)")
     p.add_argument("--probes", type=count(1), default=1, help="eddy role: how many probes it must serve (default 1)")
     p.set_defaults(func=cmd_check)
 
@@ -321,6 +361,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="FILE", default=None, help="write it to FILE instead of stdout")
     p.set_defaults(func=cmd_schema)
 
+    p = sub.add_parser("export", help="write a scenario's system as an SSP archive that other SSP tools run",
+                       description="Write SCENARIO as an SSP 1.0 archive (.ssp): SystemStructure.ssd with the enabled "
+                                   "components, connections and units, the FMUs it uses under resources/, its resolved "
+                                   "parameters bound on each component (parameter set named after the scenario), "
+                                   "start 0, stop = duration and the step size (OSP annotation) in the "
+                                   "DefaultExperiment. E.g. ecos simulate --path NAME.ssp --stepSize H --stopTime T "
+                                   "--parameterSet NAME; seaair simulate NAME.ssp --stop-time T.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
+    p.add_argument("-o", "--output", metavar="FILE.ssp", default=None, help="the archive (default: NAME.ssp)")
+    _sets(p)
+    p.set_defaults(func=cmd_export)
+
     from .report_cli import register as register_report
 
     register_report(sub)
@@ -336,6 +388,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     func: Callable[[argparse.Namespace], int] = args.func
+    import warnings
+
+    # a warning is one line for the user too (the source line Python adds means nothing to them)
+    warnings.formatwarning = lambda message, *rest, **kw: f"seaair: warning: {message}\n"
     previous = _sigterm_as_interrupt()
     try:
         return func(args)

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 from conftest import ROOT
 
-from seaair import batch_cli
+from seaair import cli
 from seaair.batch import (
     BatchError,
     BatchResult,
@@ -127,14 +127,14 @@ def test_bad_grid_names_and_values_stop_the_batch_before_it_runs(tmp_path):
         expand("isotherm-paper", seeds=range(2), grid={"seed": [1, 2]})
     with pytest.raises(BatchError, match="no scenario"):
         expand("no-such-scenario")
-    code = batch_cli.main(["batch", "isotherm-paper", "--grid", "eddy.nope=1,2", "--out", str(tmp_path / "o")])
+    code = cli.main(["batch", "isotherm-paper", "--grid", "eddy.nope=1,2", "--out", str(tmp_path / "o")])
     assert code == 2
     assert not (tmp_path / "o").exists()
 
 
 def test_batch_help_explains_seeds_and_grid(capsys):
     with pytest.raises(SystemExit):
-        batch_cli.main(["batch", "--help"])
+        cli.main(["batch", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "half-open" in text and "cartesian product" in text and "--scheduler" in text
 
@@ -211,7 +211,7 @@ def test_a_run_past_its_timeout_is_killed(tmp_path, partner_usv_fmu):
 
 def test_an_interrupted_batch_resumes_without_redoing_finished_runs(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "seaair.batch_cli", "batch", "isotherm-paper", "--seeds", "0:5",
+    cmd = [sys.executable, "-m", "seaair", "batch", "isotherm-paper", "--seeds", "0:5",
            "--set", "duration=300", "--policy", "contour", "--workers", "1", "--no-report", "-q", "--out", str(out)]
     # its own session, so that SIGINT to its group is a Ctrl-C in a terminal: batch and runs alike
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)

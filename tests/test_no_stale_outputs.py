@@ -227,7 +227,7 @@ def test_a_full_disk_keeps_the_previous_trace_of_run(tmp_path, partner_usv_fmu):
 
 
 def _batch_args(scenario: Path, out: Path, durations: str, seeds: str) -> list[str]:
-    return ["-m", "seaair.batch_cli", "batch", str(scenario), "--grid", f"duration={durations}", "--seeds", seeds,
+    return ["-m", "seaair", "batch", str(scenario), "--grid", f"duration={durations}", "--seeds", seeds,
             "--workers", "1", "--no-report", "-q", "--out", str(out)]
 
 

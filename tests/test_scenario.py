@@ -176,7 +176,7 @@ def test_an_output_is_not_a_parameter(tmp_path):
 @pytest.mark.parametrize("name, value, bounds", [
     ("eddy.noise_std", -0.5, "[0.0, 100.0]"),
     ("usv_0.U_max", 25.0, "[0.0, 20.0]"),
-    ("eddy.profile", 3, "[1.0, 2.0]"),
+    ("eddy.profile", 3, "[1, 2]"),  # an Integer variable: its bounds are integers
 ])
 def test_value_outside_the_fmus_range(tmp_path, name, value, bounds):
     refused(scenario_file(tmp_path, f'[parameters]\n"{name}" = {value}\n'),

@@ -96,3 +96,4 @@ endfunction()
 
 add_foreign_fmu(PartnerUSV partner_usv.c partner_usv.xml 2)
 add_foreign_fmu(Counter3 counter3.c counter3.xml 3)
+add_foreign_fmu(AllTypes3 alltypes3.c alltypes3.xml 3)

@@ -20,7 +20,10 @@
  *                       takes its host process down, for crash isolation);
  *   broken_reset = true: fmi2Reset returns fmi2OK but keeps the vehicle state (the classic exporter bug:
  *                       the lazy "already initialized" flag is not cleared, so re-initialization keeps
- *                       the old position and heading).
+ *                       the old position and heading);
+ *   discard_at_time >= 0: the fmi2DoStep whose step reaches discard_at_time computes up to it and returns
+ *                       fmi2Discard with fmi2Terminated true (an FMU asking to stop, not failing);
+ *                       fmi2LastSuccessfulTime is discard_at_time and a later fmi2DoStep is an error.
  */
 #include <math.h>
 #include <signal.h>
@@ -55,6 +58,7 @@ enum {
     VR_FAIL_AT_TIME = 12,
     VR_CRASH_AT_TIME = 13,
     VR_BROKEN_RESET = 14, /* Boolean */
+    VR_DISCARD_AT_TIME = 15,
 };
 
 /* FMI 2.0 co-simulation states, as bits so that a call can name every state it is allowed in. */
@@ -68,13 +72,14 @@ typedef enum {
 
 typedef struct {
     /* parameters (positions in km, as the model description declares them) */
-    double east0, north0, heading0, speed0, T_heading, T_speed, fail_at_time, crash_at_time;
+    double east0, north0, heading0, speed0, T_heading, T_speed, fail_at_time, crash_at_time, discard_at_time;
     int broken_reset;
     /* inputs */
     double heading_setpoint, speed_setpoint;
     /* state, in SI units inside */
     double east, north, heading, speed, time;
     int seeded; /* state taken from the parameters (done once, at fmi2ExitInitializationMode) */
+    int stopped; /* discard_at_time was reached: the FMU asked to terminate */
 } Model;
 
 typedef struct {
@@ -122,6 +127,7 @@ static void set_defaults(Model *m) {
     m->T_speed = 5.0;
     m->fail_at_time = -1.0;
     m->crash_at_time = -1.0;
+    m->discard_at_time = -1.0;
     m->broken_reset = 0;
     m->heading_setpoint = 0.0;
     m->speed_setpoint = 1.5;
@@ -298,6 +304,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         case VR_T_SPEED: value[i] = m->T_speed; break;
         case VR_FAIL_AT_TIME: value[i] = m->fail_at_time; break;
         case VR_CRASH_AT_TIME: value[i] = m->crash_at_time; break;
+        case VR_DISCARD_AT_TIME: value[i] = m->discard_at_time; break;
         default: return error(c, "fmi2GetReal", "unknown value reference");
         }
     }
@@ -324,6 +331,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         case VR_T_SPEED: m->T_speed = value[i]; break;
         case VR_FAIL_AT_TIME: m->fail_at_time = value[i]; break;
         case VR_CRASH_AT_TIME: m->crash_at_time = value[i]; break;
+        case VR_DISCARD_AT_TIME: m->discard_at_time = value[i]; break;
         default: return error(c, "fmi2SetReal", "unknown or read-only value reference");
         }
     }
@@ -394,6 +402,16 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
               "fmi2DoStep: injected failure: fail_at_time = %g s reached at t = %g s", m->fail_at_time, t);
         return fmi2Error;
     }
+    if (m->stopped) return error(c, "fmi2DoStep", "the FMU asked to terminate (discard_at_time reached)");
+    if (m->discard_at_time >= 0.0 && t + h >= m->discard_at_time - 1e-9) {
+        /* only the part of the step up to discard_at_time is computed, as fmi2Discard means */
+        if (m->discard_at_time > t) advance(m, m->discard_at_time - t);
+        m->time = m->discard_at_time > t ? m->discard_at_time : t;
+        m->stopped = 1;
+        logf_(c, fmi2Discard, "logStatusDiscard", "fmi2DoStep: discard_at_time = %g s reached: terminating",
+              m->discard_at_time);
+        return fmi2Discard;
+    }
     advance(m, h);
     m->time = t + h;
     return fmi2OK;
@@ -427,7 +445,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
     Instance *c = comp;
     if (c == NULL) return fmi2Error;
     if (s != fmi2Terminated) return error(c, "fmi2GetBooleanStatus", "only fmi2Terminated is known");
-    *value = fmi2False; /* the model never asks to stop */
+    *value = c->m.stopped ? fmi2True : fmi2False; /* true once discard_at_time asked to stop */
     return fmi2OK;
 }
 

@@ -35,6 +35,7 @@
   </UnitDefinitions>
   <LogCategories>
     <Category name="logStatusError" description="Errors: rejected calls and values, injected failures"/>
+    <Category name="logStatusDiscard" description="The discard_at_time termination request"/>
   </LogCategories>
   <DefaultExperiment startTime="0" stopTime="100" stepSize="0.1"/>
   <ModelVariables>
@@ -82,6 +83,9 @@
     </ScalarVariable>
     <!-- 15 --><ScalarVariable name="broken_reset" valueReference="14" causality="parameter" variability="fixed" initial="exact" description="Fault injection: fmi2Reset returns fmi2OK but keeps the vehicle state">
       <Boolean start="false"/>
+    </ScalarVariable>
+    <!-- 16 --><ScalarVariable name="discard_at_time" valueReference="15" causality="parameter" variability="fixed" initial="exact" description="Fault injection: the fmi2DoStep reaching discard_at_time returns fmi2Discard with fmi2Terminated true (-1: never)">
+      <Real unit="s" start="-1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -7,6 +7,12 @@ nothing of agents: it takes actions and hands out observations, rewards and info
 Each USV's mission state is one record (UsvState, extended per mission) in `env.vehicles`; a record's
 `reset` starts its episode, so an env has every attribute from `__init__` on. What the FMUs define (speed
 limits, start speed, ...) is read from the scenario or the FMU's start value (`start_value`), never assumed.
+
+Every value read from or written to a component, and every parameter, is in its role's unit
+(orchestrator.roles): `reader` and `writer` convert from and to each FMU's unit (orchestrator.units), at no
+cost where they are the same. Optional USV outputs an FMU lacks read as NaN; the env then derives the yaw
+rate `r` from successive headings (`usv_state`) and reports the metrics it cannot compute as unavailable
+(`unavailable`).
 """
 from __future__ import annotations
 
@@ -18,8 +24,9 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from ..master import Reader, Writer
 from ..scenario import Scenario, ScenarioError
+from ..units import RoleReader, RoleWriter
+from .geometry import wrap
 from .sensing import CompassFilter, TemperatureFilter
 from .settings import per_agent
 
@@ -94,13 +101,19 @@ class MissionEnv(ParallelEnv, Generic[V]):
         # an eddy FMU that does not say where its centre is: the mission takes it where it starts
         self._fixed_centre = None if moving else (float(self.start_value(self.eddy, "x0", "the eddy's centre")),
                                                   float(self.start_value(self.eddy, "y0", "the eddy's centre")))
-        # readers and writers, bound when the first reset has started the FMUs
-        self.usv_reader: Reader | None = None
-        self.probe_reader: Reader | None = None
-        self.sample_reader: Reader | None = None
-        self.centre_reader: Reader | None = None
-        self.usv_writer: Writer | None = None
-        self._field_io: tuple[int, Writer, Reader] | None = None  # the free probes, for true_field
+        # readers and writers (in the roles' units), bound when the first reset has started the FMUs
+        self.usv_reader: RoleReader | None = None
+        self.probe_reader: RoleReader | None = None
+        self.sample_reader: RoleReader | None = None
+        self.centre_reader: RoleReader | None = None
+        self.usv_writer: RoleWriter | None = None
+        self._field_io: tuple[int, RoleWriter, RoleReader] | None = None  # the free probes, for true_field
+        # optional USV outputs an FMU lacks: the yaw rate is derived from headings, the rest is unavailable
+        self.derived_r = [u for u in self.usvs if not self._has(u, "r")]
+        self._yaw: dict[str, tuple[float, float, float]] = {}  # usv -> (time, heading, yaw rate) last derived
+        self.unavailable: dict[str, dict[str, str]] = {
+            u: {out: f"{u} has no output {self._fmu_name(u, out)}" for out in ("energy_used", "soc")
+                if not self._has(u, out)} for u in self.usvs}
         self.vehicles: dict[str, V] = {
             u: self._new_vehicle(name=u, probe=probes[u], direction=1 if d == "ccw" else -1, target_setting=t,
                                  r_max=float(self.start_value(u, "r_max", "the scale of its observed yaw rate")),
@@ -125,6 +138,21 @@ class MissionEnv(ParallelEnv, Generic[V]):
                 f"value; set \"{component}.{name}\" in [parameters], or map '{name}' to the FMU's variable in "
                 f"[components.{component}] aliases")
         return value
+
+    def _fmu_name(self, component: str, name: str) -> str:
+        return self.scenario.component(component).aliases.get(name, name)
+
+    def _has(self, component: str, name: str) -> bool:
+        return self.scenario.unit_conversion(component, name) is not None
+
+    def reader(self, names: list[str]) -> RoleReader:
+        """A reader of "component.variable" names (ours) in the roles' units; absent ones read as NaN."""
+        return RoleReader(self.master, names, [self.scenario.unit_conversion(*n.split(".", 1)) for n in names])
+
+    def writer(self, names: list[str]) -> RoleWriter:
+        """A writer of "component.variable" inputs (ours) taking the roles' units."""
+        return RoleWriter(self.master, names, [self.scenario.unit_conversion(*n.split(".", 1)) or (1.0, 0.0)
+                                               for n in names])
 
     # ---- per-USV views, for callers that read them by agent ----
 
@@ -181,8 +209,8 @@ class MissionEnv(ParallelEnv, Generic[V]):
                 x0 = float(self.start_value(u, "x0", "start_jitter_m moves its start"))
                 y0 = float(self.start_value(u, "y0", "start_jitter_m moves its start"))
                 r, a = jitter * math.sqrt(rng.random()), 2 * math.pi * rng.random()
-                params[f"{u}.x0"] = x0 + r * math.cos(a)
-                params[f"{u}.y0"] = y0 + r * math.sin(a)
+                params[f"{u}.x0"] = self.scenario.fmu_value(u, "x0", x0 + r * math.cos(a))
+                params[f"{u}.y0"] = self.scenario.fmu_value(u, "y0", y0 + r * math.sin(a))
         return params
 
     def _begin_episode(self, seed: int | None) -> None:
@@ -199,20 +227,20 @@ class MissionEnv(ParallelEnv, Generic[V]):
             self._bind()
         self.master.reset(params)
         self._events = []
+        self._yaw.clear()
 
     def _bind(self) -> None:
         e, probes = self.eddy, [v.probe for v in self.vehicles.values()]
-        self.usv_reader = self.master.reader([f"{u}.{v}" for u in self.usvs for v in USV_OUTPUTS])
-        self.probe_reader = self.master.reader([f"{e}.probe[{p}].{v}" for p in probes for v in PROBE_OUTPUTS])
-        self.sample_reader = self.master.reader([f"{e}.probe[{p}].T" for p in probes]
-                                                + [f"{u}.psi" for u in self.usvs])
+        self.usv_reader = self.reader([f"{u}.{v}" for u in self.usvs for v in USV_OUTPUTS])
+        self.probe_reader = self.reader([f"{e}.probe[{p}].{v}" for p in probes for v in PROBE_OUTPUTS])
+        self.sample_reader = self.reader([f"{e}.probe[{p}].T" for p in probes] + [f"{u}.psi" for u in self.usvs])
         if self._fixed_centre is None:
-            self.centre_reader = self.master.reader([f"{e}.{n}" for n in CENTRE_OUTPUTS])
-        self.usv_writer = self.master.writer([f"{u}.{v}" for u in self.usvs for v in ("psi_cmd", "U_cmd")])
+            self.centre_reader = self.reader([f"{e}.{n}" for n in CENTRE_OUTPUTS])
+        self.usv_writer = self.writer([f"{u}.{v}" for u in self.usvs for v in ("psi_cmd", "U_cmd")])
         free = self.free_probes()
         if free:
-            self._field_io = (len(free), self.master.writer([f"{e}.probe[{i}].{c}" for i in free for c in ("x", "y")]),
-                              self.master.reader([f"{e}.probe[{i}].T_true" for i in free]))
+            self._field_io = (len(free), self.writer([f"{e}.probe[{i}].{c}" for i in free for c in ("x", "y")]),
+                              self.reader([f"{e}.probe[{i}].T_true" for i in free]))
         self._bind_mission()
 
     def write_commands(self) -> None:
@@ -225,7 +253,24 @@ class MissionEnv(ParallelEnv, Generic[V]):
     def usv_state(self) -> dict[str, dict[str, float]]:
         vals = self.usv_reader.read()
         k = len(USV_OUTPUTS)
-        return {u: dict(zip(USV_OUTPUTS, vals[i * k:(i + 1) * k].tolist())) for i, u in enumerate(self.usvs)}
+        out = {u: dict(zip(USV_OUTPUTS, vals[i * k:(i + 1) * k].tolist())) for i, u in enumerate(self.usvs)}
+        for u in self.derived_r:
+            out[u]["r"] = self._yaw_rate(u, out[u]["psi"])
+        return out
+
+    def _yaw_rate(self, u: str, psi: float) -> float:
+        """An FMU without a yaw-rate output: the mean rate since the last reading at an earlier time (a
+        decision, or a step where the env reads every step), wrapped; 0 at an episode's first reading."""
+        t = self.master.time
+        last = self._yaw.get(u)
+        if last is None:
+            r = 0.0
+        elif t > last[0]:
+            r = wrap(psi - last[1]) / (t - last[0])
+        else:
+            return last[2]
+        self._yaw[u] = (t, psi, r)
+        return r
 
     def probe_state(self) -> dict[str, dict[str, float]]:
         vals = self.probe_reader.read()
@@ -251,9 +296,9 @@ class MissionEnv(ParallelEnv, Generic[V]):
         filters = [v.filter for v in self.vehicles.values()]
         n = len(filters)
         for _ in range(self.steps_per_decision):
-            if self.master.tick >= self.max_ticks:
+            if self.truncated_now:
                 break
-            self.master.step()
+            more = self.master.step()  # False: an FMU asked to end the simulation (master.terminated)
             if self.master.tick % self.sample_every == 0:
                 vals = self.sample_reader.read()
                 for i, f in enumerate(filters):
@@ -262,10 +307,15 @@ class MissionEnv(ParallelEnv, Generic[V]):
                 on_step()
             for observer in self.observers:
                 observer(self.master.time)
+            if not more:
+                stop = self.master.terminated
+                self.emit("terminated", stop.message(), component=stop.component, time=stop.time)
+                break
 
     @property
     def truncated_now(self) -> bool:
-        return self.master.tick >= self.max_ticks
+        """The episode's time is up, or an FMU asked to end the simulation: every agent is truncated."""
+        return self.master.tick >= self.max_ticks or self.master.terminated is not None
 
     # ---- events ----
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 # agent index, time [s], x, y [m], speed [cm/s], phase, state of charge [%], data left [%]
 REPORT = struct.Struct("<BIffHBBB")
+SOC_UNKNOWN = 255  # the charge byte of a vehicle whose FMU reports no state of charge
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,8 @@ class Report:
 
 def encode(r: Report, limit: int = 70) -> bytes:
     data = REPORT.pack(r.agent, int(round(r.time)), r.x, r.y, int(min(max(r.speed, 0.0), 655.35) * 100 + 0.5),
-                       int(r.phase) & 0xFF, int(round(min(max(r.soc, 0.0), 1.0) * 100)),
+                       int(r.phase) & 0xFF,
+                       SOC_UNKNOWN if math.isnan(r.soc) else int(round(min(max(r.soc, 0.0), 1.0) * 100)),
                        int(round(min(max(r.data_left, 0.0), 1.0) * 100)))
     if len(data) > limit:
         raise ValueError(f"a report of {len(data)} bytes does not fit a {limit}-byte BeiDou message")
@@ -37,7 +39,8 @@ def encode(r: Report, limit: int = 70) -> bytes:
 
 def decode(data: bytes) -> Report:
     agent, t, x, y, cms, phase, soc, left = REPORT.unpack(data)
-    return Report(agent, float(t), float(x), float(y), cms / 100.0, phase, soc / 100.0, left / 100.0)
+    return Report(agent, float(t), float(x), float(y), cms / 100.0, phase,
+                  math.nan if soc == SOC_UNKNOWN else soc / 100.0, left / 100.0)
 
 
 class BeidouSchedule:

@@ -177,15 +177,33 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
             v.path.append((st["x"], st["y"]))
             v.prev.x, v.prev.y, v.prev.tangent, v.prev.U = st["x"], st["y"], truth["tangent"], st["U"]
             if terms[u] or truncs[u]:
-                infos[u]["metrics"] = v.metrics.result()
+                infos[u]["metrics"] = self._metrics(v)
         self.agents = [u for u in self.agents if not (terms[u] or truncs[u])]
         if not self.agents:
-            summary_all = mean_over([v.metrics.result() for v in self.vehicles.values()])
+            results = [self._metrics(v) for v in self.vehicles.values()]
+            summary_all = mean_over(results)
+            unavailable: dict[str, str] = {}
+            for r in results:
+                for key, why in r.get("metrics_unavailable", {}).items():
+                    unavailable[key] = f"{unavailable[key]}; {why}" if key in unavailable else why
+            if unavailable:  # a mean over the USVs that have it would pass for the fleet's: none at all
+                summary_all.update(dict.fromkeys(unavailable))
+                summary_all["metrics_unavailable"] = unavailable
             for u in infos:
                 infos[u]["episode_metrics"] = summary_all
         return obs, rewards, terms, truncs, infos
 
     # ---- pieces ----
+
+    def _metrics(self, v: IsothermUsv) -> dict[str, Any]:
+        """One USV's episode metrics; one its FMU gives no data for is None, with the reason under
+        `metrics_unavailable`."""
+        m: dict[str, Any] = v.metrics.result()
+        missing = self.unavailable[v.name]
+        if "energy_used" in missing:
+            m["energy_wh"] = None
+            m["metrics_unavailable"] = {"energy_wh": missing["energy_used"]}
+        return m
 
     def _K(self, v: IsothermUsv, T: float) -> float:
         return float(np.clip((T - v.T_lo) / (v.T_hi - v.T_lo), 0.0, 1.0))

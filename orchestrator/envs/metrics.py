@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +47,14 @@ class TrackingMetrics:
         }
 
 
-def mean_over(results: list[dict[str, float]]) -> dict[str, float]:
-    """Average each metric over agents, ignoring NaN (an agent that never acquired has no error)."""
+def mean_over(results: list[dict[str, Any]]) -> dict[str, float]:
+    """Average each metric over agents, ignoring NaN and None (an agent that never acquired has no error);
+    tables (such as metrics_unavailable) are left out."""
     out = {}
     for key in results[0] if results else []:
-        vals = np.array([r[key] for r in results], dtype=float)
+        if any(isinstance(r.get(key), dict) for r in results):
+            continue
+        vals = np.array([r.get(key) for r in results], dtype=float)
         finite = vals[np.isfinite(vals)]
         out[key] = float(finite.mean()) if finite.size else math.nan
     return out

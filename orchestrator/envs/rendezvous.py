@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from ..master import Reader, Writer
 from ..scenario import Scenario, ScenarioError
+from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv, UsvState
 from .comms import BeidouSchedule, DataLink, Report, decode, encode
@@ -129,10 +129,10 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.link = DataLink(self.usvs, settings.d_max, settings.link_rate, settings.data_volume)
         self._last_msg_time = -1.0
         self.lower_bound_m = math.nan
-        self.uav_reader: Reader | None = None  # bound with the others (MissionEnv._bind)
-        self.uav_speed: Writer | None = None
-        self.uav_launch: Writer | None = None
-        self.uav_turn: Writer | None = None
+        self.uav_reader: RoleReader | None = None  # bound with the others (MissionEnv._bind), in the role's units
+        self.uav_speed: RoleWriter | None = None
+        self.uav_launch: RoleWriter | None = None
+        self.uav_turn: RoleWriter | None = None
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
@@ -159,11 +159,11 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         return spaces.Box(-1.0, 1.0, shape=(1 if agent == self.uav else 2,), dtype=np.float32)
 
     def _bind_mission(self) -> None:
-        self.uav_reader = self.master.reader([f"{self.uav}.{v}" for v in UAV_OUTPUTS])
-        self.uav_speed = self.master.writer([f"{self.uav}.V_cmd"])
-        self.uav_launch = self.master.writer([f"{self.uav}.launch"])
+        self.uav_reader = self.reader([f"{self.uav}.{v}" for v in UAV_OUTPUTS])
+        self.uav_speed = self.writer([f"{self.uav}.V_cmd"])
+        self.uav_launch = self.writer([f"{self.uav}.launch"])
         comp = self.master.components[self.uav]
-        self.uav_turn = (self.master.writer([f"{self.uav}.turn_back"])
+        self.uav_turn = (self.writer([f"{self.uav}.turn_back"])
                          if comp.fmu_name("turn_back") in comp.info.variables else None)
 
     def uav_state(self) -> dict[str, float]:
