@@ -74,14 +74,16 @@ def load_policy(policy: str, env: Any) -> Any:
     return load(policy, env)
 
 
-def simulate(source: str | Path, *, stop_time: float = 10.0, step_size: float | None = None,
-             sets: Mapping[str, Any] | None = None) -> dict[str, list[float]]:
+def simulate(source: str | Path, *, stop_time: float | None = None, step_size: float | None = None,
+             start_time: float | None = None, sets: Mapping[str, Any] | None = None) -> dict[str, list[float]]:
     """Plain co-simulation of an .fmu or an .ssd/.ssp system: {"time": [...], output: [...]} at every
-    communication point, t = 0 included (what `seaair simulate` writes as CSV)."""
+    communication point, the start included (what `seaair simulate` writes as CSV). Times not given come
+    from the default experiment."""
     from .orchestrator.simulate import build_master, output_names
     from .orchestrator.simulate import simulate as run_sim
 
-    master, qualified = build_master(source, step_size=step_size, stop_time=stop_time, sets=dict(sets or {}))
+    master, qualified = build_master(source, step_size=step_size, stop_time=stop_time, start_time=start_time,
+                                     sets=dict(sets or {}))
     names, columns = output_names(master, qualified)
     out: dict[str, list[float]] = {"time": [], **{c: [] for c in columns}}
 
@@ -91,7 +93,7 @@ def simulate(source: str | Path, *, stop_time: float = 10.0, step_size: float | 
             out[c].append(float(x))
 
     try:
-        run_sim(master, stop_time, names, row)
+        run_sim(master, names, row)
     finally:
         master.close()
     return out

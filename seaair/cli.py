@@ -23,6 +23,7 @@ def _sets(p: argparse.ArgumentParser) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .orchestrator.scenario import parse_sets
     from .orchestrator.simulate import (
+        InputTable,
         build_master,
         column_kinds,
         output_names,
@@ -32,17 +33,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
 
     sets = parse_sets(args.sets)
-    master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time, sets=sets)
+    master, qualified = build_master(args.source, step_size=args.step_size, stop_time=args.stop_time,
+                                     start_time=args.start_time, sets=sets)
     names, columns = output_names(master, qualified)
+    inputs = InputTable(args.input, master, qualified) if args.input else None
     out = Path(args.output) if args.output else Path(f"{Path(args.source).stem}.csv")
     error = None
     try:
         if out.suffix == ".mcap":
-            error = simulate_to_trace(master, args.source, args.stop_time, out, sets)
+            error = simulate_to_trace(master, args.source, out, sets, inputs)
         else:
             row, close = write_csv(out, columns, column_kinds(master, names))
             try:
-                simulate(master, args.stop_time, names, row)
+                simulate(master, names, row, inputs)
             finally:
                 close()
     finally:
@@ -51,7 +54,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"seaair: error: {error}; the trace {out} holds the steps before it", file=sys.stderr)
         return 1
     stop = master.terminated
-    end = f"t = {stop.time:g} s, where {stop.message()}" if stop else f"t = {args.stop_time:g} s"
+    end = f"t = {stop.time:g} s, where {stop.message()}" if stop else f"t = {master.stop_time:g} s"
     print(f"wrote {out} ({len(columns)} outputs, step {master.step_size:g} s, to {end})")
     return 0
 
@@ -274,9 +277,16 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Plain co-simulation of an FMU or an SSP system (.ssd/.ssp): inputs at their "
                                    "start values, every output at every communication point, t = 0 included.")
     p.add_argument("source", metavar="FMU_OR_SSD", help="an .fmu, .ssd or .ssp file")
-    p.add_argument("--stop-time", type=seconds, default=10.0, metavar="T", help="end time [s] (default 10)")
+    p.add_argument("--start-time", type=float, default=None, metavar="T0",
+                   help="start time [s] (default: the default experiment's, else 0)")
+    p.add_argument("--stop-time", type=seconds, default=None, metavar="T",
+                   help="end time [s] (default: the FMU's or system's default experiment, else start + 10)")
     p.add_argument("--step-size", type=seconds, default=None, metavar="H",
-                   help="communication step [s] (default: the FMU's default experiment step; required for systems)")
+                   help="communication step [s] (default: the default experiment's; a system without one needs it)")
+    p.add_argument("--input", metavar="FILE.csv", default=None,
+                   help="input values over time (fmpy's convention: a time column, then one column per input, "
+                        "named as the FMU names it or component.variable for a system; reals interpolated, "
+                        "integers and booleans held)")
     p.add_argument("-o", "--output", metavar="out.csv|out.mcap",
                    help="CSV (columns: time, then every output) or MCAP trace (default: SOURCE.csv)")
     _sets(p)

@@ -43,7 +43,8 @@ def assert_same_as_fmpy(path: Path, ref: np.ndarray, fmu: Path, *, exact: bool) 
 
 
 def test_seaair_simulate_usv_equals_fmpy(tmp_path):
-    """The installed command, defaults only: the FMU's default step (0.1 s) to t = 10 s, start values.
+    """The installed command, defaults only: the FMU's default experiment (0 to 600 s, step 0.1 s), start
+    values - what fmpy.simulate_fmu does with no times given.
 
     fmpy steps by the difference of two rounded communication points, (n+1)h - nh, which for h = 0.1 is
     off h by an ulp now and then; the master steps by exactly h. So the values agree to rounding here,
@@ -51,11 +52,12 @@ def test_seaair_simulate_usv_equals_fmpy(tmp_path):
     seaair = Path(sys.executable).with_name("seaair")
     cmd = [str(seaair)] if seaair.exists() else [sys.executable, "-m", "seaair"]
     fmu = built_fmu("USV")
-    done = subprocess.run([*cmd, "simulate", str(fmu)], cwd=tmp_path, capture_output=True, text=True,
-                          )
+    done = subprocess.run([*cmd, "simulate", str(fmu)], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert "wrote USV.csv (9 outputs, step 0.1 s, to t = 10 s)" in done.stdout
-    assert_same_as_fmpy(tmp_path / "USV.csv", reference(fmu, 0.1, 10.0, {}), fmu, exact=False)
+    assert "wrote USV.csv (9 outputs, step 0.1 s, to t = 600 s)" in done.stdout
+    ref = fmpy.simulate_fmu(str(fmu), output_interval=0.1)  # fmpy's defaults: the same default experiment
+    assert ref["time"][-1] == pytest.approx(600.0)
+    assert_same_as_fmpy(tmp_path / "USV.csv", ref, fmu, exact=False)
 
 
 def test_simulate_usv_with_set_inputs_equals_fmpy_bit_for_bit(tmp_path):
@@ -122,7 +124,7 @@ def test_simulate_a_system_qualifies_the_columns(tmp_path):
 def test_simulate_a_system_needs_a_step_size(tmp_path, capsys):
     ssd = ROOT / "scenarios" / "systems" / "isotherm.ssd"
     assert cli.main(["simulate", str(ssd), "-o", str(tmp_path / "x.csv")]) == 2
-    assert "a system needs --step-size" in capsys.readouterr().err
+    assert "give --step-size, since the system's ssd:DefaultExperiment gives none" in capsys.readouterr().err
     argv = ["simulate", str(ssd), "--step-size", "1", "--set", "boat.x0=1", "-o", str(tmp_path / "x.csv")]
     assert cli.main(argv) == 2
     assert "the system has no component 'boat'" in capsys.readouterr().err

@@ -63,7 +63,7 @@ def run_master(source: Path, stop_time: float, step_size: float | None = None) -
     names, _ = output_names(master, qualified)
     rows: list[list[float]] = []
     try:
-        simulate(master, stop_time, names, lambda t, v: rows.append([t, *v.tolist()]))
+        simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
     finally:
         master.close()
     return names, np.array(rows)
@@ -172,7 +172,7 @@ def test_ecos_runs_the_archive_as_seaair_does(exported):
     names, _ = output_names(master, qualified)
     rows: list[list[float]] = []
     try:
-        simulate(master, HORIZON, names, lambda t, v: rows.append([t, *v.tolist()]))
+        simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
     finally:
         master.close()
     ours = np.array(rows)
@@ -224,7 +224,7 @@ def test_a_partner_fmu_is_exported_with_its_own_names(partner_usv_fmu, tmp_path)
     names, _ = output_names(master, True)
     rows: list[list[float]] = []
     try:
-        simulate(master, scenario.duration, names, lambda t, v: rows.append([t, *v.tolist()]))
+        simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
     finally:
         master.close()
     ours = np.array(rows)
