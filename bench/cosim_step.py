@@ -9,11 +9,15 @@ System: the rendezvous-paper scenario (eddy, usv_0..2, uav_0: 5 FMUs, 14 connect
   source component, one fmi2SetReal per target component, value references in prepared c_uint arrays),
   in a plain Python loop with no master logic (values go from output to input buffers by pointer, no
   copy). Its trajectory is checked to be the master's, so both do the same work.
-- ratio: master time per step / raw time per step.
+- native master: the same, with the compiled loop (orchestrator/native_loop.py, fmus/loop/seaair_loop.c);
+  its final values are checked to be the Python master's bit for bit.
+- ratio: master time per step / raw time per step; native_over_python: native / Python master time per step.
 - reset: median ms of Master.reset() per episode for each strategy (snapshot, reset, reinstantiate),
   after the one-time check of the strategy against a fresh instance.
 
-Every timing is repeated and the median reported; everything runs in this one thread.
+Timings are process CPU time (time.process_time); the contenders are timed in interleaved rounds (raw,
+Python master, native master) and the median is reported with min/max (spread_us_per_step); everything
+runs in this one thread.
 Prints JSON and writes it to bench/results/cosim_step.json.
 
     .venv/bin/python bench/cosim_step.py [--steps N] [--repeats R] [--profile]
@@ -53,52 +57,67 @@ RESULT = ROOT / "bench" / "results" / "cosim_step.json"
 
 
 def timed(fn, repeats: int) -> list[float]:
+    """Process CPU time (time.process_time) of each of `repeats` calls: what the loop costs this process,
+    not what other processes on the machine take from it."""
     out = []
     for _ in range(repeats):
         gc.collect()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        out.append(time.perf_counter() - t0)
+        out.append(time.process_time() - t0)
     return out
+
+
+def spread(values: list[float]) -> dict:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
 # ---- the master -----------------------------------------------------------------------------------------
 
 
-def bench_master(steps: int, repeats: int) -> dict:
-    scenario = load_scenario(SCENARIO)
-    master = scenario.master()
-    master.start()
-    master.step(200)  # warm up
-    master.reset()  # the one-time reset check, outside the timings
+class MasterContender:
+    """`Master.step()` once per step and `Master.step(n)` in one call, with the Python or the compiled loop."""
 
-    def one_at_a_time():
-        step = master.step
-        for _ in range(steps):
-            step()
+    def __init__(self, steps: int, native: bool):
+        self.steps, self.native = steps, native
+        self.scenario = load_scenario(SCENARIO)
+        self.master = self.scenario.master(native=native)
+        self.master.start()
+        self.master.step(200)  # warm up
+        self.master.reset()  # the one-time reset check, outside the timings
+        self.per_call: list[float] = []
+        self.per_batch: list[float] = []
 
-    def in_one_call():
+    def round(self) -> None:
+        master, steps = self.master, self.steps
+
+        def one_at_a_time():
+            step = master.step
+            for _ in range(steps):
+                step()
+
+        master.reset()
+        self.per_call += timed(one_at_a_time, 1)
+        master.reset()
+        self.per_batch += timed(lambda: master.step(steps), 1)
+
+    def finish(self) -> dict:
+        master, steps = self.master, self.steps
+        master.reset()
         master.step(steps)
-
-    per_call, per_batch = [], []
-    for _ in range(repeats):
-        master.reset()
-        per_call += timed(one_at_a_time, 1)
-        master.reset()
-        per_batch += timed(in_one_call, 1)
-    master.reset()
-    master.step(steps)
-    final = master.get(_watched(scenario))
-    master.close()
-    call_s = statistics.median(per_call) / steps
-    batch_s = statistics.median(per_batch) / steps
-    return {
-        "step_per_call": {"us_per_step": call_s * 1e6, "steps_per_s": 1.0 / call_s,
-                          "repeats_us_per_step": [t / steps * 1e6 for t in per_call]},
-        "step_n_in_one_call": {"us_per_step": batch_s * 1e6, "steps_per_s": 1.0 / batch_s,
-                               "repeats_us_per_step": [t / steps * 1e6 for t in per_batch]},
-        "final": final,
-    }
+        final = master.get(_watched(self.scenario))
+        used = type(master._native).__name__ if master._native else "python"
+        master.close()
+        call_s = statistics.median(self.per_call) / steps
+        batch_s = statistics.median(self.per_batch) / steps
+        return {
+            "loop": used,
+            "step_per_call": {"us_per_step": call_s * 1e6, "steps_per_s": 1.0 / call_s,
+                              "repeats_us_per_step": [t / steps * 1e6 for t in self.per_call]},
+            "step_n_in_one_call": {"us_per_step": batch_s * 1e6, "steps_per_s": 1.0 / batch_s,
+                                   "repeats_us_per_step": [t / steps * 1e6 for t in self.per_batch]},
+            "final": final,
+        }
 
 
 def _watched(scenario) -> list[str]:
@@ -165,7 +184,7 @@ class RawFmu:
         return (ctypes.c_uint * len(names))(*[self.vr[n] for n in names])
 
 
-def bench_raw(steps: int, repeats: int) -> dict:
+def bench_raw(steps: int, repeats: int, between=lambda: None) -> dict:
     scenario = load_scenario(SCENARIO)
     h = scenario.step_size
     tmp = Path(tempfile.mkdtemp(prefix="seaair-bench-raw-"))
@@ -262,7 +281,10 @@ def bench_raw(steps: int, repeats: int) -> dict:
             buf = (ctypes.c_double * len(names))()
             f.ok(f.lib.fmi2GetReal(f.c, f.vrs(names), len(names), buf), "fmi2GetReal")
             final.update({f"{spec.name}.{n}": x for n, x in zip(names, buf)})
-        times = timed(lambda: run(steps), repeats)
+        times = []
+        for _ in range(repeats):  # rounds: `between` times the other contenders in between
+            times += timed(lambda: run(steps), 1)
+            between()
     finally:
         for f in fmus.values():
             f.lib.fmi2FreeInstance(f.c)
@@ -317,11 +339,22 @@ def main(argv: list[str] | None = None) -> int:
         pstats.Stats(prof, stream=sys.stderr).sort_stats("tottime").print_stats(15)
 
     scenario = load_scenario(SCENARIO)
-    master = bench_master(args.steps, args.repeats)
-    raw = bench_raw(args.steps, args.repeats)
+    # Interleaved rounds: each round times the raw floor, then the Python master, then the native master.
+    contenders = {"python": MasterContender(args.steps, native=False),
+                  "native": MasterContender(args.steps, native=True)}
+
+    def between():
+        for c in contenders.values():
+            c.round()
+
+    raw = bench_raw(args.steps, args.repeats, between)
+    master, native = contenders["python"].finish(), contenders["native"].finish()
     same = all(np.float64(master["final"][k]) == np.float64(raw["final"][k]) for k in raw["final"])
+    same_native = all(np.float64(master["final"][k]).tobytes() == np.float64(native["final"][k]).tobytes()
+                      for k in master["final"])
     per_call = master["step_per_call"]
     ratio = per_call["us_per_step"] / raw["us_per_step"]
+    nat_call, nat_batch = native["step_per_call"], native["step_n_in_one_call"]
     result = {
         "benchmark": "cosim_step",
         "system": f"{SCENARIO}: {len(scenario.components)} FMUs ({', '.join(c.name for c in scenario.components)}), "
@@ -336,12 +369,29 @@ def main(argv: list[str] | None = None) -> int:
         "ratio": ratio,
         "ratio_step_n": master["step_n_in_one_call"]["us_per_step"] / raw["us_per_step"],
         "same_trajectory_as_raw": bool(same),
+        "native_master": {"loop": native["loop"], **{k: nat_call[k] for k in ("steps_per_s", "us_per_step")}},
+        "native_master_step_n": {k: nat_batch[k] for k in ("steps_per_s", "us_per_step")},
+        # time per step, native master over Python master (below 1: the native loop is faster)
+        "native_over_python": nat_call["us_per_step"] / per_call["us_per_step"],
+        "native_over_python_step_n": nat_batch["us_per_step"] / master["step_n_in_one_call"]["us_per_step"],
+        "native_over_raw_floor": nat_call["us_per_step"] / raw["us_per_step"],
+        "native_step_n_over_raw_floor": nat_batch["us_per_step"] / raw["us_per_step"],
+        "native_bit_identical_to_python": bool(same_native),
+        "spread_us_per_step": {
+            "master": spread(per_call["repeats_us_per_step"]),
+            "master_step_n": spread(master["step_n_in_one_call"]["repeats_us_per_step"]),
+            "native_master": spread(nat_call["repeats_us_per_step"]),
+            "native_master_step_n": spread(nat_batch["repeats_us_per_step"]),
+            "raw_floor": spread(raw["repeats_us_per_step"])},
+        "timer": "time.process_time (process CPU time), median of the rounds; rounds interleave the contenders",
         "reset_ms_per_episode": {k: v["median_ms"] for k, v in bench_reset(args.reset_repeats).items()},
         "targets": {"ratio_max": TARGET_RATIO, "steps_per_s_min": TARGET_STEPS_PER_S,
                     "ratio_met": ratio <= TARGET_RATIO,
                     "steps_per_s_met": per_call["steps_per_s"] >= TARGET_STEPS_PER_S},
         "repeats_us_per_step": {"master": per_call["repeats_us_per_step"],
                                 "master_step_n": master["step_n_in_one_call"]["repeats_us_per_step"],
+                                "native_master": nat_call["repeats_us_per_step"],
+                                "native_master_step_n": nat_batch["repeats_us_per_step"],
                                 "raw_floor": raw["repeats_us_per_step"]},
         "machine": {"python": platform.python_version(), "implementation": platform.python_implementation(),
                     "platform": platform.platform(), "processor": platform.processor() or platform.machine(),

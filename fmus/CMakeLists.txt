@@ -106,6 +106,18 @@ add_fmu(USV usv/usv.c)
 add_fmu(Eddy eddy/eddy.c)
 add_fmu(UAV uav/uav.c)
 
+# The compiled stepping loop (orchestrator/native_loop.py): a plain shared library, libseaair_loop.so, beside
+# the model FMUs (FMU_OUTPUT_DIR; in a wheel SEAAIR_FMU_INSTALL_DIR), where the master looks for it. No FMA
+# contraction: its arithmetic must be the Python master's, bit for bit.
+add_library(seaair_loop SHARED loop/seaair_loop.c)
+target_include_directories(seaair_loop PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/loop ${FMI_HEADERS_DIR})
+target_compile_options(seaair_loop PRIVATE -ffp-contract=off)
+target_link_libraries(seaair_loop PRIVATE m)
+set_target_properties(seaair_loop PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${FMU_OUTPUT_DIR})
+if(SEAAIR_INSTALL_FMUS)
+  install(TARGETS seaair_loop LIBRARY DESTINATION ${SEAAIR_FMU_INSTALL_DIR})
+endif()
+
 # Test fixtures (a partner-style FMI 2.0 USV with fault injection, a minimal FMI 3.0 FMU), packaged apart
 # into TEST_FMU_OUTPUT_DIR: see testing/CMakeLists.txt. They are not models and are not shipped.
 option(SEAAIR_TEST_FMUS "Also build the test-fixture FMUs of fmus/testing into TEST_FMU_OUTPUT_DIR" ON)

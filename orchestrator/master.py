@@ -34,7 +34,9 @@ from typing import Protocol
 
 import numpy as np
 
+from . import native_loop
 from .fmu import FmuError, FmuInfo, Instance, Port, Variable, describe, unit_conversion
+from .outcomes import MasterError, Termination, element_name
 from .scenario_schema import MAX_STEPS
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -59,10 +61,6 @@ class ComponentSpec:
     parameters: dict[str, float | int | bool] = field(default_factory=dict)
     aliases: dict[str, str] = field(default_factory=dict)  # our name -> the FMU's name
     decimation: int = 1
-
-
-class MasterError(RuntimeError):
-    pass
 
 
 def split_name(qualified: str) -> tuple[str, str]:
@@ -109,20 +107,6 @@ class Component:
         inst = Instance(self.info, self.name)
         inst.instantiate()
         return inst
-
-
-@dataclass(frozen=True)
-class Termination:
-    """An FMU asked to end the simulation, and the master stopped at the communication point `time`."""
-
-    component: str  # the (first) component that asked
-    time: float  # the communication point the master stopped at [s]
-    reason: str  # what the FMU did, e.g. "fmi3DoStep set terminateSimulation in the step from t = 8.5"
-    others: tuple[str, ...] = ()  # components that asked in the same step too
-
-    def message(self) -> str:
-        also = f" (and {', '.join(self.others)})" if self.others else ""
-        return f"{self.component}{also} asked to terminate the simulation at t = {self.time:g} s: {self.reason}"
 
 
 @dataclass
@@ -219,6 +203,7 @@ class Master:
         stop_time: float | None = None,
         algorithm: str = "jacobi",
         reset_strategy: str | None = None,
+        native: bool | None = None,
     ):
         if algorithm not in ALGORITHMS:
             raise MasterError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
@@ -247,6 +232,10 @@ class Master:
         # Where a supervising process can see which component is in a call when the process dies (a
         # segfault in native code): int32 slot 0 = 1 + the component's index in `order`, 0 = none.
         self.marker: memoryview | None = None
+        # The compiled loop (orchestrator/native_loop.py) when the system allows it; SEAAIR_NATIVE_LOOP=0 or
+        # native=False keeps the Python loop below. Same results bit for bit either way.
+        self.native = native_loop.enabled_by_environment() if native is None else bool(native)
+        self._native: native_loop.NativeLoop | None | bool = None  # None: not built yet; False: not usable
 
     # ---- structure ----
 
@@ -415,6 +404,7 @@ class Master:
         self._feeds = {c: sorted({lk.dst for lk in self._links if lk.src == c}, key=self.order.index)
                        for c in self._components}
         self._passthrough = [lk for lk in self._links if lk.kind in ("string", "binary")]
+        self._native = None  # new ports: the compiled loop's tables are built again at the next step
 
     def _read_sources(self, names: Iterable[str]) -> None:
         for c in names:
@@ -426,7 +416,7 @@ class Master:
                         # A NaN or inf passed on would be blamed on whoever reads it: name its producer here.
                         if not np.isfinite(values).all():
                             bad = next(i for i, x in enumerate(values) if not np.isfinite(x))
-                            raise MasterError(f"{c}: output {_element_name(port, bad)} is {values[bad]} at "
+                            raise MasterError(f"{c}: output {element_name(port, bad)} is {values[bad]} at "
                                               f"t = {self.time:g} s (the FMU returned a non-finite value)")
                         self._src_values[sl] = values
 
@@ -496,6 +486,12 @@ class Master:
         stands at its communication point (`time`), and `terminated` says who asked and why."""
         if self.terminated is not None:
             raise MasterError(f"the simulation has ended: {self.terminated.message()}; reset() to run again")
+        if self.native:
+            native = self._native
+            if native is None and self.started:
+                native = self._native = native_loop.build(self) or False
+            if native and native.usable():
+                return native.do_steps(n)
         h = self.step_size
         marker = self.marker
         for _ in range(n):
@@ -670,14 +666,6 @@ class Master:
 
 def _a(word: str) -> str:
     return f"{'an' if word[0] in 'aeiou' else 'a'} {word}"
-
-
-def _element_name(port: Port, element: int) -> str:
-    """The variable (and for an array the element, row-major) holding a port's buffer element."""
-    for v, start in zip(port.variables, port.offsets):
-        if element < start + v.size:
-            return v.name if not v.shape else f"{v.name}[{element - start}]"
-    return f"#{element}"
 
 
 def _check_timing(step_size: float, start_time: float, stop_time: float | None) -> None:

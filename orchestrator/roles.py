@@ -111,6 +111,9 @@ UAV = [
     _parameter("V_min", "m/s", "mission 2: range of the speed action"),
     _parameter("V_max", "m/s", "mission 2: range of the speed action"),
     _parameter("E_bat", "Wh", "mission 2: scale of the energy reward"),
+    # boolean: no unit (not a _parameter); listed because mission 2 reads it, so aliases may name it
+    Requirement("return_home", "parameter", "boolean", required=False,
+                purpose="mission 2: lands where it took off (else at return_x, return_y)"),
     _parameter("return_x", "m", "mission 2: where it lands (return_home false)"),
     _parameter("return_y", "m", "mission 2: where it lands (return_home false)"),
     _parameter("c1", None, "mission 2: cruise power P = c1 V^3 + c2 / V (in the FMU's units)"),

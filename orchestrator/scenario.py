@@ -20,21 +20,28 @@ duration, seed and a mission block, validated and resolved into what the master 
     [mission]                             # read by orchestrator.envs
     kind = "isotherm"
 
+A file may extend another (`extends = "rendezvous-paper"`, a shipped name or a path relative to the file):
+it is that scenario with this file's keys merged in, table by table and key by key (this file wins; its
+`name` is its own). Relative paths stay relative to the file that wrote them.
+
 Values the scenario gives for a role's variables (parameters by our names) are in the role's units
 (orchestrator.roles); the master gets them in the FMU's (orchestrator.units). Every error names the file, the
-key and what was expected. The file's shape (keys, types) is declared in
-orchestrator.scenario_schema, which also exports it as JSON Schema; this module checks what needs the system
-file and the FMUs: files exist, pinned hashes, role contracts, parameters against the FMU's variables.
+key and what was expected (of a merged scenario: the file that wrote the key), and every problem of the
+components (aliases, units, role contracts, parameters) is listed in one refusal. The file's shape (keys,
+types) is declared in orchestrator.scenario_schema, which also exports it as JSON Schema; this module checks
+what needs the system file and the FMUs: files exist, pinned hashes, role contracts, parameters against the
+FMU's variables.
 """
 from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import math
 import re
 import sys
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +69,7 @@ from .ssp import Connection, SspError, System, read_ssd
 from .units import IDENTITY, UnitAssumedWarning, UnitError, between, conversion, variable_unit
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+MAX_EXTENDS = 8  # a deeper chain of `extends` is a mistake (or a cycle through links), not a design
 
 
 @dataclass
@@ -93,6 +101,7 @@ class Scenario:
     raw: dict[str, Any] = field(repr=False)
     dropped: list[str] = field(default_factory=list)
     pins: dict[str, str] = field(default_factory=dict)  # component -> the sha256 its [components.X] table pins
+    origins: dict[str, str] = field(default_factory=dict, repr=False)  # dotted key -> the file that wrote it
 
     @property
     def steps(self) -> int:
@@ -143,8 +152,9 @@ class Scenario:
         for name, pinned in self.pins.items():
             comp = master.components.get(name)
             if comp is not None and comp.info.sha256 != pinned:
-                raise _err(self.path, f"components.{name}.sha256", f"the SHA-256 of {comp.info.path} (it changed "
-                           f"after the scenario was loaded and is now {comp.info.sha256}; not run)", pinned)
+                raise _err(_Where(self.path, self.origins), f"components.{name}.sha256",
+                           f"the SHA-256 of {comp.info.path} (it changed after the scenario was loaded and is now "
+                           f"{comp.info.sha256}; not run)", pinned)
         return master
 
     def resolved(self) -> dict[str, Any]:
@@ -177,8 +187,57 @@ def _where(path: Path | None) -> str:
     return str(path) if path else "<scenario>"
 
 
-def _err(path: Path | None, key: str, expected: str, got: Any = None, *, show_got: bool = True) -> ScenarioError:
-    return expected_error(_where(path), key, expected, got, show_got=show_got)
+@dataclass(frozen=True)
+class _Where:
+    """Names the file behind a key: the scenario loaded or, for a key that a scenario it extends wrote, that
+    file (`origins`: dotted key -> file; a key not in it is looked up by its tables, then the scenario's)."""
+
+    path: Path | None
+    origins: Mapping[str, str] = field(default_factory=dict)
+
+    def __call__(self, key: str = "") -> str:
+        while key:
+            if key in self.origins:
+                return self.origins[key]
+            key = key.rpartition(".")[0]
+        return _where(self.path)
+
+
+def _err(where: _Where, key: str, expected: str, got: Any = None, *, show_got: bool = True) -> ScenarioError:
+    return expected_error(where(key), key, expected, got, show_got=show_got)
+
+
+def _close(name: str, names: Iterable[str]) -> str:
+    """` (did you mean 'NAME'?)` for the closest of `names`, or ""."""
+    close = difflib.get_close_matches(name, list(names), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+class _Problems:
+    """What is wrong with a scenario's components (tables, aliases, units, parameters, role contracts),
+    collected so that one refusal lists everything: a partner swap is fixed in one edit, not one per try."""
+
+    def __init__(self, where: _Where) -> None:
+        self.where = where
+        self.errors: list[ScenarioError] = []
+        self.roles: list[str] = []  # "usv_1 (P.fmu) as usv: x: missing", the role contract's own lines
+        self.assumed: list[str] = []  # UnitAssumedWarning lines, said only of a scenario that is not refused
+
+    def add(self, error: ScenarioError) -> None:
+        self.errors.append(error)
+
+    def raise_any(self) -> None:
+        top = self.where()
+        roles = "components break their role contracts:"
+        if len(self.errors) + bool(self.roles) == 1:  # one problem, or only role problems: the message as ever
+            raise self.errors[0] if self.errors else ScenarioError(f"{top}: {roles}\n  " + "\n  ".join(self.roles))
+        if not self.errors:
+            return
+        # each item as its own message says it, less this file's name (a base file's is kept)
+        items = [str(e).removeprefix(f"{top}: ") for e in self.errors]
+        if self.roles:
+            items.append(roles + "".join(f"\n      {line}" for line in self.roles))
+        raise ScenarioError(f"{top}: {len(self.errors) + len(self.roles)} problems:\n  - " + "\n  - ".join(items))
 
 
 def _is_number(x: Any) -> bool:
@@ -201,15 +260,99 @@ def find_scenario(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read, validate and resolve a scenario; `overrides` are --set NAME=VALUE pairs (see apply_overrides)."""
     path = find_scenario(name_or_path)
+    raw = _read_toml(path)
+    if overrides:
+        # set in this file's keys, they win over what a scenario it extends says, as its own keys do
+        raw = apply_overrides(raw, overrides, path)
+    return resolve(raw, path)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot be read: {exc}") from None
-    if overrides:
-        raw = apply_overrides(raw, overrides, path)
-    return resolve(raw, path)
+
+
+def _extended(raw: dict[str, Any], path: Path | None,
+              chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], dict[str, str], list[Path]]:
+    """`raw` merged over the scenario it `extends` (and so on down the chain): tables key by key, this
+    file's values winning; the base's relative paths made absolute, as they are relative to the base file.
+    Returns the merged scenario (no `extends` key), which file wrote each dotted key, and the bases."""
+    where = _where(path)
+    own = {k: v for k, v in raw.items() if k != "extends"}
+    origins: dict[str, str] = {}
+    bases: list[Path] = []
+    if "extends" in raw:
+        text = raw["extends"]
+        if not isinstance(text, str) or not text:
+            raise expected_error(where, "extends", ScenarioFile.model_fields["extends"].description or "", text)
+        base_path = _find_base(text, path)
+        here = (*chain, path) if path else chain
+        if base_path in here:
+            cycle = " -> ".join(str(p) for p in (*here[here.index(base_path):], base_path))
+            raise ScenarioError(f"{where}: key 'extends': the scenarios extend each other in a cycle: {cycle}")
+        if len(here) > MAX_EXTENDS:
+            raise ScenarioError(f"{where}: key 'extends': more than {MAX_EXTENDS} scenarios deep: "
+                                + " -> ".join(str(p) for p in (*here, base_path)))
+        base = _relative_to(_read_toml(base_path), base_path.parent)
+        base.pop("name", None)  # a name names output files: a variant is not its base
+        merged_base, origins, deeper = _extended(base, base_path, here)
+        own = _merged(merged_base, own)
+        bases = [base_path, *deeper]
+    _note(origins, {k: v for k, v in raw.items() if k != "extends"}, where)
+    return own, origins, bases
+
+
+def _find_base(text: str, path: Path | None) -> Path:
+    """What `extends` names: a file relative to the extending one, else a shipped scenario."""
+    rel = (path.parent if path else Path.cwd()) / text
+    if rel.is_file():
+        return rel.resolve()
+    shipped = SCENARIO_DIR / f"{text}.toml"
+    if shipped.is_file():
+        return shipped
+    names = ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
+    raise _err(_Where(path), "extends", f"a shipped scenario ({names}) or a scenario file (looked for {rel})", text)
+
+
+def _relative_to(raw: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """A scenario's own relative paths (system, component sources) made absolute against its folder."""
+    def absolute(value: Any) -> Any:
+        return str(folder / value) if isinstance(value, str) and value and not Path(value).is_absolute() else value
+
+    if "system" in raw:
+        raw["system"] = absolute(raw["system"])
+    components = raw.get("components")
+    for table in components.values() if isinstance(components, dict) else ():
+        if isinstance(table, dict) and "source" in table:
+            table["source"] = absolute(table["source"])
+    return raw
+
+
+def _merged(base: Mapping[str, Any], child: Mapping[str, Any]) -> dict[str, Any]:
+    """`child` over `base`: where both have a table, the two merged key by key; otherwise the child's value."""
+    out = copy.deepcopy(dict(base))
+    for key, value in child.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _note(origins: dict[str, str], raw: Mapping[str, Any], where: str, prefix: str = "") -> None:
+    """Record `where` as the file of each dotted key in `raw` (applied base first, so the last writer wins)."""
+    for key, value in raw.items():
+        dotted = f"{prefix}{key}"
+        if not isinstance(value, dict):  # a value replaces what a base had under it; tables merge
+            for stale in [k for k in origins if k.startswith(dotted + ".")]:
+                del origins[stale]
+        origins[dotted] = where
+        if isinstance(value, dict):
+            _note(origins, value, where, dotted + ".")
 
 
 def parse_value(text: str) -> Any:
@@ -230,11 +373,36 @@ def parse_sets(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
+def parse_swaps(swaps: list[str] | None = None, aliases: list[str] | None = None,
+                units: list[str] | None = None) -> dict[str, Any]:
+    """--swap COMPONENT=FMU, --alias COMPONENT.OUR_NAME=FMU_NAME and --unit COMPONENT.FMU_NAME=UNIT as the
+    overrides of a [components.COMPONENT] table's source, aliases and units (see apply_overrides). The FMU's
+    path is taken relative to the working directory (where the command was typed), not to the scenario."""
+    out: dict[str, Any] = {}
+    for item in swaps or []:
+        name, sep, fmu = item.partition("=")
+        if not sep or not name.strip() or not fmu.strip():
+            raise ScenarioError(f"--swap {item!r}: expected COMPONENT=FMU, e.g. usv_1=partner.fmu")
+        out[f"components.{name.strip()}.source"] = str(Path(fmu.strip()).expanduser().resolve())
+    for option, items, example, table in (("--alias", aliases, "usv_1.x=pos_east", "aliases"),
+                                          ("--unit", units, "usv_1.hdg=deg", "units")):
+        for item in items or []:
+            name, sep, value = item.partition("=")
+            component, dot, var = name.strip().partition(".")
+            if not sep or not dot or not component or not var or not value.strip():
+                what = "OUR_NAME=FMU_NAME" if table == "aliases" else "FMU_NAME=UNIT"
+                raise ScenarioError(f"{option} {item!r}: expected COMPONENT.{what}, e.g. {example}")
+            out[f"components.{component}.{table}.{var}"] = value.strip()
+    return out
+
+
 def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Path | None = None) -> dict[str, Any]:
-    """NAME=VALUE overrides: a top-level key (seed, duration, ...), `mission.KEY` / `trace.KEY`, or a
-    parameter `component.variable`."""
+    """NAME=VALUE overrides: a top-level key (seed, duration, ...), `mission.KEY` / `trace.KEY`, a component
+    table's key `components.COMPONENT.KEY` (source, enabled, ...; `aliases.OUR_NAME` and `units.FMU_NAME`
+    one entry each), or a parameter `component.variable`."""
     raw = copy.deepcopy(raw)
-    settable = [k for k in ScenarioFile.model_fields if k not in TABLES]
+    # `extends` relates files; from the command line it would be relative to nothing
+    settable = [k for k in ScenarioFile.model_fields if k not in TABLES and k != "extends"]
     for name, value in overrides.items():
         head, _, rest = name.partition(".")
         if not rest:
@@ -242,10 +410,26 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Pat
                 raise unknown_key_error(_where(path), "--set ", name, settable)
             raw[name] = value
         elif head in ("mission", "trace"):
-            raw.setdefault(head, {})[rest] = value
+            _table(raw, head)[rest] = value
+        elif head == "components":
+            component, _, key = rest.partition(".")
+            if not component or not key:
+                raise ScenarioError(f"{_where(path)}: override {name!r}: expected components.COMPONENT.KEY, e.g. "
+                                    "components.usv_1.source")
+            table, (sub, _, var) = _table(_table(raw, "components"), component), key.partition(".")
+            if sub in ("aliases", "units") and var:  # one entry of the table, the others kept
+                _table(table, sub)[var] = value
+            else:
+                table[key] = value  # a key the table lacks is refused by the schema, as in a file
         else:
-            raw.setdefault("parameters", {})[name] = value
+            _table(raw, "parameters")[name] = value
     return raw
+
+
+def _table(parent: dict[str, Any], key: str) -> dict[str, Any]:
+    """parent[key] as a table to set keys in; a value that is no table is left for the schema to refuse."""
+    table = parent.setdefault(key, {})
+    return table if isinstance(table, dict) else {}
 
 
 @dataclass
@@ -258,20 +442,32 @@ class _Component:
     decimation: int = 1
     enabled: bool = True
     units: dict[str, str] = field(default_factory=dict)  # the FMU's variable name -> unit (the scenario's `units`)
+    found: bool = True  # False: its source is missing (a problem already listed), so nothing else is checked
 
 
 def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
-    """A scenario's shape checked (scenario_schema), then against its system file and FMUs, and resolved."""
-    spec = validate(raw, _where(path))
+    """A scenario's shape checked (scenario_schema), then against its system file and FMUs, and resolved.
+    A scenario that `extends` another is merged with it first; the Scenario's `raw` is the merged one."""
+    raw, origins, bases = _extended(raw, path)
+    where = _Where(path, origins)
+    hint = (f" (neither {where()} nor the scenarios it extends set it: {', '.join(map(str, bases))})"
+            if bases else "")
+    spec = validate(raw, where(), origin=where, missing_hint=hint)
     base = path.parent if path else Path.cwd()
-    system_path, system = _read_system(spec.system, base, path)
-    comps = _components(spec.components, system, system_path, base, path)
-    infos = _describe_enabled(comps, path)
-    _check_units(comps, infos, path)
+    system_path, system = _read_system(spec.system, base, where)
+    problems = _Problems(where)
+    comps = _components(spec.components, system, system_path, base, where, problems)
+    infos = _describe_enabled(comps, where, problems)
     connections = [c for c in system.connections if comps[c.start_element].enabled and comps[c.end_element].enabled]
-    connections, dropped = _check_roles(comps, infos, connections, path)
-    connections = [_with_declared_units(c, comps, infos, path) for c in connections]
-    given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, path)
+    probes = _probes_used(connections)
+    _check_aliases(comps, infos, system, spec.parameters, probes, where, problems)
+    _check_units(comps, infos, where, problems)
+    given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, where, problems)
+    connections, dropped = _check_roles(comps, infos, connections, probes, problems)
+    problems.raise_any()
+    for line in problems.assumed:
+        warnings.warn(line, UnitAssumedWarning, stacklevel=2)  # at resolve's caller, as ever
+    connections = [_with_declared_units(c, comps, infos, where) for c in connections]
     return Scenario(
         name=spec.name or _default_name(path), path=path, description=spec.description,
         system_path=system_path, connections=connections, seed=spec.seed, step_size=spec.step_size,
@@ -283,76 +479,118 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
         trace=spec.trace.model_dump(exclude_unset=True),  # as written: absent keys stay out of run hashes
         raw=raw, dropped=dropped,
         pins={n: t.sha256.lower() for n, t in spec.components.items() if t.sha256 is not None},
+        origins=dict(origins),
     )
 
 
-def _read_system(system_rel: str, base: Path, path: Path | None) -> tuple[Path, System]:
+def _read_system(system_rel: str, base: Path, where: _Where) -> tuple[Path, System]:
     system_path = (base / system_rel).resolve()
     if not system_path.exists():
-        raise _err(path, "system", f"an existing system file (looked for {system_path})", system_rel)
+        raise _err(where, "system", f"an existing system file (looked for {system_path})", system_rel)
     try:
         return system_path, read_ssd(system_path)
     except SspError as exc:
-        raise ScenarioError(f"{_where(path)}: key 'system': {exc}") from None
+        raise ScenarioError(f"{where('system')}: key 'system': {exc}") from None
 
 
 def _components(tables: Mapping[str, ComponentTable], system: System, system_path: Path, base: Path,
-                path: Path | None) -> dict[str, _Component]:
+                where: _Where, problems: _Problems) -> dict[str, _Component]:
     """The system's components with the scenario's swaps, aliases, roles and removals; pinned hashes checked."""
     comps = {n: _Component(c.source, role_of(n)) for n, c in system.components.items()}
     for name, table in tables.items():
-        where = f"components.{name}"
+        key = f"components.{name}"
         if name not in comps:
-            raise _err(path, where, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False)
+            problems.add(_err(where, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False))
+            continue
         comp = comps[name]
         if table.source is not None:
             comp.source = (base / table.source).resolve()
             if not comp.source.exists():
-                raise _err(path, f"{where}.source", f"an existing FMU file (looked for {comp.source})", table.source)
+                problems.add(_err(where, f"{key}.source", f"an existing FMU file (looked for {comp.source})",
+                                  table.source))
+                comp.found = False
         comp.role = table.role or comp.role
         comp.aliases, comp.decimation, comp.enabled = dict(table.aliases), table.decimation, table.enabled
         comp.units = dict(table.units)
-        if table.sha256 is not None:
+        if table.sha256 is not None and comp.found:
             # The hash of the bytes describe() read and extracted (what will run), not of a second read.
             try:
                 actual = describe(comp.source).sha256 if comp.enabled else file_sha256(comp.source)
             except (ValueError, FileNotFoundError) as exc:
-                raise ScenarioError(f"{_where(path)}: component {name}: {exc}") from None
+                problems.add(ScenarioError(f"{where(key + '.source')}: component {name}: {exc}"))
+                comp.found = False
+                continue
             pinned = table.sha256.lower()
             if actual != pinned:
-                raise _err(path, f"{where}.sha256", f"the SHA-256 of {comp.source} ({actual})", pinned)
+                problems.add(_err(where, f"{key}.sha256", f"the SHA-256 of {comp.source} ({actual})", pinned))
     return comps
 
 
-def _describe_enabled(comps: Mapping[str, _Component], path: Path | None) -> dict[str, FmuInfo]:
-    """The model description of each enabled component, in system order."""
+def _describe_enabled(comps: Mapping[str, _Component], where: _Where, problems: _Problems) -> dict[str, FmuInfo]:
+    """The model description of each enabled component whose FMU is there, in system order."""
     infos = {}
     for name, comp in comps.items():
-        if comp.enabled:
+        if comp.enabled and comp.found:
             try:
                 infos[name] = describe(comp.source)
             except (ValueError, FileNotFoundError) as exc:
-                raise ScenarioError(f"{_where(path)}: component {name}: {exc}") from None
+                problems.add(ScenarioError(f"{where(f'components.{name}.source')}: component {name}: {exc}"))
     return infos
 
 
+def _check_aliases(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], system: System,
+                   parameters: Mapping[str, Any], probes: Mapping[str, int], where: _Where,
+                   problems: _Problems) -> None:
+    """Each alias maps one of our names to one of the FMU's: the key a variable or parameter of the
+    component's role (or a name the system or the scenario uses for it), the value a variable of the FMU.
+    A typo is refused here, where it would otherwise read as an optional variable that is absent."""
+    for name, info in infos.items():
+        comp = comps[name]
+        if not comp.aliases:
+            continue
+        ours = _our_names(name, comp.role, system, parameters, probes.get(name, 1))
+        for key, value in comp.aliases.items():
+            dotted = f"components.{name}.aliases.{key}"
+            plain = re.sub(r"^probe\[\d+\]\.", "probe[1].", key) if comp.role == "eddy" else key  # any probe
+            if key not in ours and plain not in ours:
+                what = (f"our name of a variable or parameter of the {comp.role} role" if comp.role else
+                        f"our name of a variable of {name} that the system connects or the scenario sets")
+                close = _close(key, ours)
+                listed = f"; `seaair check FMU --role {comp.role}` lists them" if comp.role and not close else ""
+                problems.add(ScenarioError(f"{_err(where, dotted, what, show_got=False)}{listed}{close}"))
+            if value not in info.variables:
+                error = _err(where, dotted, f"a variable of {info.path.name}, by the FMU's name", value)
+                problems.add(ScenarioError(f"{error}{_close(value, info.variables)}"))
+
+
+def _our_names(name: str, role: str | None, system: System, parameters: Mapping[str, Any], probes: int) -> list[str]:
+    """The names a component's aliases may map: its role's contract (parameters included), the system's
+    connectors and connection ends and parameter names for it, the scenario's parameter names for it and
+    `seed` (the scenario seed's parameter)."""
+    names = [r.name for r in contract(role, probes)] if role else []
+    names += list(system.components[name].connectors)
+    for c in system.connections:
+        names += [c.start_connector] if c.start_element == name else []
+        names += [c.end_connector] if c.end_element == name else []
+    names += [qn.partition(".")[2] for qn in (*system.parameters, *parameters) if qn.partition(".")[0] == name]
+    return list(dict.fromkeys([*names, "seed"]))
+
+
 def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], connections: list[Connection],
-                 path: Path | None) -> tuple[list[Connection], list[str]]:
-    """Role contracts, refused before the run listing everything missing; connections to optional variables
-    the FMU lacks are dropped (returned as "a.x -> b.y")."""
-    probes = _probes_used(connections)
+                 probes: Mapping[str, int], problems: _Problems) -> tuple[list[Connection], list[str]]:
+    """Role contracts, every requirement an FMU misses listed (in `problems`); connections to optional
+    variables the FMU lacks are dropped (returned as "a.x -> b.y")."""
     dropped: list[str] = []
-    problems: list[str] = []
     for name, info in infos.items():
         role = comps[name].role
         if role is None:
             continue
         report = check_role(info, role, comps[name].aliases, probes=probes.get(name, 1), units=comps[name].units)
-        problems += [f"{name} ({info.path.name}) as {role}: {p}" for p in report.problems()]
+        problems.roles += [f"{name} ({info.path.name}) as {role}: {p}" for p in report.problems()]
         assumed = report.assumption()
         if assumed and report.ok:  # one line per component; the same scenario loaded again says it once
-            warnings.warn(f"{name} ({info.path.name}) as {role}: {assumed} (the role's units); if they are "
-                          f"not, declare them in [components.{name}] units", UnitAssumedWarning, stacklevel=3)
+            problems.assumed.append(f"{name} ({info.path.name}) as {role}: {assumed} (the role's units); if they "
+                                    f"are not, declare them in [components.{name}] units")
         absent = {r.requirement.name for r in report.rows if r.status == "optional, absent"}
         keep = []
         for c in connections:
@@ -362,24 +600,26 @@ def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
             else:
                 keep.append(c)
         connections = keep
-    if problems:
-        raise ScenarioError(f"{_where(path)}: components break their role contracts:\n  " + "\n  ".join(problems))
     return connections, dropped
 
 
 def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_path: Path,
-                comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
-                path: Path | None) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+                comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], where: _Where,
+                problems: _Problems) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
     """Each enabled component's parameters: the system's defaults, the scenario seed for every integer `seed`
-    parameter, then the scenario's [parameters], each checked against the FMU's variable. Returned twice: as
-    given (a role's variables in the role's units) and as the FMU gets them (in its units)."""
+    parameter, then the scenario's [parameters], each checked against the FMU's variable (every problem
+    listed in `problems`). Returned twice: as given (a role's variables in the role's units) and as the FMU
+    gets them (in its units)."""
     given: dict[str, dict[str, Any]] = {n: {} for n in infos}
     params: dict[str, dict[str, Any]] = {n: {} for n in infos}
     for qn, value in system.parameters.items():
         cname, _, var = qn.partition(".")
         if cname in params:
             given[cname][var] = value
-            params[cname][var] = _to_fmu(infos[cname], comps[cname], var, value)
+            try:
+                params[cname][var] = _to_fmu(infos[cname], comps[cname], var, value)
+            except UnitError:  # a unit of another quantity: the role contract lists it
+                params[cname][var] = value
     for name, info in infos.items():
         seed_var = info.variables.get(comps[name].aliases.get("seed", "seed"))
         if seed_var is not None and seed_var.causality == "parameter" and seed_var.kind == "integer":
@@ -388,12 +628,17 @@ def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_
         key = f"parameters.{qn}"
         cname, _, var = qn.partition(".")  # the schema has made sure of the dot
         if cname not in comps:
-            raise _err(path, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False)
-        if cname in infos:  # a disabled component's parameters go with it
+            problems.add(_err(where, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False))
+        elif cname in infos:  # a disabled component's parameters go with it
             fmu_name = comps[cname].aliases.get(var, var)
-            given[cname][var], params[cname][var] = _checked_parameter(
-                infos[cname], fmu_name, var, value, key, path,
-                lambda x, c=cname, v=var: _to_fmu(infos[c], comps[c], v, x))
+            try:
+                given[cname][var], params[cname][var] = _checked_parameter(
+                    infos[cname], fmu_name, var, value, key, where,
+                    lambda x, c=cname, v=var: _to_fmu(infos[c], comps[c], v, x), comps[cname].role)
+            except ScenarioError as exc:
+                problems.add(exc)
+            except UnitError:  # a unit of another quantity than the role's: the role contract lists it
+                pass
     return given, params
 
 
@@ -413,17 +658,21 @@ _KIND_CHECKS = {"real": _is_number, "integer": lambda v: isinstance(v, int) and 
                 "binary": lambda v: False}  # TOML has no bytes: a Binary parameter keeps its start value
 
 
-def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: str, path: Path | None,
-                       to_fmu: Any = None) -> tuple[Any, Any]:
+def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: str, where: _Where,
+                       to_fmu: Any = None, role: str | None = None) -> tuple[Any, Any]:
     """A [parameters] value checked against the FMU variable it sets: causality, type and range (in the FMU's
     unit, after `to_fmu`). Returns it as given and as the FMU gets it."""
     fmu_var = info.variables.get(fmu_name)
     if fmu_var is None:
-        raise _err(path, key, f"a variable of {info.path.name}", var, show_got=False)
+        # a role's parameter by our name, of a partner FMU that names it otherwise: say how to map it
+        component = key.removeprefix("parameters.").partition(".")[0]
+        ours = role is not None and var == fmu_name and var in {r.name for r in contract(role)}
+        hint = f"; map '{var}' to the FMU's name in [components.{component}] aliases" if ours else ""
+        raise _err(where, key, f"a variable of {info.path.name}{hint}", var, show_got=False)
     if fmu_var.causality not in ("parameter", "input"):
-        raise _err(path, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)
+        raise _err(where, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)
     if not _KIND_CHECKS[fmu_var.kind](value):
-        raise _err(path, key, f"a {fmu_var.kind} value", value)
+        raise _err(where, key, f"a {fmu_var.kind} value", value)
     if fmu_var.kind != "real":
         fmu_value = value
     else:
@@ -432,11 +681,12 @@ def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: 
     if fmu_var.kind != "boolean" and ((fmu_var.min is not None and fmu_value < fmu_var.min)
                                       or (fmu_var.max is not None and fmu_value > fmu_var.max)):
         converted = "" if fmu_value == value else f" in the FMU's unit ({fmu_value:g} {fmu_var.unit or ''})"
-        raise _err(path, key, f"a value in [{fmu_var.min}, {fmu_var.max}]{converted}", value)
+        raise _err(where, key, f"a value in [{fmu_var.min}, {fmu_var.max}]{converted}", value)
     return value, fmu_value
 
 
-def _check_units(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], path: Path | None) -> None:
+def _check_units(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], where: _Where,
+                 problems: _Problems) -> None:
     """The scenario's `units`: each names a real variable of the FMU (by the FMU's name), and says what the
     FMU declares, if it declares a unit at all."""
     for name, info in infos.items():
@@ -446,18 +696,21 @@ def _check_units(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
             fmu_var = info.variables.get(var)
             if fmu_var is None:
                 alias = comp.aliases.get(var)
-                hint = f"; {var!r} is our name for {alias!r}" if alias else ""
-                raise _err(path, key, f"a variable of {info.path.name}, by the FMU's name{hint}", var, show_got=False)
-            if fmu_var.kind != "real":
-                raise _err(path, key, f"a Real variable (it is {fmu_var.kind}: it has no unit)", var, show_got=False)
-            try:
-                variable_unit(info, var, comp.units)
-            except UnitError as exc:
-                raise _err(path, key, f"the unit the FMU declares ({exc})", unit) from None
+                hint = f"; {var!r} is our name for {alias!r}" if alias else _close(var, info.variables)
+                problems.add(_err(where, key, f"a variable of {info.path.name}, by the FMU's name{hint}", var,
+                                  show_got=False))
+            elif fmu_var.kind != "real":
+                problems.add(_err(where, key, f"a Real variable (it is {fmu_var.kind}: it has no unit)", var,
+                                  show_got=False))
+            else:
+                try:
+                    variable_unit(info, var, comp.units)
+                except UnitError as exc:
+                    problems.add(_err(where, key, f"the unit the FMU declares ({exc})", unit))
 
 
 def _with_declared_units(c: Connection, comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
-                         path: Path | None) -> Connection:
+                         where: _Where) -> Connection:
     """A connection with an end whose unit only the scenario declares: the master sees only the FMUs' units, so
     the conversion goes into the connection's linear transformation (applied to the value in the source's
     unit, as SSP's), and the master converts no more."""
@@ -476,8 +729,8 @@ def _with_declared_units(c: Connection, comps: Mapping[str, _Component], infos: 
     try:
         uf, uo = between(a.unit, b.unit)
     except UnitError:
-        where = f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}"
-        raise ScenarioError(f"{_where(path)}: connection {where}: units {a.name!r} and {b.name!r} measure "
+        ends_text = f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}"
+        raise ScenarioError(f"{where()}: connection {ends_text}: units {a.name!r} and {b.name!r} measure "
                             f"different quantities") from None
     return dataclasses.replace(c, factor=c.factor * uf, offset=c.offset * uf + uo, suppress_unit_conversion=True)
 
@@ -496,8 +749,8 @@ def _probes_used(connections: list[Connection]) -> dict[str, int]:
     return out
 
 
-__all__ = ["DEFAULT_START_TIME", "Scenario", "ScenarioComponent", "ScenarioError", "load_scenario", "resolve",
-           "parse_sets", "apply_overrides", "contract", "find_scenario"]
+__all__ = ["DEFAULT_START_TIME", "MAX_EXTENDS", "Scenario", "ScenarioComponent", "ScenarioError", "load_scenario",
+           "resolve", "parse_sets", "parse_swaps", "apply_overrides", "contract", "find_scenario"]
 
 
 def _default_name(path: Path | None) -> str:

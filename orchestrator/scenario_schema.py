@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import difflib
 import functools
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
@@ -104,6 +104,11 @@ class ScenarioFile(_Table):
         None, description="a name of letters, digits, '.', '_' and '-', starting with a letter or digit, at most "
                           "128 characters: it names the output files (default: the file's name)")
     description: str = Field("", description="a string")
+    # Read by orchestrator.scenario before this model sees the file: what it validates is the merged scenario.
+    extends: NonEmpty | None = Field(
+        None, description="a shipped scenario's name or a path to a scenario file, relative to this one: this file "
+                          "changes that scenario (its tables merged key by key; system, step_size and duration "
+                          "may come from it)")
     system: NonEmpty = Field(description="a path to an .ssd or .ssp file, relative to the scenario")
     seed: int = Field(0, ge=0, lt=2**31, description="a non-negative integer")
     step_size: Seconds = Field(description="a positive number of seconds")
@@ -138,29 +143,36 @@ class ScenarioFile(_Table):
 # ---- validation with our error messages ---------------------------------------------------------------------
 
 
-def validate(raw: Mapping[str, Any], where: str) -> ScenarioFile:
+def validate(raw: Mapping[str, Any], where: str, *, origin: Callable[[str], str] | None = None,
+             missing_hint: str = "") -> ScenarioFile:
     """The scenario's shape checked; a mistake raises ScenarioError naming `where`, the dotted key, what the
-    key expects and the value got (pydantic's own wording never reaches the user)."""
+    key expects and the value got (pydantic's own wording never reaches the user). For a scenario merged from
+    several files (`extends`), `origin` names the file that wrote a dotted key, and `missing_hint` is added
+    to a missing key's message (which files were looked in)."""
     try:
         return ScenarioFile.model_validate(raw)
     except ValidationError as exc:
         # an unknown key first: after a typo, the other complaints (say, a missing key) only mislead
         error = min(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
-        raise _translate(error, raw, where) from None
+        raise _translate(error, raw, where, origin, missing_hint) from None
 
 
-def _translate(error: Mapping[str, Any], raw: Mapping[str, Any], where: str) -> ScenarioError:
+def _translate(error: Mapping[str, Any], raw: Mapping[str, Any], where: str,
+               origin: Callable[[str], str] | None = None, missing_hint: str = "") -> ScenarioError:
     loc = tuple(error["loc"])
     if error["type"] == "extra_forbidden":
         keys, table = _described(loc[:-1])
-        return unknown_key_error(where, "".join(f"{k}." for k in keys), str(loc[-1]), table["properties"])
+        prefix = "".join(f"{k}." for k in keys)
+        return unknown_key_error(origin(prefix + str(loc[-1])) if origin else where, prefix, str(loc[-1]),
+                                 table["properties"])
     keys, node = _described(loc)
     key = ".".join(keys)
     if error["type"] == "missing":
-        return ScenarioError(f"{where}: missing key '{key}': expected {node['description']}")
+        return ScenarioError(f"{where}: missing key '{key}': expected {node['description']}{missing_hint}")
     # our own checks (type "scenario") say what they expected; pydantic's wording is never shown
     expected = error["ctx"]["expected"] if error["type"] == "scenario" else node["description"]
-    return expected_error(where, key, expected, _value_at(raw, keys), show_got="[key]" not in loc)
+    return expected_error(origin(key) if origin else where, key, expected, _value_at(raw, keys),
+                          show_got="[key]" not in loc)
 
 
 def _described(loc: tuple[Any, ...]) -> tuple[list[str], dict[str, Any]]:
@@ -229,7 +241,12 @@ def _inline(node: Any, defs: Mapping[str, Any]) -> Any:
 def _schema() -> dict[str, Any]:
     schema = ScenarioFile.model_json_schema(schema_generator=_TomlJsonSchema)
     defs = schema.pop("$defs", {})
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **_inline(schema, defs)}
+    schema = _inline(schema, defs)
+    # A file that extends another may leave what the base sets: required only where nothing is extended.
+    required = schema.pop("required", [])
+    schema["if"] = {"not": {"required": ["extends"]}}
+    schema["then"] = {"required": required}
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
 
 
 def json_schema() -> dict[str, Any]:

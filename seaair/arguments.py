@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from typing import Any
 
 MAX_SEED = 2**31 - 1  # what every seed parameter of the FMUs and numpy's generators take
 
@@ -45,3 +46,23 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"seaair: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def swap_options(p: argparse.ArgumentParser) -> None:
+    """--swap/--alias/--unit: a one-off partner swap without a scenario file (as its [components.X] table)."""
+    p.add_argument("--swap", dest="swaps", action="append", metavar="COMPONENT=FMU", default=[],
+                   help="run FMU (a path from here) as COMPONENT, e.g. --swap usv_1=partner.fmu (repeatable; as "
+                        "[components.COMPONENT] source)")
+    p.add_argument("--alias", dest="aliases", action="append", metavar="COMPONENT.OUR_NAME=FMU_NAME", default=[],
+                   help="map one of our names (a role variable or parameter) to the FMU's, e.g. --alias "
+                        "usv_1.x=pos_east (repeatable; as [components.COMPONENT] aliases)")
+    p.add_argument("--unit", dest="units", action="append", metavar="COMPONENT.FMU_NAME=UNIT", default=[],
+                   help="the unit of an FMU variable that declares none, e.g. --unit usv_1.hdg=deg (repeatable; as "
+                        "[components.COMPONENT] units)")
+
+
+def scenario_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """--set values and the --swap/--alias/--unit component overrides, as load_scenario takes them."""
+    from .orchestrator.scenario import parse_sets, parse_swaps
+
+    return {**parse_sets(args.sets), **parse_swaps(args.swaps, args.aliases, args.units)}

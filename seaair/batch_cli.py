@@ -47,6 +47,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         "repeat for more axes, the batch runs their cartesian product with every seed")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="a fixed override for every run, as in `seaair run --set` (repeatable)")
+    from .arguments import swap_options
+
+    swap_options(p)  # a partner swap for every run, as in `seaair run --swap`
     p.add_argument("--policy", metavar="P", default=None,
                    help="who acts: contour, planner, random, or a trained policy folder / name in agents/pretrained/; "
                         "without it every run is a plain co-simulation with inputs at their start values")
@@ -68,12 +71,12 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
+    from .arguments import scenario_overrides
     from .batch import DiskFull, parse_grid, parse_seeds, run_batch
-    from .orchestrator.scenario import parse_sets
 
     try:
         result = run_batch(args.scenario, out=args.out, seeds=parse_seeds(args.seeds), grid=parse_grid(args.grid),
-                           sets=parse_sets(args.sets), policy=args.policy, workers=args.workers,
+                           sets=scenario_overrides(args), policy=args.policy, workers=args.workers,
                            scheduler=args.scheduler, timeout=args.timeout, retries=args.retries,
                            progress=not args.quiet, report=not args.no_report)
     except DiskFull as exc:  # its message is the whole story: what could not be written, what is kept

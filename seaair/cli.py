@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .arguments import scenario_overrides, swap_options
+
 DEFAULT_OUT = Path("out")
 
 
@@ -60,10 +62,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .orchestrator.scenario import load_scenario, parse_sets
+    from .orchestrator.scenario import load_scenario
     from .runs import run
 
-    sets = parse_sets(args.sets)
+    sets = scenario_overrides(args)
     if args.seed is not None:
         sets["seed"] = args.seed
     scenario = load_scenario(args.scenario, sets)
@@ -146,10 +148,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
     from .agents.evaluate import evaluate, json_safe
-    from .orchestrator.scenario import load_scenario, parse_sets
+    from .orchestrator.scenario import load_scenario
     from .runs import build
 
-    scenario = load_scenario(args.scenario, parse_sets(args.sets))
+    scenario = load_scenario(args.scenario, scenario_overrides(args))
     env, policy = build(scenario, args.policy)
     try:
         result = evaluate(env, policy, episodes=args.episodes, seed=args.seed)
@@ -307,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "that an FMU that crashes it still leaves a finished trace with every step before the crash")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _sets(p)
+    swap_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("train", help="train DDPG (mission 1) or MADDPG (mission 2) on a scenario",
@@ -339,6 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=seed, default=10_000, help="seed of the first episode (default 10000)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     _sets(p)
+    swap_options(p)
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("check", help="check an FMU against a role contract (eddy, usv, uav)",

@@ -145,14 +145,34 @@ def test_limits_and_start_speed_come_from_the_scenario_else_the_fmu(tmp_path):
     env.close()
 
 
-def test_a_usv_without_a_yaw_rate_limit_is_refused_by_name(tmp_path):
-    # the FMU has no "yaw_limit", and the scenario sets none
+def test_an_alias_to_a_parameter_the_fmu_lacks_is_refused_when_the_scenario_loads(tmp_path):
+    # the FMU has no "yaw_limit": refused before any env is built, naming the alias and the FMU's names
     file = scenario_file(tmp_path, "isotherm-paper", '[components.usv_0]\naliases = { r_max = "yaw_limit" }\n',
                          drop=('"usv_0.r_max" = 1.2',))
     with pytest.raises(ScenarioError) as err:
-        make(load_scenario(file))
+        load_scenario(file)
     msg = str(err.value)
-    assert str(file) in msg and "component usv_0 (USV.fmu)" in msg and "'yaw_limit' (alias of 'r_max')" in msg
+    assert str(file) in msg and "yaw_limit" in msg and "USV.fmu" in msg
+
+
+def _without(monkeypatch, component: str, name: str) -> None:
+    """Make one parameter look like a partner FMU that has neither a scenario value nor a start value."""
+    from seaair.orchestrator.scenario import Scenario
+
+    real = Scenario.parameter
+
+    def parameter(self, comp, var, fallback=None):
+        return fallback if (comp, var) == (component, name) else real(self, comp, var, fallback)
+
+    monkeypatch.setattr(Scenario, "parameter", parameter)
+
+
+def test_a_usv_without_a_yaw_rate_limit_is_refused_by_name(monkeypatch):
+    _without(monkeypatch, "usv_0", "r_max")
+    with pytest.raises(ScenarioError) as err:
+        make(load_scenario("isotherm-paper"))
+    msg = str(err.value)
+    assert "component usv_0 (USV.fmu): no value for parameter 'r_max'" in msg
     assert "yaw rate" in msg and '"usv_0.r_max"' in msg
 
 
@@ -169,17 +189,17 @@ def test_a_partner_usv_without_the_mission_parameters_is_refused_by_name(tmp_pat
         make(load_scenario(file))
 
 
-def test_a_uav_without_its_battery_capacity_is_refused_by_name(tmp_path):
-    path = scenario_file(tmp_path, "rendezvous-paper", '[components.uav_0]\naliases = { E_bat = "capacity" }\n')
-    with pytest.raises(ScenarioError, match=r"component uav_0 \(UAV.fmu\): no value for parameter 'capacity' "
-                                            r"\(alias of 'E_bat'\), which the mission needs \(its battery capacity"):
-        make(load_scenario(path))
+def test_a_uav_without_its_battery_capacity_is_refused_by_name(monkeypatch):
+    _without(monkeypatch, "uav_0", "E_bat")
+    with pytest.raises(ScenarioError, match=r"component uav_0 \(UAV.fmu\): no value for parameter 'E_bat', which "
+                                            r"the mission needs \(its battery capacity"):
+        make(load_scenario("rendezvous-paper"))
 
 
-def test_what_only_the_plan_needs_is_required_only_by_the_plan(tmp_path):
-    path = scenario_file(tmp_path, "rendezvous-paper", '[components.uav_0]\naliases = { t_vtol = "vtol_time" }\n')
-    env = make(load_scenario(path, {"duration": 600.0}))
+def test_what_only_the_plan_needs_is_required_only_by_the_plan(monkeypatch):
+    _without(monkeypatch, "uav_0", "t_vtol")
+    env = make(load_scenario("rendezvous-paper", {"duration": 600.0}))
     env.reset(seed=0)  # the mission itself runs
-    with pytest.raises(ScenarioError, match=r"component uav_0 \(UAV.fmu\): no value for parameter 'vtol_time'"):
+    with pytest.raises(ScenarioError, match=r"component uav_0 \(UAV.fmu\): no value for parameter 't_vtol'"):
         env.plan()
     env.close()

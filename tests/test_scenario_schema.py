@@ -75,7 +75,10 @@ def nested(dotted_prefix: str, key: str, value: Any) -> dict[str, Any]:
 def test_the_schema_is_draft_2020_12_with_a_title(schema):
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     assert schema["title"] == "seaair scenario"
-    assert schema["required"] == ["system", "step_size", "duration"]
+    # required unless the file extends another (the base then gives them)
+    assert schema["if"] == {"not": {"required": ["extends"]}}
+    assert schema["then"]["required"] == ["system", "step_size", "duration"]
+    assert "required" not in schema
     for prefix, table in tables(schema).items():
         assert table["additionalProperties"] is False, prefix
     params = schema["properties"]["parameters"]
@@ -218,3 +221,11 @@ def test_start_time_is_accepted_exactly_when_the_trace_can_read_it(tmp_path, tex
         message = refused({**BASE, "start_time": text}, tmp_path)
         expected = 'a UTC timestamp from 1970 on, such as "2026-01-01T00:00:00Z"'
         assert message.endswith(f"key 'start_time': expected {expected}, got {text!r}")
+
+
+def test_a_file_that_extends_another_may_leave_out_what_the_base_sets(schema):
+    import jsonschema
+
+    jsonschema.validate({"extends": "rendezvous-paper", "parameters": {"eddy.noise_std": 0.0}}, schema)
+    with pytest.raises(jsonschema.ValidationError, match="'system' is a required property"):
+        jsonschema.validate({"parameters": {"eddy.noise_std": 0.0}}, schema)
