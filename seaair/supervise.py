@@ -215,9 +215,8 @@ def _apply_frames(fd: int, bar: Any, metadata: Mapping[str, Mapping[str, Any]]
                 writer.__exit__(kind, kind(text), None)
             elif writer is not None and not writer.closed:
                 getattr(writer, method)(*args, **kwargs)
-                if not bar.disable and writer.last_sim_time_s - bar.n > bar.total / 500:
-                    bar.n = min(bar.total, writer.last_sim_time_s)
-                    bar.refresh()
+                if not bar.disable and writer.last_sim_time_s > bar.n:
+                    bar.update(min(bar.total, writer.last_sim_time_s) - bar.n)  # drawn at tqdm's own pace
     return writer, outcome, exit_info
 
 
