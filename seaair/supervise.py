@@ -32,7 +32,8 @@ from .orchestrator.runner import RunResult
 from .orchestrator.scenario import Scenario
 from .orchestrator.trace import TraceWriter
 
-GRACE_S = 10.0  # how long an interrupted child may take to finish its trace before it is killed
+# how long an interrupted child may take to finish its trace before it is killed (a hung FMU never does)
+GRACE_S = float(os.environ.get("SEAAIR_INTERRUPT_GRACE_S", "10"))
 TAIL_LINES = 12
 _HEADER = struct.Struct("!I")
 LOST_PARENT_EXIT = 75  # EX_TEMPFAIL: the process that supervised this run is gone

@@ -28,14 +28,16 @@ def seaair_cmd() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "seaair"]
 
 
-def crashing_scenario(tmp: Path, crash_at: float = 3.0) -> Path:
-    """The isotherm system with usv_0 swapped for the PartnerUSV fixture, which segfaults at crash_at."""
+def crashing_scenario(tmp: Path, crash_at: float = 3.0, fault: str = "crash_at_time") -> Path:
+    """The isotherm system with usv_0 swapped for the PartnerUSV fixture, whose `fault` (segfault, or hang
+    for good) strikes at crash_at."""
     aliases = ", ".join(f"{k} = {json.dumps(v)}" for k, v in PARTNER_ALIASES.items())
+    duration = 1000.0 if fault == "hang_at_time" else 10.0  # a hung run must not end by itself
     path = tmp / "crash.toml"
     path.write_text("\n".join([
         'name = "crash"', f"system = {json.dumps(str(SCENARIOS / 'systems' / 'isotherm.ssd'))}",
-        "step_size = 0.5", "duration = 10.0", "[parameters]", '"usv_0.east0" = 0.22', '"usv_0.north0" = 0.02',
-        '"usv_0.heading0" = 0.5', '"usv_0.speed0" = 1.5', f'"usv_0.crash_at_time" = {crash_at}',
+        "step_size = 0.5", f"duration = {duration}", "[parameters]", '"usv_0.east0" = 0.22',
+        '"usv_0.north0" = 0.02', '"usv_0.heading0" = 0.5', '"usv_0.speed0" = 1.5', f'"usv_0.{fault}" = {crash_at}',
         "[components.usv_0]", f"source = {json.dumps(str(built_fmu('testing/PartnerUSV')))}",
         f"aliases = {{ {aliases} }}", "[components.usv_1]", "enabled = false", "[components.usv_2]",
         "enabled = false"]) + "\n")
@@ -61,6 +63,27 @@ def test_a_segfault_in_a_single_run_keeps_every_step_before_it(tmp_path):
     assert last["fields"]["time_s"] == 3.0
     assert "do_step" in last["fields"]["output_tail"]  # the child's Python stack at the crash
     assert t.metadata["seaair.run"]["status"] == "error"
+
+
+def test_ctrl_c_ends_a_run_whose_fmu_hangs_in_native_code(tmp_path):
+    # The FMU never returns from fmi2DoStep at t = 3 s, so the child cannot even run its SIGINT handler: after
+    # the grace period the parent kills it and still finishes the trace with every step before the hang.
+    trace = tmp_path / "h.mcap"
+    env = {**os.environ, "SEAAIR_INTERRUPT_GRACE_S": "1"}
+    scenario = crashing_scenario(tmp_path, 3.0, "hang_at_time")
+    proc = subprocess.Popen([*seaair_cmd(), "run", str(scenario), "--trace", str(trace), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    time.sleep(5.0)  # well past t = 3 s of a run that steps in milliseconds
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "seaair: interrupted (run)"
+    t = read_trace(trace)
+    assert t.complete, t.problem
+    assert [round(s, 6) for s, _ in t.messages("/fmu/usv_0")] == [0.5 * k for k in range(7)]
+    last = t.events()[-1]
+    assert last["name"] == "fmu_crash" and last["fields"]["component"] == "usv_0"
+    assert last["fields"]["signal"] == "SIGKILL" and last["fields"]["time_s"] == 3.0
 
 
 def test_a_crashed_run_in_process_is_what_isolation_prevents(tmp_path):

@@ -23,7 +23,8 @@
  *                       the old position and heading);
  *   discard_at_time >= 0: the fmi2DoStep whose step reaches discard_at_time computes up to it and returns
  *                       fmi2Discard with fmi2Terminated true (an FMU asking to stop, not failing);
- *                       fmi2LastSuccessfulTime is discard_at_time and a later fmi2DoStep is an error.
+ *                       fmi2LastSuccessfulTime is discard_at_time and a later fmi2DoStep is an error;
+ *   hang_at_time  >= 0: fmi2DoStep from t >= hang_at_time never returns (an FMU that deadlocks).
  */
 #include <math.h>
 #include <signal.h>
@@ -31,6 +32,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -59,6 +61,7 @@ enum {
     VR_CRASH_AT_TIME = 13,
     VR_BROKEN_RESET = 14, /* Boolean */
     VR_DISCARD_AT_TIME = 15,
+    VR_HANG_AT_TIME = 16,
 };
 
 /* FMI 2.0 co-simulation states, as bits so that a call can name every state it is allowed in. */
@@ -72,7 +75,8 @@ typedef enum {
 
 typedef struct {
     /* parameters (positions in km, as the model description declares them) */
-    double east0, north0, heading0, speed0, T_heading, T_speed, fail_at_time, crash_at_time, discard_at_time;
+    double east0, north0, heading0, speed0, T_heading, T_speed, fail_at_time, crash_at_time, discard_at_time,
+        hang_at_time;
     int broken_reset;
     /* inputs */
     double heading_setpoint, speed_setpoint;
@@ -128,6 +132,7 @@ static void set_defaults(Model *m) {
     m->fail_at_time = -1.0;
     m->crash_at_time = -1.0;
     m->discard_at_time = -1.0;
+    m->hang_at_time = -1.0;
     m->broken_reset = 0;
     m->heading_setpoint = 0.0;
     m->speed_setpoint = 1.5;
@@ -176,6 +181,12 @@ static void crash(void) {
     int *volatile p = NULL;
     *p = 42;
     raise(SIGSEGV); /* only reached when a handler swallowed the fault */
+}
+
+/* Hung in native code for good: signals interrupt pause() but control never returns to the host, so
+ * a Python host cannot even run its SIGINT handler (what a deadlocked FMU does to its process). */
+static void hang(void) {
+    for (;;) pause();
 }
 
 /* ---- inquiry, instantiation ------------------------------------------------------------------------ */
@@ -305,6 +316,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         case VR_FAIL_AT_TIME: value[i] = m->fail_at_time; break;
         case VR_CRASH_AT_TIME: value[i] = m->crash_at_time; break;
         case VR_DISCARD_AT_TIME: value[i] = m->discard_at_time; break;
+        case VR_HANG_AT_TIME: value[i] = m->hang_at_time; break;
         default: return error(c, "fmi2GetReal", "unknown value reference");
         }
     }
@@ -332,6 +344,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         case VR_FAIL_AT_TIME: m->fail_at_time = value[i]; break;
         case VR_CRASH_AT_TIME: m->crash_at_time = value[i]; break;
         case VR_DISCARD_AT_TIME: m->discard_at_time = value[i]; break;
+        case VR_HANG_AT_TIME: m->hang_at_time = value[i]; break;
         default: return error(c, "fmi2SetReal", "unknown or read-only value reference");
         }
     }
@@ -396,6 +409,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (!(h >= 0.0)) return error(c, "fmi2DoStep", "negative communication step size");
     /* the tolerance absorbs t = k*h rounding, so "t reaches it" holds at the intended step */
     if (m->crash_at_time >= 0.0 && t >= m->crash_at_time - 1e-9) crash();
+    if (m->hang_at_time >= 0.0 && t >= m->hang_at_time - 1e-9) hang();
     if (m->fail_at_time >= 0.0 && t >= m->fail_at_time - 1e-9) {
         c->mode = MODE_ERROR;
         logf_(c, fmi2Error, "logStatusError",

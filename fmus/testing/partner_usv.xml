@@ -87,6 +87,9 @@
     <!-- 16 --><ScalarVariable name="discard_at_time" valueReference="15" causality="parameter" variability="fixed" initial="exact" description="Fault injection: the fmi2DoStep reaching discard_at_time returns fmi2Discard with fmi2Terminated true (-1: never)">
       <Real unit="s" start="-1"/>
     </ScalarVariable>
+    <!-- 17 --><ScalarVariable name="hang_at_time" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="Fault injection: fmi2DoStep from t &gt;= hang_at_time never returns (-1: never)">
+      <Real unit="s" start="-1"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <!-- no direct feedthrough: outputs depend on the state only -->
