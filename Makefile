@@ -12,7 +12,7 @@ SEAAIR_TEST_FMUS ?= ON
 TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu build/fmus/testing/AllTypes3.fmu)
 FMU_SOURCES := $(shell find fmus -type f 2>/dev/null)
 
-.PHONY: all venv fmus test test-fast demo bench lint wheel clean
+.PHONY: all venv fmus sysdeps test test-fast demo bench lint wheel clean
 
 all: fmus
 
@@ -35,7 +35,18 @@ $(FMUS) $(TEST_FMUS) &: $(STAMP) $(FMU_SOURCES)
 
 fmus: $(FMUS) $(TEST_FMUS)
 
-test: fmus
+# The tests' system libraries: TBB for ecos (the second SSP engine of tests/test_ssp_export.py), valgrind for
+# the FMUs' memory checks. Installed with apt-get when run as root (as CI does), else named.
+SYSDEPS_MISSING = $(shell ldconfig -p 2>/dev/null | grep -q 'libtbb\.so\.12' || echo libtbb12) \
+                  $(shell command -v valgrind >/dev/null || echo valgrind)
+sysdeps:
+	@if [ -n "$(strip $(SYSDEPS_MISSING))" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(SYSDEPS_MISSING) >/dev/null; \
+	  else echo "make test needs Debian's $(strip $(SYSDEPS_MISSING)): sudo apt-get install $(SYSDEPS_MISSING)"; exit 1; fi; \
+	fi
+
+test: fmus sysdeps
 	$(BIN)/python -m pytest -q
 
 # Everything but the wheel round trip (tests marked slow).
