@@ -36,11 +36,14 @@ def load_scenario(scenario: str | Path, sets: Mapping[str, Any] | None = None) -
 
 
 def run(scenario: str | Path | Scenario, policy: str | None = None, *, trace: str | Path | None = None,
-        sets: Mapping[str, Any] | None = None, seed: int | None = None, progress: bool = False) -> RunResult:
+        sets: Mapping[str, Any] | None = None, seed: int | None = None, progress: bool = False,
+        isolate: bool = False) -> RunResult:
     """One episode of a scenario into an MCAP trace, exactly as `seaair run` does it.
 
     `policy`: contour, planner, random, a trained policy folder or a shipped name; None runs the FMUs with
-    their inputs at start values. `trace` defaults to out/NAME-seedN.mcap. Returns status, metrics, trace."""
+    their inputs at start values. `trace` defaults to out/NAME-seedN.mcap. `isolate` runs the FMUs in a
+    child process, as the command does, so that one that crashes cannot take this process (a notebook's
+    kernel) down. Returns status, metrics, trace."""
     from .runs import run as run_one
     from .runs import scenario_of
 
@@ -49,7 +52,7 @@ def run(scenario: str | Path | Scenario, policy: str | None = None, *, trace: st
         overrides["seed"] = seed
     sc = scenario_of(scenario, overrides)
     path = Path(trace) if trace is not None else Path("out") / f"{sc.name}-seed{sc.seed}.mcap"
-    return run_one(sc, policy, path, progress=progress)
+    return run_one(sc, policy, path, progress=progress, isolate=isolate)
 
 
 def make_env(scenario: str | Path | Scenario, policy: str | None = None, *, sets: Mapping[str, Any] | None = None,
