@@ -1,6 +1,7 @@
 """Shared fixtures: the built FMUs and the shipped scenarios, located from the repository root."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,26 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 FMU_DIR = SCENARIOS / "systems" / "resources"  # where `make fmus` puts the models (the systems' SSP resources)
 TEST_FMU_DIR = ROOT / "build" / "fmus" / "testing"
+# our usv role's names -> the PartnerUSV fixture's (its positions are in km; it has no U0 or r_max at all)
+PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
+                   "psi": "heading", "U": "speed"}
+
+
+def partner_scenario(tmp: Path, partner: Path, *, name: str = "partner", duration: float = 10.0,
+                     parameters: dict[str, float] | None = None) -> Path:
+    """The isotherm system with usv_0 swapped for the FMU file `partner` (PartnerUSV's names; usv_1 and usv_2
+    off), steps of 0.5 s; `parameters` are more [parameters] entries (fault injection, e.g. crash_at_time)."""
+    params = {"usv_0.east0": 0.22, "usv_0.north0": 0.02, "usv_0.heading0": 0.5, "usv_0.speed0": 1.5,
+              **(parameters or {})}
+    lines = [f"name = {json.dumps(name)}", f"system = {json.dumps(str(SCENARIOS / 'systems' / 'isotherm.ssd'))}",
+             "step_size = 0.5", f"duration = {duration!r}", "[parameters]",
+             *(f"{json.dumps(k)} = {v!r}" for k, v in params.items()), "[components.usv_0]",
+             f"source = {json.dumps(str(partner))}",
+             "aliases = { " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in PARTNER_ALIASES.items()) + " }",
+             "[components.usv_1]", "enabled = false", "[components.usv_2]", "enabled = false"]
+    path = tmp / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
 
 
 def built_fmu(name: str) -> Path:

@@ -4,7 +4,6 @@ that agree with the runs' traces."""
 from __future__ import annotations
 
 import csv
-import json
 import os
 import signal
 import subprocess
@@ -14,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, partner_scenario
 
 from seaair import cli
 from seaair.batch import (
@@ -29,9 +28,6 @@ from seaair.batch import (
 )
 from seaair.orchestrator.trace import read_trace
 
-ISOTHERM_SSD = ROOT / "scenarios" / "systems" / "isotherm.ssd"
-PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
-                   "psi": "heading", "U": "speed"}
 # A fault-injection grid on the partner USV: fine, fmi2Error at t = 2 s, SIGSEGV at t = 3 s, and both
 # (the error comes first).
 FAULT_GRID = {"usv_0.crash_at_time": [-1.0, 3.0], "usv_0.fail_at_time": [-1.0, 2.0]}
@@ -41,19 +37,6 @@ MISSION = dict(seeds=range(0, 3), sets={"duration": 60.0}, policy="contour")  # 
 def quiet_batch(scenario: str | Path, **kwargs: Any) -> BatchResult:
     """A batch without progress bar or PDF report (the report is the reports package's to test)."""
     return run_batch(scenario, progress=False, report=False, **kwargs)
-
-
-def partner_scenario(tmp: Path, partner: Path) -> Path:
-    """The isotherm system with usv_0 swapped for the PartnerUSV fixture (usv_1, usv_2 off), 10 s."""
-    lines = ['name = "partner-batch"', f"system = {json.dumps(str(ISOTHERM_SSD))}", "step_size = 0.5",
-             "duration = 10.0", "[parameters]", '"usv_0.east0" = 0.22', '"usv_0.north0" = 0.02',
-             '"usv_0.heading0" = 0.5', '"usv_0.speed0" = 1.5', "[components.usv_0]",
-             f"source = {json.dumps(str(partner))}",
-             "aliases = { " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in PARTNER_ALIASES.items()) + " }",
-             "[components.usv_1]", "enabled = false", "[components.usv_2]", "enabled = false"]
-    path = tmp / "partner-batch.toml"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
 
 
 def by_params(rows: list[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
@@ -145,7 +128,7 @@ def test_batch_help_explains_seeds_and_grid(capsys):
 @pytest.fixture(scope="module")
 def faults(tmp_path_factory, partner_usv_fmu):
     tmp = tmp_path_factory.mktemp("faults")
-    scenario = partner_scenario(tmp, partner_usv_fmu)
+    scenario = partner_scenario(tmp, partner_usv_fmu, name="partner-batch")
     out = tmp / "local"
     result = quiet_batch(scenario, out=out, grid=FAULT_GRID, workers=2, retries=1)
     return scenario, out, result
@@ -197,7 +180,7 @@ def test_failed_runs_are_redone_and_ok_runs_skipped(faults, tmp_path):
 
 
 def test_a_run_past_its_timeout_is_killed(tmp_path, partner_usv_fmu):
-    scenario = partner_scenario(tmp_path, partner_usv_fmu)
+    scenario = partner_scenario(tmp_path, partner_usv_fmu, name="partner-batch")
     t0 = time.monotonic()
     result = quiet_batch(scenario, out=tmp_path / "out", sets={"duration": 1e6}, timeout=2.0)
     (row,) = result.rows

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import SCENARIOS
+from conftest import PARTNER_ALIASES, SCENARIOS
 
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.envs.base import UsvState
@@ -31,9 +31,6 @@ VARIANTS = [
                                   "estimator": "compass", "reward": "paper-local", "observation": "paper"}),
 ]
 IDS = [f"{name}-{i}" for i, (name, _, _) in enumerate(VARIANTS)]
-# our usv role's names -> PartnerUSV's (as in test_foreign_fmus); it has no U0 or r_max at all
-PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
-                   "psi": "heading", "U": "speed"}
 
 
 def env_of(name: str, duration: float, mission: dict[str, Any]):

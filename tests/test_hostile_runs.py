@@ -12,15 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SCENARIOS, built_fmu
+from conftest import SCENARIOS, built_fmu, partner_scenario
 
 from seaair import cli
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.trace import read_trace
 from seaair.runs import run
-
-PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
-                   "psi": "heading", "U": "speed", "x0": "east0", "y0": "north0", "psi0": "heading0", "U0": "speed0"}
 
 
 def seaair_cmd() -> list[str]:
@@ -29,19 +26,10 @@ def seaair_cmd() -> list[str]:
 
 
 def crashing_scenario(tmp: Path, crash_at: float = 3.0, fault: str = "crash_at_time") -> Path:
-    """The isotherm system with usv_0 swapped for the PartnerUSV fixture, whose `fault` (segfault, or hang
-    for good) strikes at crash_at."""
-    aliases = ", ".join(f"{k} = {json.dumps(v)}" for k, v in PARTNER_ALIASES.items())
+    """The PartnerUSV scenario whose `fault` (segfault, or hang for good) strikes at crash_at."""
     duration = 1000.0 if fault == "hang_at_time" else 10.0  # a hung run must not end by itself
-    path = tmp / "crash.toml"
-    path.write_text("\n".join([
-        'name = "crash"', f"system = {json.dumps(str(SCENARIOS / 'systems' / 'isotherm.ssd'))}",
-        "step_size = 0.5", f"duration = {duration}", "[parameters]", '"usv_0.east0" = 0.22',
-        '"usv_0.north0" = 0.02', '"usv_0.heading0" = 0.5', '"usv_0.speed0" = 1.5', f'"usv_0.{fault}" = {crash_at}',
-        "[components.usv_0]", f"source = {json.dumps(str(built_fmu('testing/PartnerUSV')))}",
-        f"aliases = {{ {aliases} }}", "[components.usv_1]", "enabled = false", "[components.usv_2]",
-        "enabled = false"]) + "\n")
-    return path
+    return partner_scenario(tmp, built_fmu("testing/PartnerUSV"), name="crash", duration=duration,
+                            parameters={f"usv_0.{fault}": crash_at})
 
 
 def test_a_segfault_in_a_single_run_keeps_every_step_before_it(tmp_path):

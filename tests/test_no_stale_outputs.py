@@ -17,31 +17,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, partner_scenario
 
 from seaair import cli
 from seaair.batch import expand, policy_hash, read_summary, run_batch
 from seaair.orchestrator.fmu import file_sha256
 from seaair.orchestrator.trace import TraceWriter, read_trace
 
-ISOTHERM_SSD = ROOT / "scenarios" / "systems" / "isotherm.ssd"
-PARTNER_ALIASES = {"psi_cmd": "heading_setpoint", "U_cmd": "speed_setpoint", "x": "pos_east", "y": "pos_north",
-                   "psi": "heading", "U": "speed"}
 # A 10 s run's trace is ~45 kB, a 400 s one ~130 kB, the largest file an FMU unpacks ~46 kB, a summary a few kB.
 FSIZE_LIMIT = 80_000
-
-
-def partner_scenario(tmp: Path, partner: Path) -> Path:
-    """The isotherm system with usv_0 swapped for the FMU file `partner` (usv_1, usv_2 off), 10 s."""
-    lines = ['name = "partner-stale"', f"system = {json.dumps(str(ISOTHERM_SSD))}", "step_size = 0.5",
-             "duration = 10.0", "[parameters]", '"usv_0.east0" = 0.22', '"usv_0.north0" = 0.02',
-             '"usv_0.heading0" = 0.5', '"usv_0.speed0" = 1.5', "[components.usv_0]",
-             f"source = {json.dumps(str(partner))}",
-             "aliases = { " + ", ".join(f"{k} = {json.dumps(v)}" for k, v in PARTNER_ALIASES.items()) + " }",
-             "[components.usv_1]", "enabled = false", "[components.usv_2]", "enabled = false"]
-    path = tmp / "partner-stale.toml"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
 
 
 @pytest.fixture
@@ -76,7 +60,7 @@ def partials(folder: Path) -> list[Path]:
 
 
 def test_a_rebuilt_fmu_makes_the_batch_run_again(tmp_path, partner_copy, capsys):
-    scenario, out = partner_scenario(tmp_path, partner_copy), tmp_path / "out"
+    scenario, out = partner_scenario(tmp_path, partner_copy, name="partner-stale"), tmp_path / "out"
     first = batch(scenario, out, seeds=range(2))
     assert [r["status"] for r in first.rows] == ["ok", "ok"]
     again = batch(scenario, out, seeds=range(2))
@@ -136,7 +120,7 @@ def _tamper(kind: str, out: Path, rows: list[dict[str, Any]]) -> None:
 
 @pytest.mark.parametrize("kind", ["absolute", "dotdot", "symlink", "truncated", "another-run", "not-a-trace"])
 def test_a_summary_row_without_a_good_trace_of_its_run_is_redone(tmp_path, partner_usv_fmu, capsys, kind):
-    scenario, out = partner_scenario(tmp_path, partner_usv_fmu), tmp_path / "out"
+    scenario, out = partner_scenario(tmp_path, partner_usv_fmu, name="partner-stale"), tmp_path / "out"
     first = batch(scenario, out, seeds=range(2))
     doc = json.loads((out / "summary.json").read_text())
     _tamper(kind, out, doc["runs"])
@@ -213,7 +197,7 @@ def test_a_full_disk_keeps_the_previous_csv_of_simulate(tmp_path, partner_usv_fm
 
 
 def test_a_full_disk_keeps_the_previous_trace_of_run(tmp_path, partner_usv_fmu):
-    scenario, out = partner_scenario(tmp_path, partner_usv_fmu), tmp_path / "keep.mcap"
+    scenario, out = partner_scenario(tmp_path, partner_usv_fmu, name="partner-stale"), tmp_path / "keep.mcap"
     args = ["-m", "seaair.cli", "run", str(scenario), "-q", "--trace", str(out)]
     subprocess.run([sys.executable, *args], cwd=tmp_path, check=True, capture_output=True)
     good = out.read_bytes()
@@ -232,7 +216,7 @@ def _batch_args(scenario: Path, out: Path, durations: str, seeds: str) -> list[s
 
 
 def test_a_full_disk_stops_the_batch_and_keeps_the_finished_rows(tmp_path, partner_usv_fmu):
-    scenario, out = partner_scenario(tmp_path, partner_usv_fmu), tmp_path / "out"
+    scenario, out = partner_scenario(tmp_path, partner_usv_fmu, name="partner-stale"), tmp_path / "out"
     subprocess.run([sys.executable, *_batch_args(scenario, out, "10", "0:1")], cwd=tmp_path, check=True,
                    capture_output=True)
     # 10 s runs fit under the limit, 400 s ones do not: the first of those stops the batch
@@ -260,7 +244,7 @@ def test_a_full_disk_stops_the_batch_and_keeps_the_finished_rows(tmp_path, partn
 
 
 def test_a_summary_that_cannot_be_written_stops_the_batch_and_stays_as_it_was(tmp_path, partner_usv_fmu):
-    scenario, out = partner_scenario(tmp_path, partner_usv_fmu), tmp_path / "out"
+    scenario, out = partner_scenario(tmp_path, partner_usv_fmu, name="partner-stale"), tmp_path / "out"
     subprocess.run([sys.executable, *_batch_args(scenario, out, "10", "0:1")], cwd=tmp_path, check=True,
                    capture_output=True)
     doc = read_summary(out)
