@@ -55,6 +55,7 @@ from .ssp import (
     System,
     Unit,
     _format_double,
+    _Reader,
     ssd_document,
 )
 from .units import IDENTITY, UnitError, variable_unit
@@ -237,20 +238,12 @@ def read_experiment(ssd: str | Path) -> Experiment:
     if el is None:
         return Experiment()
 
-    def number(e: etree._Element, attr: str) -> float | None:
-        text = e.get(attr)
-        if text is None:
-            return None
-        try:
-            return float(text)
-        except ValueError:
-            raise SspError(f"{ssd}: line {e.sourceline}: {attr} must be an xs:double, got {text!r}") from None
-
+    number = _Reader(Path(ssd)).number  # the reader's own xs:double check and message
     step = None
     for fixed in el.iterfind(f"{{{SSD_NS}}}Annotations/{{{SSC_NS}}}Annotation[@type='{OSP_ANNOTATION}']"
                              f"/{{{OSP_NS}}}Algorithm/{{{OSP_NS}}}FixedStepAlgorithm"):
-        step = number(fixed, "baseStepSize")
-    return Experiment(number(el, "startTime"), number(el, "stopTime"), step)
+        step = number(fixed, "baseStepSize", None)
+    return Experiment(number(el, "startTime", None), number(el, "stopTime", None), step)
 
 
 # ------------------------------------------------------------------------------------------- the archive
