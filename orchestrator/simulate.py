@@ -196,22 +196,24 @@ def simulate(
     communication point is written)."""
     master.start()
     reader = master.reader(names)
+    return _points(master, inputs, lambda t: on_row(t, reader.read()))
+
+
+def _points(master: Master, inputs: InputTable | None, at_point: Callable[[float], Any]) -> int:
+    """Step a started master through its experiment, setting inputs and calling at_point(t) at every
+    communication point, the start included; the number of steps taken (fewer when an FMU asked to end)."""
     if inputs is not None:
         inputs.apply(master)
-    on_row(master.time, reader.read())
-    steps = _steps(master)
+    at_point(master.time)
+    steps = int(round((master.stop_time - master.start_time) / master.step_size))
     for k in range(steps):
         more = master.step()
         if inputs is not None:
             inputs.apply(master)
-        on_row(master.time, reader.read())
+        at_point(master.time)
         if not more:
             return k + 1
     return steps
-
-
-def _steps(master: Master) -> int:
-    return int(round((master.stop_time - master.start_time) / master.step_size))
 
 
 def simulate_to_trace(master: Master, source: str | Path, path: str | Path, sets: Mapping[str, Any],
@@ -225,20 +227,11 @@ def simulate_to_trace(master: Master, source: str | Path, path: str | Path, sets
     with open_simulation_trace(path, source, master, stop_time=master.stop_time, sets=dict(sets)) as trace:
         try:
             master.start()
-            recorder = OutputRecorder(trace, master)
-            if inputs is not None:
-                inputs.apply(master)
-            recorder.record(master.time)
-            for _ in range(_steps(master)):
-                more = master.step()
-                if inputs is not None:
-                    inputs.apply(master)
-                recorder.record(master.time)
-                if not more:  # an FMU asked to end: a normal end at this communication point
-                    stop = master.terminated
-                    trace.event(master.time, "terminated", stop.message(), component=stop.component,
-                                time=stop.time, reason=stop.reason)
-                    break
+            _points(master, inputs, OutputRecorder(trace, master).record)
+            stop = master.terminated
+            if stop is not None:  # an FMU asked to end: a normal end at this communication point
+                trace.event(master.time, "terminated", stop.message(), component=stop.component,
+                            time=stop.time, reason=stop.reason)
         except (FmuError, MasterError) as exc:
             error = str(exc)
             fields = {"component": exc.component, "call": exc.call} if isinstance(exc, FmuError) else {}
