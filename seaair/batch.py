@@ -41,7 +41,6 @@ import itertools
 import json
 import math
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -58,6 +57,7 @@ from .agents.evaluate import json_safe
 from .batch_worker import BATCH_METADATA, DISK_FULL_EXIT
 from .orchestrator.scenario import SCENARIO_DIR
 from .orchestrator.trace import partial_trace_path, read_trace
+from .supervise import signal_name
 
 STATUSES = ("ok", "failed", "timeout", "pending")
 TAIL_LINES = 12  # of a crashed child's output kept in the error: enough for faulthandler's traceback
@@ -325,13 +325,6 @@ def _tail(data: bytes, lines: int = TAIL_LINES) -> str:
     return "\n".join(kept[:lines])
 
 
-def _signal_name(num: int) -> str:
-    try:
-        return signal.Signals(num).name
-    except ValueError:
-        return f"signal {num}"
-
-
 _live: set[subprocess.Popen] = set()  # children of this process's tasks, so Ctrl-C can end them
 _live_lock = threading.Lock()
 
@@ -407,7 +400,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
             out.update(status="timeout", error=f"timeout: killed after {timeout:g} s of wall-clock time"
                                                 + (f"; last output:\n{_tail(output)}" if output.strip() else ""))
         elif rc < 0:
-            out["error"] = (f"process killed by signal {_signal_name(-rc)} ({-rc})"
+            out["error"] = (f"process killed by signal {signal_name(-rc)} ({-rc})"
                             + (f"; last output:\n{_tail(output)}" if output.strip() else ""))
         elif child:
             out.update(status=child.get("status", "failed"), error=child.get("error"))

@@ -226,7 +226,7 @@ def _died(scenario: Scenario, trace: Path, writer: TraceWriter | None, rc: int, 
     """The child ended without a result: record why in the trace, finish it, and say it in one line."""
     t = writer.last_sim_time_s if writer is not None else 0.0
     if rc < 0:
-        sig = _signal_name(-rc)
+        sig = signal_name(-rc)
         where = f"{component}: " if component else ""
         inside = f"in an FMI call of {component}" if component else "outside any FMI call"
         error = f"{where}the run's process died of {sig} at t = {t:g} s ({inside})"
@@ -242,7 +242,7 @@ def _died(scenario: Scenario, trace: Path, writer: TraceWriter | None, rc: int, 
         writer = TraceWriter(trace)
     if not writer.closed:
         tail = "\n".join(output.splitlines()[-TAIL_LINES:])
-        writer.event(t, name, error, level="error", component=component, signal=_signal_name(-rc) if rc < 0 else None,
+        writer.event(t, name, error, level="error", component=component, signal=signal_name(-rc) if rc < 0 else None,
                      time_s=t, output_tail=tail)
         writer.close(error, record=False)
     if interrupted and rc != 0:
@@ -272,7 +272,8 @@ def _forwarding_signals(proc: subprocess.Popen, seen: list[str]) -> Any:
             signal.signal(s, handler)
 
 
-def _signal_name(num: int) -> str:
+def signal_name(num: int) -> str:
+    """SIGSEGV for 11: how a process's death by signal is named in errors."""
     try:
         return signal.Signals(num).name
     except ValueError:
