@@ -480,18 +480,24 @@ class Master:
             comp.instance.exit_initialization()
         self._propagate_all()
 
+    def native_loop(self) -> native_loop.NativeLoop | None:
+        """The compiled loop when this system can use it now (built at the first call after start)."""
+        if not self.native:
+            return None
+        native = self._native
+        if native is None and self.started:
+            native = self._native = native_loop.build(self) or False
+        return native if native and native.usable() else None
+
     def step(self, n: int = 1) -> bool:
         """Advance n communication steps. True when all n were taken; False when an FMU asked to end the
         simulation: that step was finished for every component and its values moved across, the master
         stands at its communication point (`time`), and `terminated` says who asked and why."""
         if self.terminated is not None:
             raise MasterError(f"the simulation has ended: {self.terminated.message()}; reset() to run again")
-        if self.native:
-            native = self._native
-            if native is None and self.started:
-                native = self._native = native_loop.build(self) or False
-            if native and native.usable():
-                return native.do_steps(n)
+        native = self.native_loop()
+        if native is not None:
+            return native.do_steps(n)
         h = self.step_size
         marker = self.marker
         for _ in range(n):

@@ -29,24 +29,32 @@ if TYPE_CHECKING:  # pragma: no cover
     from .master import Master
 
 LIBRARY_NAME = "libseaair_loop.so"
-VERSION = 1
-DONE, TERMINATED, FMU_ERROR, NONFINITE = 0, 1, 2, 3
-CALLS = {1: "fmi2DoStep", 2: "fmi2GetReal", 3: "fmi2SetReal"}
+VERSION = 2
+DONE, TERMINATED, FMU_ERROR, NONFINITE, STOPPED = 0, 1, 2, 3, 4
+CALLS = {1: "fmi2DoStep", 2: "fmi2GetReal", 3: "fmi2SetReal", 4: "fmi2GetInteger", 5: "fmi2GetBoolean"}
+KINDS = {"real": 0, "integer": 1, "boolean": 2}  # what sa_sample reads (FMI 2.0 types)
+STOP_DIFFERS, STOP_WITHIN, STOP_BEYOND = 1, 2, 3
 _DO_STEP = Instance.do_step  # a test or tool that wraps it (class or instance) gets the Python loop
 
 _p = ctypes.c_void_p
 
 
 class SaComponent(ctypes.Structure):
-    _fields_ = [("component", _p), ("do_step", _p), ("get_real", _p), ("set_real", _p),
-                ("decimation", ctypes.c_int64),
+    _fields_ = [("component", _p), ("do_step", _p), ("get_real", _p), ("set_real", _p), ("get_integer", _p),
+                ("get_boolean", _p), ("decimation", ctypes.c_int64),
                 ("src_vrs", _p), ("src_n", ctypes.c_int64), ("src_buf", _p), ("src_offset", ctypes.c_int64),
                 ("dst_vrs", _p), ("dst_n", ctypes.c_int64), ("dst_buf", _p), ("dst_idx", _p), ("dst_f", _p),
                 ("dst_o", _p), ("feeds", _p), ("n_feeds", ctypes.c_int64)]
 
 
 class SaSample(ctypes.Structure):
-    _fields_ = [("comp", ctypes.c_int32), ("n", ctypes.c_int32), ("vrs", _p), ("col", ctypes.c_int64)]
+    _fields_ = [("comp", ctypes.c_int32), ("n", ctypes.c_int32), ("vrs", _p), ("col", ctypes.c_int64),
+                ("kind", ctypes.c_int32), ("ibuf", _p)]
+
+
+class SaStop(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int32), ("a", ctypes.c_int32), ("b", ctypes.c_int32), ("c", ctypes.c_int32),
+                ("d", ctypes.c_int32), ("value", ctypes.c_double)]
 
 
 class SaLoop(ctypes.Structure):
@@ -56,7 +64,8 @@ class SaLoop(ctypes.Structure):
                 ("marker", _p), ("samples", _p), ("ncols", ctypes.c_int64), ("tick", ctypes.c_int64),
                 ("asked", _p), ("fail_comp", ctypes.c_int32), ("fail_call", ctypes.c_int32),
                 ("fail_status", ctypes.c_int32), ("fail_element", ctypes.c_int32), ("fail_time", ctypes.c_double),
-                ("steps_done", ctypes.c_int64), ("rows_done", ctypes.c_int64)]
+                ("steps_done", ctypes.c_int64), ("rows_done", ctypes.c_int64), ("nstops", ctypes.c_int32),
+                ("stops", _p)]
 
 
 _lib: ctypes.CDLL | None | bool = None
@@ -125,6 +134,7 @@ class NativeLoop:
         order = master.order
         comps = [master._components[n] for n in order]
         self._instances = [c.instance for c in comps]
+        self._dicts = [vars(inst) for inst in self._instances]  # where a wrapped doStep would show
         self._keep: list[object] = []  # arrays the C side points into
         arr = (SaComponent * len(comps))()
         self._src_ports = []
@@ -136,6 +146,8 @@ class NativeLoop:
             c.do_step = ctypes.cast(dll.fmi2DoStep, _p).value
             c.get_real = ctypes.cast(dll.fmi2GetReal, _p).value
             c.set_real = ctypes.cast(dll.fmi2SetReal, _p).value
+            c.get_integer = ctypes.cast(dll.fmi2GetInteger, _p).value
+            c.get_boolean = ctypes.cast(dll.fmi2GetBoolean, _p).value
             c.decimation = comp.spec.decimation
             reads = master._src_reads.get(comp.name)
             port = None
@@ -166,54 +178,29 @@ class NativeLoop:
         loop.asked = self._asked.ctypes.data
         self._ref = ctypes.byref(loop)
         self._marker: object | None = None
-        self._sample_names: list[str] = []
-        self._samples = None
+        self.rows = self.steps = 0
+        self.stopped = False
 
     def usable(self) -> bool:
         """Still what the C loop can honour (cheap: a doStep wrapped since the tables were built is not)."""
-        if Instance.do_step is not _DO_STEP:
-            return False
-        for inst in self._instances:
-            if "do_step" in vars(inst):
-                return False
-        return True
+        return Instance.do_step is _DO_STEP and not any("do_step" in d for d in self._dicts)
 
     # -- sampling --
 
-    def sample(self, names: Sequence[str]) -> int:
-        """Choose the real outputs that `do_steps(..., out=...)` reads after each sampled step (one fmi2GetReal
-        per component, columns in the order of `names`); returns the number of columns."""
-        m = self.master
-        by_comp: dict[str, list[tuple[int, int]]] = {}
-        for col, qn in enumerate(names):
-            cname, var = qn.split(".", 1)
-            v = m._component(cname).variable(var)
-            if v.type_name != "Real":
-                raise ValueError(f"{qn} is not an FMI 2.0 Real")
-            by_comp.setdefault(cname, []).append((col, v.vr))
-        rows = []
-        keep = []
-        col = 0
-        self._perm = np.empty(len(names), dtype=np.intp)
-        for cname, items in by_comp.items():
-            vrs = (ctypes.c_uint32 * len(items))(*[vr for _, vr in items])
-            keep.append(vrs)
-            rows.append((m.order.index(cname), len(items), _addr(vrs), col))
-            for j, (orig, _) in enumerate(items):
-                self._perm[orig] = col + j
-            col += len(items)
-        arr = (SaSample * max(len(rows), 1))(*[SaSample(*r) for r in rows])
-        self._samples = (arr, keep)
-        self.loop.samples, self.loop.nsamples, self.loop.ncols = _addr(arr), len(rows), col
-        self._sample_names = list(names)
-        return col
+    def sample(self, names: Sequence[str]) -> SampleSet:
+        """The outputs that `do_steps(..., samples=...)` reads after each sampled step: one FMI call per
+        component and type (Real, Integer, Boolean scalars of FMI 2.0), columns in the order of `names`."""
+        return SampleSet(self.master, names)
 
     # -- stepping --
 
-    def do_steps(self, n: int, out: np.ndarray | None = None, every: int = 1) -> bool:
+    def do_steps(self, n: int, out: np.ndarray | None = None, every: int = 1, samples: SampleSet | None = None,
+                 stops: Sequence[tuple[int, int, int, int, int, float]] = ()) -> bool:
         """Master.step(n) in C (named for the supervisor's stack dumps: the call that runs fmi2DoStep).
-        With `out` (rows x len(sampled names), float64, C order) the sampled outputs of every `every`-th
-        step go into its rows, columns in the order given to `sample`; `rows` says how many were filled."""
+        With `out` (rows x len(samples.names), float64, C order) the sampled outputs after every step that
+        ends on a multiple of `every` ticks go into its rows, columns in the order of the names; `rows` says
+        how many were filled. `stops` (kind, a, b, c, d, value; columns of `out`) end the call after the first
+        sampled row where one holds: then `stopped` is True and `steps` says how many steps were taken."""
         m = self.master
         loop = self.loop
         marker = m.marker
@@ -226,18 +213,29 @@ class NativeLoop:
                 loop.marker = view.ctypes.data  # the master keeps `marker` (and its memory) alive
                 del view
         loop.tick = m.tick
+        tick0 = m.tick
         if out is None:
+            loop.nstops = 0
             rc = self._sa_step(self._ref, n, None, 0, 1)
         else:
-            if out.dtype != np.float64 or not out.flags.c_contiguous or out.shape[-1] != len(self._sample_names):
+            if samples is None:
+                raise ValueError("out needs the samples it holds (NativeLoop.sample)")
+            if out.dtype != np.float64 or not out.flags.c_contiguous or out.shape[-1] != len(samples.names):
                 raise ValueError("out must be a C-ordered float64 array of rows x sampled names")
-            raw = np.empty((out.shape[0], loop.ncols))
+            loop.samples, loop.nsamples, loop.ncols = _addr(samples.table), samples.ntables, samples.ncols
+            perm = samples.perm
+            table = (SaStop * max(len(stops), 1))(*[SaStop(k, perm[a], perm[b], perm[c], perm[d], v)
+                                                    for k, a, b, c, d, v in stops])
+            loop.stops, loop.nstops = _addr(table), len(stops)
+            raw = np.empty((out.shape[0], samples.ncols))
             rc = self._sa_step(self._ref, n, raw.ctypes.data, raw.shape[0], every)
             rows = loop.rows_done
-            out[:rows] = raw[:rows][:, self._perm]
+            out[:rows] = raw[:rows][:, perm]
         m.tick = loop.tick
         self.rows = loop.rows_done
-        if rc == DONE:
+        self.steps = m.tick - tick0
+        self.stopped = rc == STOPPED
+        if rc in (DONE, STOPPED):
             return True
         if rc == TERMINATED:
             return self._terminated()
@@ -265,3 +263,32 @@ class NativeLoop:
         first = m._components[asked[0]].instance
         m.terminated = Termination(asked[0], m.time, first.stop_reason or "it asked to stop", tuple(asked[1:]))
         return False
+
+
+class SampleSet:
+    """What sa_step samples: one table entry per component and FMI type, and the permutation from the C
+    loop's grouped columns to the caller's order."""
+
+    def __init__(self, master: Master, names: Sequence[str]):
+        self.names = list(names)
+        groups: dict[tuple[str, str], list[tuple[int, int]]] = {}
+        for col, qn in enumerate(self.names):
+            cname, var = qn.split(".", 1)
+            v = master._component(cname).variable(var)
+            if v.kind not in KINDS or v.shape or v.type_name not in ("Real", "Integer", "Boolean"):
+                raise ValueError(f"{qn} is a {v.type_label()}: the compiled loop samples FMI 2.0 Real, Integer "
+                                 f"and Boolean scalars")
+            groups.setdefault((cname, v.kind), []).append((col, v.vr))
+        rows, self._keep = [], []
+        self.perm = np.empty(len(self.names), dtype=np.intp)
+        col = 0
+        for (cname, kind), items in groups.items():
+            vrs = (ctypes.c_uint32 * len(items))(*[vr for _, vr in items])
+            ibuf = (ctypes.c_int32 * len(items))()
+            self._keep += [vrs, ibuf]
+            rows.append(SaSample(master.order.index(cname), len(items), _addr(vrs), col, KINDS[kind], _addr(ibuf)))
+            for j, (orig, _) in enumerate(items):
+                self.perm[orig] = col + j
+            col += len(items)
+        self.table = (SaSample * max(len(rows), 1))(*rows)
+        self.ntables, self.ncols = len(rows), col

@@ -13,6 +13,7 @@ from conftest import built_fmu
 from seaair.orchestrator import native_loop
 from seaair.orchestrator.fmu import FmuError, describe
 from seaair.orchestrator.master import ComponentSpec, Master, MasterError
+from seaair.orchestrator.sampling import Differs, Sampler, Within
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.ssp import Connection
 
@@ -202,15 +203,45 @@ def test_sampling_in_c_reads_what_a_reader_reads():
     with loop_master("gauss-seidel") as a, loop_master("gauss-seidel", native=False) as b:
         a.start()
         b.start()
-        a.step(1)  # builds the native tables
-        loop = a._native
-        loop.sample(names)
-        out = np.full((10, len(names)), np.nan)
-        assert loop.do_steps(30, out, every=3) and loop.rows == 10 and a.tick == 31
-        reader = b.reader(names)
+        a.step(1)
         b.step(1)
+        block = Sampler(a, names, every=3).run(30)
+        assert isinstance(a._native, native_loop.NativeLoop)
+        assert block.steps == 30 and a.tick == 31 and block.more and not block.stopped
+        assert block.ticks.tolist() == list(range(3, 31, 3))
+        reader = b.reader(names)
         expected = []
-        for _ in range(10):
-            b.step(3)
-            expected.append(reader.read().copy())
-        assert np.array(expected).tobytes() == out.tobytes()
+        for tick in range(2, 32):
+            b.step(1)
+            if tick % 3 == 0:
+                expected.append(reader.read().copy())
+        assert np.array(expected).tobytes() == block.rows.tobytes()
+
+
+def sampled_run(native: bool, stops_for) -> list:
+    """rendezvous-paper in blocks of 50 steps with the UAV launched, sampling Real and Integer outputs."""
+    scenario = load_scenario("rendezvous-paper")
+    names = ["uav_0.x", "uav_0.y", "uav_0.phase", "usv_0.x", "usv_0.y", "eddy.probe[1].T"]
+    with scenario.master(native=native) as m:
+        m.start()
+        m.set({"uav_0.launch": 1.0})
+        sampler = Sampler(m, names)
+        out = []
+        for _ in range(12):
+            block = sampler.run(50, stops_for(out))
+            out.append((block.ticks.tolist(), block.times.tobytes(), block.rows.tobytes(), block.steps,
+                        block.stopped))
+        assert isinstance(m._native, native_loop.NativeLoop) is native
+    return out
+
+
+def test_sampled_blocks_and_stop_rules_are_the_same_in_c_and_python():
+    def stops(done):
+        # the first block stops when the UAV leaves the deck (phase 0), later ones when it is within 30 km of usv_0
+        return [Differs(2, 0.0)] if not done else [Within(0, 1, 3, 4, 30000.0)]
+
+    runs = {native: sampled_run(native, stops) for native in (True, False)}
+    assert runs[True] == runs[False]
+    first = runs[True][0]
+    assert first[4] and first[3] < 50  # the phase changed before 50 steps: the block ends on that row
+    assert any(r[4] for r in runs[True][1:])  # and it came within 30 km of usv_0

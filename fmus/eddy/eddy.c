@@ -38,6 +38,10 @@ typedef struct {
     /* outputs */
     double T[NPROBE], T_true[NPROBE], dTdx[NPROBE], dTdy[NPROBE], u[NPROBE], v[NPROBE];
     double centre_x, centre_y;
+    /* per probe, the (t, x, y) its outputs were last evaluated at: a probe whose time and position are the
+     * same is not evaluated again (the parameters are fixed after initialization; init() clears this) */
+    double at_t[NPROBE], at_x[NPROBE], at_y[NPROBE];
+    int at_valid[NPROBE];
 } Eddy;
 
 /* Positions (centre, probes) within +-XY_MAX: the squared distances in the eddy frame, divided by the
@@ -99,8 +103,9 @@ static int check(const void *mv, ModelMsg *msg) {
 }
 
 static void init(void *mv, double t0) {
-    (void)mv;
+    Eddy *m = mv;
     (void)t0;
+    memset(m->at_valid, 0, sizeof m->at_valid);
 }
 
 static int step(void *mv, double t, double h, ModelMsg *msg) {
@@ -171,11 +176,22 @@ static Sample field(const Eddy *m, double t, double x, double y) {
     return s;
 }
 
+/* bit for bit (-0.0 is not 0.0 to atan2; a NaN position is never the same) */
+static int same_bits(double a, double b) { return a == a && memcmp(&a, &b, sizeof a) == 0; }
+
 static void outputs(void *mv, double t) {
     Eddy *m = mv;
     m->centre_x = m->x0 + m->drift_u * t;
     m->centre_y = m->y0 + m->drift_v * t;
     for (int i = 0; i < NPROBE; i++) {
+        /* an input set between steps makes the next read evaluate again: only the probes that moved */
+        if (m->at_valid[i] && same_bits(m->at_t[i], t) && same_bits(m->at_x[i], m->px[i]) &&
+            same_bits(m->at_y[i], m->py[i]))
+            continue;
+        m->at_valid[i] = 1;
+        m->at_t[i] = t;
+        m->at_x[i] = m->px[i];
+        m->at_y[i] = m->py[i];
         Sample s = field(m, t, m->px[i], m->py[i]);
         m->T_true[i] = s.T;
         m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(m->seed, t, i) : 0.0);

@@ -11,6 +11,8 @@
 #define DO_STEP(c) ((fmi2DoStepTYPE *)(c)->do_step)
 #define GET_REAL(c) ((fmi2GetRealTYPE *)(c)->get_real)
 #define SET_REAL(c) ((fmi2SetRealTYPE *)(c)->set_real)
+#define GET_INTEGER(c) ((fmi2GetIntegerTYPE *)(c)->get_integer)
+#define GET_BOOLEAN(c) ((fmi2GetBooleanTYPE *)(c)->get_boolean)
 
 int sa_version(void) { return SA_LOOP_VERSION; }
 
@@ -73,10 +75,39 @@ static int sample(sa_loop *L, double *row) {
     for (int32_t k = 0; k < L->nsamples; k++) {
         sa_sample *sm = &L->samples[k];
         sa_component *c = &L->comps[sm->comp];
-        fmi2Status s = GET_REAL(c)((fmi2Component)c->component, sm->vrs, (size_t)sm->n, row + sm->col);
-        if (s > fmi2Warning) return fail(L, sm->comp, SA_CALL_GETREAL, (int32_t)s, SA_FMU_ERROR);
+        fmi2Component fc = (fmi2Component)c->component;
+        fmi2Status s;
+        int32_t call = SA_CALL_GETREAL;
+        if (sm->kind == SA_REAL) {
+            s = GET_REAL(c)(fc, sm->vrs, (size_t)sm->n, row + sm->col);
+        } else {
+            if (sm->kind == SA_INTEGER) {
+                call = SA_CALL_GETINTEGER;
+                s = GET_INTEGER(c)(fc, sm->vrs, (size_t)sm->n, sm->ibuf);
+            } else {
+                call = SA_CALL_GETBOOLEAN;
+                s = GET_BOOLEAN(c)(fc, sm->vrs, (size_t)sm->n, sm->ibuf);
+            }
+            for (int32_t j = 0; j < sm->n; j++)
+                row[sm->col + j] = sm->kind == SA_BOOLEAN ? (double)(sm->ibuf[j] != 0) : (double)sm->ibuf[j];
+        }
+        if (s > fmi2Warning) return fail(L, sm->comp, call, (int32_t)s, SA_FMU_ERROR);
     }
     return SA_DONE;
+}
+
+static int stop_holds(const sa_loop *L, const double *row) {
+    for (int32_t k = 0; k < L->nstops; k++) {
+        const sa_stop *st = &L->stops[k];
+        if (st->kind == SA_STOP_DIFFERS) {
+            if (row[st->a] != st->value) return 1;
+        } else {
+            double dx = row[st->a] - row[st->c], dy = row[st->b] - row[st->d];
+            double d2 = dx * dx + dy * dy;
+            if (st->kind == SA_STOP_WITHIN ? d2 <= st->value : d2 > st->value) return 1;
+        }
+    }
+    return 0;
 }
 
 int sa_step(sa_loop *L, int64_t n, double *out, int64_t out_rows, int64_t every) {
@@ -111,9 +142,12 @@ int sa_step(sa_loop *L, int64_t n, double *out, int64_t out_rows, int64_t every)
         }
         if (L->marker) *L->marker = 0;
         L->steps_done = k + 1;
-        if (out && (k + 1) % every == 0 && L->rows_done < out_rows) {
-            if ((rc = sample(L, out + L->rows_done * L->ncols)) != SA_DONE) return rc;
+        if (out && L->tick % every == 0 && L->rows_done < out_rows) {
+            double *row = out + L->rows_done * L->ncols;
+            if ((rc = sample(L, row)) != SA_DONE) return rc;
             L->rows_done++;
+            if (asked) return SA_TERMINATED;
+            if (stop_holds(L, row)) return SA_STOPPED;
         }
         if (asked) return SA_TERMINATED;
     }

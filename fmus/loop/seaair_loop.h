@@ -8,24 +8,29 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define SA_LOOP_VERSION 1
+#define SA_LOOP_VERSION 2
 
 /* sa_step's results */
 #define SA_DONE 0       /* every step taken */
 #define SA_TERMINATED 1 /* a component's fmi2DoStep returned fmi2Discard: that step was finished, see asked[] */
 #define SA_FMU_ERROR 2  /* a call returned worse than fmi2Discard (doStep) or fmi2Warning (get/set) */
 #define SA_NONFINITE 3  /* a source output read back NaN or inf */
+#define SA_STOPPED 4    /* a stop rule held on the last sampled row: steps_done steps were taken */
 
 /* which call failed (sa_loop.fail_call) */
 #define SA_CALL_DOSTEP 1
 #define SA_CALL_GETREAL 2
 #define SA_CALL_SETREAL 3
+#define SA_CALL_GETINTEGER 4
+#define SA_CALL_GETBOOLEAN 5
 
 typedef struct {
     void *component;  /* fmi2Component */
     void *do_step;    /* fmi2DoStepTYPE* */
     void *get_real;   /* fmi2GetRealTYPE* */
     void *set_real;   /* fmi2SetRealTYPE* */
+    void *get_integer; /* fmi2GetIntegerTYPE* (sampling) */
+    void *get_boolean; /* fmi2GetBooleanTYPE* (sampling) */
     int64_t decimation;
     /* the connection sources of this component: one fmi2GetReal into src_buf, then copied to
        src_values[src_offset ..] */
@@ -45,12 +50,30 @@ typedef struct {
     int64_t n_feeds;
 } sa_component;
 
+/* sample kinds: which FMI call reads them (an Integer or Boolean is stored as the float64 that holds it exactly) */
+#define SA_REAL 0
+#define SA_INTEGER 1
+#define SA_BOOLEAN 2
+
 typedef struct {
     int32_t comp;          /* component index */
     int32_t n;             /* values */
-    const uint32_t *vrs;   /* their value references (fmi2GetReal) */
+    const uint32_t *vrs;   /* their value references */
     int64_t col;           /* first column in a row of the output */
+    int32_t kind;          /* SA_REAL, SA_INTEGER, SA_BOOLEAN */
+    int32_t *ibuf;         /* n ints: the buffer of an Integer or Boolean read */
 } sa_sample;
+
+/* stop rules, checked on every sampled row: the call returns SA_STOPPED after the first row where one holds */
+#define SA_STOP_DIFFERS 1  /* row[a] != value */
+#define SA_STOP_WITHIN 2   /* (row[a] - row[c])^2 + (row[b] - row[d])^2 <= value (a squared distance) */
+#define SA_STOP_BEYOND 3   /* (row[a] - row[c])^2 + (row[b] - row[d])^2 > value */
+
+typedef struct {
+    int32_t kind;
+    int32_t a, b, c, d;    /* columns */
+    double value;
+} sa_stop;
 
 typedef struct {
     int32_t version;       /* SA_LOOP_VERSION */
@@ -74,10 +97,13 @@ typedef struct {
     double fail_time;      /* SA_CALL_DOSTEP: the communication point t of the step */
     int64_t steps_done;    /* out: steps completed in the last call */
     int64_t rows_done;     /* out: sample rows written in the last call */
+    int32_t nstops;
+    const sa_stop *stops;
 } sa_loop;
 
-/* Advance n communication steps. With out != NULL, after every `every`-th step of this call the samples
- * are read into the next row of out (ncols doubles a row, at most out_rows rows). */
+/* Advance n communication steps. With out != NULL, after every step that ends on a tick that is a multiple
+ * of `every`, the samples are read into the next row of out (ncols doubles a row, at most out_rows rows) and
+ * the stop rules are checked on it. */
 int sa_step(sa_loop *L, int64_t n, double *out, int64_t out_rows, int64_t every);
 
 int sa_version(void);
