@@ -20,6 +20,7 @@ from tqdm import tqdm
 from .fmu import FmuError
 from .master import MasterError
 from .recording import OutputRecorder, open_run_trace
+from .sampling import Block, Sampler, crash_safe_block
 from .scenario import Scenario
 from .trace import TraceWriter
 
@@ -39,6 +40,7 @@ AGENT_STEP_SCHEMA = {
 }
 METRICS_SCHEMA = {"type": "object", "title": "Episode metrics from ground truth"}
 
+BLOCK_STEPS = 1000  # a plain run's steps per call of the compiled loop (and per progress-bar update)
 SCENE_PERIOD_S = 10.0  # the Foxglove scene is a view, not data: a few frames a minute are enough
 
 
@@ -71,15 +73,26 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
             recorder.scene(master.time, values)
             trace.event(master.time, "start", f"run of {scenario.name} started", seed=scenario.seed)
             bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=scenario.name)
-            for k in range(1, scenario.steps + 1):
-                more = master.step()
-                steps_done = k
-                if k % decimation == 0 or k == scenario.steps or not more:  # the last values are always kept
-                    values = recorder.record(master.time)
-                    if k % scene_every == 0 or not more:
+            sampler = Sampler(master, recorder.names if recorder.takes_rows else [])
+            while steps_done < scenario.steps:
+                n = crash_safe_block(master, min(BLOCK_STEPS if recorder.takes_rows else 1,
+                                                 scenario.steps - steps_done))
+                try:
+                    block = sampler.run(n)
+                except BaseException:
+                    if sampler.partial is not None:  # the trace keeps every step before the failure
+                        steps_done += sampler.partial.steps
+                        _record_plain(recorder, sampler.partial, decimation, scene_every, scenario.steps)
+                    raise
+                steps_done += block.steps
+                if recorder.takes_rows:
+                    _record_plain(recorder, block, decimation, scene_every, scenario.steps)
+                elif steps_done % decimation == 0 or steps_done == scenario.steps or not block.more:
+                    values = recorder.record(master.time)  # the last values are always kept
+                    if steps_done % scene_every == 0 or not block.more:
                         recorder.scene(master.time, values)
-                bar.update()
-                if not more:
+                bar.update(block.steps)
+                if not block.more:
                     stop = master.terminated
                     trace.event(master.time, "terminated", stop.message(), component=stop.component,
                                 time=stop.time, reason=stop.reason)
@@ -95,6 +108,27 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
             master.close()
     return RunResult(trace_path, "failed" if error else "ok", steps_done,
                      scenario.step_size * steps_done, error)
+
+
+def _record_plain(recorder: OutputRecorder, block: Block, decimation: int, scene_every: int, last: int) -> None:
+    """A plain run's block into the trace: every `decimation`-th step, the last one, and the step an FMU ended
+    the simulation on; a scene every `scene_every` steps of those."""
+    ticks = block.ticks
+    keep = (ticks % decimation == 0) | (ticks == last)
+    if not block.more and ticks.size:
+        keep[-1] = True
+    scene = keep & (ticks % scene_every == 0)
+    if not block.more and ticks.size:
+        scene[-1] = True
+    _record(recorder, block.times, block.rows, keep, scene)
+
+
+def _record(recorder: OutputRecorder, times: np.ndarray, rows: np.ndarray, keep: np.ndarray,
+            scene: np.ndarray) -> None:
+    if keep.any():
+        recorder.record_rows(times[keep], rows[keep])
+    for i in np.flatnonzero(scene):
+        recorder.scene_from_row(float(times[i]), rows[i])
 
 
 def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | None = None,
@@ -120,16 +154,21 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
             obs, infos = env.reset(seed=seed)
             policy.reset(env)
             recorder = OutputRecorder(trace, env.master, scenario.roles)
-            state = {"k": 0}
+            if recorder.takes_rows:  # the env's blocks of steps hand over what the compiled loop sampled
+                def record_rows(ticks: np.ndarray, times: np.ndarray, rows: np.ndarray) -> None:
+                    keep = ticks % decimation == 0
+                    _record(recorder, times, rows, keep, keep & (ticks % scene_every == 0))
 
-            def record(t: float) -> None:
-                state["k"] += 1
-                if state["k"] % decimation == 0:
-                    values = recorder.record(t)
-                    if state["k"] % scene_every == 0:
-                        recorder.scene(t, values)
+                env.watch(recorder.names, record_rows)
+            else:  # outputs a float64 cannot carry (arrays, strings, Int64): read after every step
+                def record(t: float) -> None:
+                    tick = env.master.tick
+                    if tick % decimation == 0:
+                        values = recorder.record(t)
+                        if tick % scene_every == 0:
+                            recorder.scene(t, values)
 
-            env.observers.append(record)
+                env.observers.append(record)
             recorder.scene(env.master.time, recorder.record(env.master.time))
             trace.event(env.master.time, "start", f"{scenario.name} with policy {policy_spec}, seed {seed}",
                         policy=policy_spec, seed=seed)
@@ -162,7 +201,7 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
                 bar.n = env.master.tick
                 bar.refresh()
             bar.close()
-            if env.master.terminated is not None and state["k"] % decimation:
+            if env.master.terminated is not None and env.master.tick % decimation:
                 recorder.record(env.master.time)  # the env recorded `terminated`; keep the last values too
             trace.write("/mission/metrics", env.master.time, {"agent": "all", **metrics})
             trace.event(env.master.time, "end", f"episode finished after {decisions} decisions", decisions=decisions)

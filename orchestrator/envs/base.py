@@ -24,8 +24,9 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from ..sampling import Sampler, crash_safe_block
 from ..scenario import Scenario, ScenarioError
-from ..units import RoleReader, RoleWriter
+from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
 from .sensing import CompassFilter, TemperatureFilter
 from .settings import per_agent
@@ -93,6 +94,10 @@ class MissionEnv(ParallelEnv, Generic[V]):
         self._seed_rng = np.random.default_rng(scenario.seed)
         self._next_seed: int | None = scenario.seed
         self.observers: list[Callable[[float], None]] = []  # called after every co-simulation step
+        self._watchers: list[tuple[list[str], Any, Callable]] = []  # (names, their columns, callback): `watch`
+        self._sampler: Sampler | None = None  # built at the first decision, with what the mission and watchers need
+        self._own: dict[str, int] = {}
+        self._filter_cols: Callable[[np.ndarray], np.ndarray] | None = None
         self._events: list[tuple[float, str, str, dict]] = []
         self.episode_seed = scenario.seed
         self._eddy_seed_var = self._find_seed_parameter()
@@ -258,10 +263,11 @@ class MissionEnv(ParallelEnv, Generic[V]):
             out[u]["r"] = self._yaw_rate(u, out[u]["psi"])
         return out
 
-    def _yaw_rate(self, u: str, psi: float) -> float:
+    def _yaw_rate(self, u: str, psi: float, t: float | None = None) -> float:
         """An FMU without a yaw-rate output: the mean rate since the last reading at an earlier time (a
-        decision, or a step where the env reads every step), wrapped; 0 at an episode's first reading."""
-        t = self.master.time
+        decision, or a step where the env reads every step), wrapped; 0 at an episode's first reading.
+        `t`: the time of the reading, the master's by default."""
+        t = self.master.time if t is None else t
         last = self._yaw.get(u)
         if last is None:
             r = 0.0
@@ -291,26 +297,106 @@ class MissionEnv(ParallelEnv, Generic[V]):
             return CompassFilter(dt, s.T_scale, 10.0 * s.control_period, s.ekf_q, s.ekf_q_omega)
         return TemperatureFilter(s.filter_tau, dt)
 
-    def advance(self, on_step: Callable[[], None] | None = None) -> None:
-        """One decision: steps_per_decision co-simulation steps, sampling the thermometers on the way."""
-        filters = [v.filter for v in self.vehicles.values()]
-        n = len(filters)
-        for _ in range(self.steps_per_decision):
-            if self.truncated_now:
+    def advance(self) -> None:
+        """One decision: steps_per_decision co-simulation steps, in as few calls of the compiled loop as the
+        mission's events allow (orchestrator.sampling). Each block's sampled rows feed the thermometers'
+        filters, the mission's bookkeeping of its quiet steps (`_quiet_rows`, every row but the last) and the
+        watchers; the last step of each block, where an event may be due, gets the mission's full per-step
+        logic (`_step_logic`) on the FMUs' live state. A block ends where a stop rule of `_block_plan` holds,
+        so the results are those of stepping one step at a time (tests/test_env_blocks.py)."""
+        sampler = self._sampler if self._sampler is not None else self._new_sampler()
+        left = self.steps_per_decision
+        while left > 0 and not self.truncated_now:
+            n = min(left, self.max_ticks - self.master.tick)
+            n, stops = (1, ()) if self.observers or crash_safe_block(self.master, n) < n else self._block_plan(n)
+            try:
+                block = sampler.run(n, stops)
+            except BaseException:
+                if sampler.partial is not None:  # the watchers (a trace) keep the steps taken before the failure
+                    self._to_watchers(sampler.partial)
+                raise
+            left -= block.steps
+            if block.steps == 0:  # pragma: no cover - n >= 1 and every = 1: a row per step
                 break
-            more = self.master.step()  # False: an FMU asked to end the simulation (master.terminated)
-            if self.master.tick % self.sample_every == 0:
-                vals = self.sample_reader.read()
-                for i, f in enumerate(filters):
-                    f.add(float(vals[i]), float(vals[n + i]))
-            if on_step is not None:
-                on_step()
+            self._feed_filters(block)
+            if block.steps > 1:
+                self._quiet_rows(block)
+            self._step_logic()
+            self._to_watchers(block)
             for observer in self.observers:
                 observer(self.master.time)
-            if not more:
+            if not block.more:
                 stop = self.master.terminated
                 self.emit("terminated", stop.message(), component=stop.component, time=stop.time)
                 break
+
+    def _to_watchers(self, block: Any) -> None:
+        for _, idx, callback in self._watchers:
+            callback(block.ticks, block.times, block.rows[:, idx])
+
+    def watch(self, names: list[str], callback: Callable[[np.ndarray, np.ndarray, np.ndarray], None]) -> None:
+        """Call `callback(ticks, times, values)` after every block of co-simulation steps with the values of
+        `names` (FMU outputs, "component.variable" as the FMU names them; scalar Real, Integer, Boolean) after
+        each step: a trace's recorder. (`observers`, called with the time after every step, make every block
+        one step long: they read the FMUs themselves.)"""
+        self._watchers.append((list(names), None, callback))
+        self._sampler = None
+
+    def _sampled(self) -> list[str]:
+        """The outputs (ours) a mission's quiet rows need; the thermometers' by default."""
+        return self.sample_reader.names
+
+    def _new_sampler(self) -> Sampler:
+        own = [n for n in self._sampled() if self.scenario.unit_conversion(*n.split(".", 1)) is not None]
+        fmu_own = [self._qualified(n) for n in own]
+        names = list(dict.fromkeys(fmu_own + [n for w in self._watchers for n in w[0]]))
+        self._sampler = Sampler(self.master, names)
+        index = self._sampler.index
+        self._own = dict(zip(own, [index[n] for n in fmu_own]))
+        self._watchers = [(w[0], np.array([index[n] for n in w[0]], dtype=np.intp), w[2]) for w in self._watchers]
+        self._filter_cols = self.columns(self.sample_reader.names)
+        return self._sampler
+
+    def _qualified(self, name: str) -> str:
+        """Our "component.variable" as the FMU names it (the component's aliases applied)."""
+        c, v = name.split(".", 1)
+        return f"{c}.{self._fmu_name(c, v)}"
+
+    def columns(self, names: list[str]) -> Callable[[np.ndarray], np.ndarray]:
+        """A function taking a block's rows to the values of `names` (ours) in the roles' units, one column a
+        name (NaN for an optional output the FMU lacks), with the arithmetic of RoleReader.read."""
+        conv = [self.scenario.unit_conversion(*n.split(".", 1)) for n in names]
+        present = [i for i, c in enumerate(conv) if c is not None]
+        src = np.array([self._own[names[i]] for i in present], dtype=np.intp)
+        dst = np.array(present, dtype=np.intp)
+        linear = Linear([conv[i] for i in present])
+
+        def take(rows: np.ndarray) -> np.ndarray:
+            out = np.full((rows.shape[0], len(names)), np.nan)
+            out[:, dst] = linear.apply(rows[:, src])
+            return out
+
+        return take
+
+    def _feed_filters(self, block: Any) -> None:
+        rows = block.rows[block.ticks % self.sample_every == 0]
+        if not rows.shape[0]:
+            return
+        vals = self._filter_cols(rows)
+        filters = [v.filter for v in self.vehicles.values()]
+        n = len(filters)
+        for i, f in enumerate(filters):
+            f.add_many(vals[:, i].tolist(), vals[:, n + i].tolist())
+
+    def _block_plan(self, n: int) -> tuple[int, tuple | list]:
+        """How many steps the next block may take (at most n) and its stop rules: every step may be quiet."""
+        return n, ()
+
+    def _quiet_rows(self, block: Any) -> None:
+        """The mission's bookkeeping of a block's steps before its last (no event falls on them)."""
+
+    def _step_logic(self) -> None:
+        """The mission's logic after a block's last step, on the FMUs' live state."""
 
     @property
     def truncated_now(self) -> bool:

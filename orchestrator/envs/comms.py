@@ -10,6 +10,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+import numpy as np
+
 # agent index, time [s], x, y [m], speed [cm/s], phase, state of charge [%], data left [%]
 REPORT = struct.Struct("<BIffHBBB")
 SOC_UNKNOWN = 255  # the charge byte of a vehicle whose FMU reports no state of charge
@@ -58,6 +60,17 @@ class BeidouSchedule:
         i_now = math.floor((t - offset) / self.period)
         return i_now > i_prev and t >= offset
 
+    def due_between(self, t_prev: float, times: np.ndarray) -> np.ndarray:
+        """For successive times after t_prev (>= 0): whether any agent's report is due at each, with the
+        previous time as `due`'s t_prev: the same float operations as `due`, for all agents at once."""
+        prev = np.concatenate(([t_prev], times[:-1]))
+        out = np.zeros(times.shape, dtype=bool)
+        for k in range(self.n):
+            offset = k * self.period / self.n
+            out |= (np.floor((times - offset) / self.period) > np.floor((prev - offset) / self.period)) & (
+                times >= offset)
+        return out
+
 
 class DataLink:
     """Short-range radio: while the UAV is within d_max of a USV with data left, data flows at `rate`.
@@ -90,3 +103,19 @@ class DataLink:
                 events.append(("data_read", serving))
                 self.active = None
         return events
+
+    def steps_to_empty(self, dt: float, limit: int) -> int:
+        """Steps of `update` serving the active link until its data is all read (at most `limit`)."""
+        bits, rate = self.bits_left[self.active], self.rate
+        for k in range(1, limit + 1):
+            bits = max(0.0, bits - rate * dt)
+            if bits == 0.0:
+                return k
+        return limit
+
+    def drain(self, dt: float, steps: int) -> None:
+        """`steps` updates serving the active link that end with data left (what `update` does then)."""
+        bits, rate = self.bits_left[self.active], self.rate
+        for _ in range(steps):
+            bits = max(0.0, bits - rate * dt)
+        self.bits_left[self.active] = bits

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from ..sampling import Beyond, Differs, Within
 from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
@@ -133,6 +134,9 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.uav_speed: RoleWriter | None = None
         self.uav_launch: RoleWriter | None = None
         self.uav_turn: RoleWriter | None = None
+        self._read_now: list[str] = []  # the USVs read in the decision being stepped
+        self._cols_cache: tuple[Any, dict[str, Any] | None] | None = None  # (sampler, _block_cols)
+        self._quiet_take: tuple[Any, Any] | None = None  # (sampler, its columns for _quiet_rows)
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
@@ -275,36 +279,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             air.action_change = 0.0
         self.write_commands()
         self.uav_speed.write([air.V_cmd])
-        read_now: list[str] = []
-        h = self.scenario.step_size
-
-        def on_step() -> None:
-            t = self.master.time
-            usv_s, uav_s = self.usv_state(), self.uav_state()
-            self._flight_events(uav_s)
-            if not air.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
-                self.uav_launch.write([1.0])
-                air.launched = True
-            d = self._distances(usv_s, uav_s)
-            for u, v in self.vehicles.items():
-                v.min_distance = min(v.min_distance, d[u])
-            flying = uav_s["phase"] in (OUTBOUND, INBOUND)
-            unread = {u: d[u] for u, v in self.vehicles.items() if v.read_time is None}
-            for kind, u in self.link.update(unread, flying, h):
-                if kind == "data_read":
-                    self.vehicles[u].read_time = t
-                    read_now.append(u)
-                    self.emit("data_read", f"{u}: all data read by {self.uav}", agent=u, distance_m=d[u])
-                else:
-                    self.emit(kind, f"{kind.replace('_', ' ')}: {self.uav} - {u}", agent=u, distance_m=d[u])
-            if (self._all_read() and not air.turned and uav_s["phase"] == OUTBOUND
-                    and self.uav_turn is not None):
-                self.uav_turn.write([1.0])
-                air.turned = True
-            self._exchange_messages(usv_s, uav_s)
-            air.path.append((uav_s["x"], uav_s["y"]))
-
-        self.advance(on_step)
+        self._read_now = read_now = []
+        self.advance()
         usv, uav = self.usv_state(), self.uav_state()
         self._flight_events(uav)
         summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
@@ -339,6 +315,120 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
 
     def _unread(self) -> list[str]:
         return [u for u, v in self.vehicles.items() if v.read_time is None]
+
+    # ---- the co-simulation steps of a decision (MissionEnv.advance) ----
+
+    def _sampled(self) -> list[str]:
+        return [*super()._sampled(), *(f"{u}.{v}" for u in self.usvs for v in ("x", "y")),
+                *(f"{self.uav}.{v}" for v in ("x", "y", "phase"))]
+
+    def _block_plan(self, n: int) -> tuple[int, list]:
+        """Quiet steps end where the UAV's phase changes, at the launch time, at the next BeiDou report, where
+        the UAV comes within radio range of an unread USV other than the one it reads, where that one leaves
+        the range, and at the step its data is all read."""
+        s, air, m, link = self.settings, self.aircraft, self.master, self.link
+        cols = self._block_cols
+        if cols is None or self._last_msg_time < 0:
+            return 1, []
+        flying = air.phase in (OUTBOUND, INBOUND)
+        if link.active is not None and not flying:
+            return 1, []  # the link ends at the next step
+        times = m.start_time + np.arange(m.tick + 1, m.tick + n + 1, dtype=np.int64) * m.step_size
+        due = np.zeros(n, dtype=bool)
+        if not air.launched:
+            due |= times >= s.launch_time
+        if s.comms != "ideal":
+            due |= self.schedule.due_between(self._last_msg_time, times)
+        hit = np.flatnonzero(due)
+        if hit.size:
+            n = int(hit[0]) + 1
+        stops: list = [Differs(cols["phase"], float(air.phase))]
+        if not flying:
+            return n, stops
+        # radii a hair past d_max either way (hypot against a squared sum may differ by an ulp): a block ends
+        # a step early at worst, never late
+        r = s.d_max * cols["scale"]
+        uav = (cols["x"], cols["y"])
+        for u, v in self.vehicles.items():
+            if v.read_time is None and u != link.active:
+                stops.append(Within(*uav, *cols[u], r * (1.0 + 1e-9) + 1e-9))
+        if link.active is not None:
+            stops.append(Beyond(*uav, *cols[link.active], r * (1.0 - 1e-9) - 1e-9))
+            n = link.steps_to_empty(self.scenario.step_size, n)
+        return n, stops
+
+    @property
+    def _block_cols(self) -> dict[str, Any] | None:
+        """The raw columns of the UAV's and USVs' positions and the UAV's phase, when their units let the C
+        loop's stop rules work on raw values: the same factor and no offset for every position, the phase
+        unconverted. Otherwise None: every step is taken alone."""
+        cache = self._cols_cache
+        if cache is not None and cache[0] is self._sampler:
+            return cache[1]
+        conv = self.scenario.unit_conversion
+        pos = [(c, n) for c in (self.uav, *self.usvs) for n in ("x", "y")]
+        convs = {conv(c, n) for c, n in pos}
+        out = None
+        if len(convs) == 1 and None not in convs and conv(self.uav, "phase") == (1.0, 0.0):
+            f, o = next(iter(convs))
+            own = self._own
+            if o == 0.0 and f != 0.0 and all(f"{c}.{n}" in own for c, n in pos):
+                out = {"phase": own[f"{self.uav}.phase"], "x": own[f"{self.uav}.x"], "y": own[f"{self.uav}.y"],
+                       "scale": 1.0 / abs(f), **{u: (own[f"{u}.x"], own[f"{u}.y"]) for u in self.usvs}}
+        self._cols_cache = (self._sampler, out)
+        return out
+
+    def _quiet_rows(self, block: Any) -> None:
+        """The steps before a block's last: the UAV's track, each USV's closest approach, the data an active
+        link moves, derived yaw rates."""
+        rows = block.rows[:-1]
+        if self.link.active is not None:
+            self.link.drain(self.scenario.step_size, rows.shape[0])
+        take = self._quiet_take
+        if take is None or take[0] is not self._sampler:
+            names = ([f"{self.uav}.{v}" for v in ("x", "y")] + [f"{u}.{v}" for u in self.usvs for v in ("x", "y")]
+                     + [f"{u}.psi" for u in self.derived_r])
+            take = self._quiet_take = (self._sampler, self.columns(names))
+        vals = take[1](rows)
+        xs, ys = vals[:, 0].tolist(), vals[:, 1].tolist()
+        self.aircraft.path.extend(zip(xs, ys))
+        for i, v in enumerate(self.vehicles.values()):
+            ux, uy = vals[:, 2 + 2 * i].tolist(), vals[:, 3 + 2 * i].tolist()
+            v.min_distance = min(v.min_distance, *map(math.hypot, [a - b for a, b in zip(ux, xs)],
+                                                      [a - b for a, b in zip(uy, ys)]))
+        base = 2 + 2 * len(self.usvs)
+        for j, u in enumerate(self.derived_r):
+            for t, psi in zip(block.times[:-1].tolist(), vals[:, base + j].tolist()):
+                self._yaw_rate(u, psi, t)
+
+    def _step_logic(self) -> None:
+        """One step's mission logic on the FMUs' live state: flight events, launch, the data link, the
+        turn back, the short messages, the UAV's track."""
+        s, air, h = self.settings, self.aircraft, self.scenario.step_size
+        t = self.master.time
+        usv_s, uav_s = self.usv_state(), self.uav_state()
+        self._flight_events(uav_s)
+        if not air.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
+            self.uav_launch.write([1.0])
+            air.launched = True
+        d = self._distances(usv_s, uav_s)
+        for u, v in self.vehicles.items():
+            v.min_distance = min(v.min_distance, d[u])
+        flying = uav_s["phase"] in (OUTBOUND, INBOUND)
+        unread = {u: d[u] for u, v in self.vehicles.items() if v.read_time is None}
+        for kind, u in self.link.update(unread, flying, h):
+            if kind == "data_read":
+                self.vehicles[u].read_time = t
+                self._read_now.append(u)
+                self.emit("data_read", f"{u}: all data read by {self.uav}", agent=u, distance_m=d[u])
+            else:
+                self.emit(kind, f"{kind.replace('_', ' ')}: {self.uav} - {u}", agent=u, distance_m=d[u])
+        if (self._all_read() and not air.turned and uav_s["phase"] == OUTBOUND
+                and self.uav_turn is not None):
+            self.uav_turn.write([1.0])
+            air.turned = True
+        self._exchange_messages(usv_s, uav_s)
+        air.path.append((uav_s["x"], uav_s["y"]))
 
     def _flight_events(self, uav: dict) -> None:
         phase = uav["phase"]

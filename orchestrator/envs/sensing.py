@@ -64,6 +64,22 @@ class TemperatureFilter:
         self.trend += self.beta / self.dt * residual
         self._samples.append(float(z))
 
+    def add_many(self, zs: list[float], headings: list[float] | None = None) -> None:
+        """`add` of each sample in turn, with the same float operations, in one call (a block of steps)."""
+        if not zs:
+            return
+        if math.isnan(self.level):
+            self.add(zs[0])
+            zs = zs[1:]
+        level, trend, dt, alpha, gain = self.level, self.trend, self.dt, self.alpha, self.beta / self.dt
+        for z in zs:
+            predicted = level + trend * dt
+            residual = z - predicted
+            level = predicted + alpha * residual
+            trend += gain * residual
+        self.level, self.trend = level, trend
+        self._samples.extend(zs)
+
     def summary(self) -> SensorSummary:
         """Close the decision: its filter state and its raw samples' mean and spread."""
         s = np.asarray(self._samples) if self._samples else np.array([self.level])
@@ -92,6 +108,11 @@ class CompassFilter:
         self._started = False
         self.heading = heading
         self._samples: list[float] = []
+
+    def add_many(self, zs: list[float], headings: list[float]) -> None:
+        """`add` of each sample in turn (a block of steps)."""
+        for z, heading in zip(zs, headings):
+            self.add(z, heading)
 
     def add(self, z: float, heading: float | None = None) -> None:
         if heading is None:
