@@ -1,8 +1,14 @@
 """What every run records in its MCAP trace: metadata (the resolved scenario, every FMU's identity,
 seeds, versions), the scenario and system files as attachments, every component's outputs on
-`/fmu/<component>`, and a Foxglove scene of the vehicles."""
+`/fmu/<component>`, and a Foxglove scene of the vehicles.
+
+A component whose outputs are all scalars a float64 holds exactly (Real, Integer up to 32 bits, Boolean) is
+recorded on a table channel: fixed-layout protobuf messages (orchestrator.trace_tables), which a block of
+rows from a compiled stepping loop writes at once (`OutputRecorder.record_rows`). Others (arrays, Int64,
+String, Binary) keep their JSON channel."""
 from __future__ import annotations
 
+import functools
 import json
 import platform
 from collections.abc import Callable
@@ -10,16 +16,25 @@ from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import units
 from .master import Master
 from .scenario import DEFAULT_START_TIME, Scenario
-from .trace import TraceWriter, parse_start_time, vehicle_entity
+from .trace import TableField, TraceWriter, Vehicle, parse_start_time, sim_time_ns, sim_times_ns
+from .trace_tables import proto_identifier
 
 VEHICLE_COLORS = {"usv": (0.1, 0.45, 0.85, 1.0), "uav": (0.9, 0.3, 0.1, 1.0)}
 PACKAGES = ("seaair", "fmpy", "numpy", "mcap", "torch", "pettingzoo", "gymnasium")
 
 
 def versions() -> dict[str, str]:
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict[str, str]:
+    # once per process: importlib.metadata scans site-packages, milliseconds a run otherwise
     out = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
@@ -111,62 +126,159 @@ def _payload_value(x: Any) -> Any:
     return x
 
 
-class OutputRecorder:
-    """Writes every output of every component, one message per component per recorded step."""
+# FMI type (as its get/set calls name it) -> the protobuf type of its table field; a type not here (Int64,
+# UInt64, an FMI 3.0 Enumeration read as Int64: beyond a float64's 53 bits) keeps the component on JSON
+_TABLE_TYPES = {
+    "Real": "double", "Float64": "double", "Float32": "double",
+    "Integer": "sfixed32", "Int8": "sfixed32", "UInt8": "sfixed32", "Int16": "sfixed32", "UInt16": "sfixed32",
+    "Int32": "sfixed32", "UInt32": "sfixed64",
+    "Boolean": "bool",
+}
 
-    def __init__(self, trace: TraceWriter, master: Master, roles: dict[str, str] | None = None):
+
+def _table_fields(outs: list[Any]) -> list[TableField] | None:
+    """The table fields of a component's outputs, or None when one of them needs JSON."""
+    if any(v.shape or v.access not in _TABLE_TYPES for v in outs):
+        return None
+    return [TableField(v.name, _TABLE_TYPES[v.access], v.description, v.unit or "") for v in outs]
+
+
+class OutputRecorder:
+    """Writes every output of every component, one message per component per recorded step.
+
+    `names` are the columns of a row ("component.variable", in order). When `takes_rows`, every output is a
+    scalar a float64 holds exactly and `record_rows` takes k steps' rows at once; `record(t)` reads and
+    writes one step, giving the same messages, byte for byte, as `record_rows` of that one row.
+    `tables=False` records every component as JSON (the format before table channels; for measuring)."""
+
+    def __init__(self, trace: TraceWriter, master: Master, roles: dict[str, str] | None = None, *,
+                 tables: bool = True):
         self.trace, self.master = trace, master
         self.roles = roles or {}
         self.groups: list[tuple[str, list[str]]] = []
-        names: list[str] = []
+        self.names: list[str] = []
+        self._spans: list[tuple[str, int, int, bool]] = []  # (topic, first column, end column, table channel)
         for cname, comp in master.components.items():
             outs = comp.info.outputs()
             if not outs:
                 continue
-            schema = {
-                "type": "object",
-                "title": f"Outputs of {cname} ({comp.info.model_name})",
-                "properties": {v.name: _schema(v) for v in outs},
-            }
-            trace.add_channel(f"/fmu/{cname}", f"seaair.fmu.{comp.info.model_name}", schema)
+            topic, title = f"/fmu/{cname}", f"Outputs of {cname} ({comp.info.model_name})"
+            fields = _table_fields(outs) if tables else None
+            if fields is not None:
+                trace.add_table_channel(topic, f"seaair.fmu.{proto_identifier(comp.info.model_name)}", fields,
+                                        title=title)
+            else:
+                schema = {"type": "object", "title": title, "properties": {v.name: _schema(v) for v in outs}}
+                trace.add_channel(topic, f"seaair.fmu.{comp.info.model_name}", schema)
+            self._spans.append((topic, len(self.names), len(self.names) + len(outs), fields is not None))
             self.groups.append((cname, [v.name for v in outs]))
-            names += [f"{cname}.{v.name}" for v in outs]
-        # exact values: an Int64 or UInt64 is not rounded through a float64, arrays come as lists
-        self.reader = master.value_reader(names)
-        self._binary = any(master.components[n.partition(".")[0]].variable(n.partition(".")[2]).kind == "binary"
-                           for n in names)
+            self.names += [f"{cname}.{v.name}" for v in outs]
+        self._slices = [(cname, vars_, dict.fromkeys(vars_), a, b)
+                        for (cname, vars_), (_, a, b, _) in zip(self.groups, self._spans)]
+        variables = [master.components[n.partition(".")[0]].variable(n.partition(".")[2]) for n in self.names]
+        self.takes_rows = all(table for *_, table in self._spans)
+        # Integer and Boolean columns as Python int and bool, as an exact read gives them
+        self._ints = [i for i, v in enumerate(variables) if v.kind == "integer"]
+        self._bools = [i for i, v in enumerate(variables) if v.kind == "boolean"]
+        if self.takes_rows:
+            self.row_reader = master.reader(self.names)  # one float64 per output: exact for these types
+        else:
+            # exact values: an Int64 or UInt64 is not rounded through a float64, arrays come as lists
+            self.reader = master.value_reader(self.names)
+        self._binary = any(v.kind == "binary" for v in variables)
         self._poses = {c: p for c in master.components if self.roles.get(c) in VEHICLE_COLORS
                        and (p := _pose_outputs(master.components[c])) is not None}
+        # (component, pose, colour, size, shape) of each vehicle the scene shows, in the components' order
+        self._vehicles = [(c, *pose, VEHICLE_COLORS[self.roles[c]], *_body(self.roles[c]))
+                          for c, pose in self._poses.items()]
+        column = {n: i for i, n in enumerate(self.names)}
+        self._pose_columns = [tuple(column.get(f"{c}.{name}", -1) for name, _, _ in pose)
+                              for c, pose in self._poses.items()]
 
     def values(self) -> dict[str, dict[str, Any]]:
+        return self._grouped(self._read())
+
+    def _read(self) -> list[Any]:
+        if self.takes_rows:
+            return self._typed(self.row_reader.read().tolist())
         vals = self.reader.read()
-        if self._binary:
-            vals = [_payload_value(x) for x in vals]
-        out, i = {}, 0
-        for cname, vars_ in self.groups:
-            out[cname] = dict(zip(vars_, vals[i:i + len(vars_)]))
-            i += len(vars_)
+        return [_payload_value(x) for x in vals] if self._binary else vals
+
+    def _typed(self, vals: list[Any]) -> list[Any]:
+        for i in self._ints:
+            vals[i] = int(vals[i])
+        for i in self._bools:
+            vals[i] = bool(vals[i])
+        return vals
+
+    def _grouped(self, vals: list[Any]) -> dict[str, dict[str, Any]]:
+        out = {}
+        for cname, vars_, keys, a, b in self._slices:
+            payload = keys.copy()  # the keys in place: updating them is cheaper than building a dict
+            payload.update(zip(vars_, vals[a:b]))
+            out[cname] = payload
         return out
 
     def record(self, t: float) -> dict[str, dict[str, Any]]:
-        values = self.values()
-        for cname, payload in values.items():
-            self.trace.write(f"/fmu/{cname}", t, payload)
-        return values
+        """Read every output now and write one message per component at simulation time `t` [s]."""
+        vals = self._read()
+        ns = sim_time_ns(t)
+        for (_, vars_), (topic, a, b, table) in zip(self.groups, self._spans):
+            if table:
+                self.trace.write_row(topic, ns, vals[a:b])
+            else:
+                self.trace.write(topic, t, dict(zip(vars_, vals[a:b])))
+        return self._grouped(vals)
+
+    def record_rows(self, times_s: np.ndarray, rows: np.ndarray) -> None:
+        """Write k recorded steps at once: `times_s` (k,) simulation times [s], `rows` (k, len(names)) float64
+        in the order of `names` (what a compiled stepping loop samples). Needs `takes_rows`."""
+        if not self.takes_rows:
+            json_only = [topic for topic, *_, table in self._spans if not table]
+            raise ValueError(f"outputs of {', '.join(json_only)} are not all scalars a float64 holds exactly "
+                             f"(Real, Integer, Boolean): record them with record(t)")
+        rows = np.asarray(rows, dtype=np.float64)
+        ns = sim_times_ns(np.asarray(times_s, dtype=np.float64))
+        if rows.shape != (len(ns), len(self.names)):
+            raise ValueError(f"rows must have shape ({len(ns)}, {len(self.names)}) for {len(ns)} times, "
+                             f"got {rows.shape}")
+        for topic, a, b, _ in self._spans:
+            self.trace.write_rows(topic, ns, rows[:, a:b])
+
+    def values_from_row(self, row: np.ndarray) -> dict[str, dict[str, Any]]:
+        """What `record` returns, from one row of `record_rows` (Integer as int, Boolean as bool): for `scene`."""
+        vals = (row if type(row) is np.ndarray and row.dtype == np.float64 else np.asarray(row, np.float64)).tolist()
+        if len(vals) != len(self.names):
+            raise ValueError(f"a row has {len(self.names)} values, got {len(vals)}")
+        return self._grouped(self._typed(vals))
 
     def scene(self, t: float, values: dict[str, dict[str, Any]]) -> None:
-        entities = []
-        for cname, payload in values.items():
-            role, pose = self.roles.get(cname), self._poses.get(cname)
-            if pose is not None:
-                (x, fx, ox), (y, fy, oy), (psi, fp, op) = pose
+        vehicles = []
+        for cname, (x, fx, ox), (y, fy, oy), (psi, fp, op), color, size, shape in self._vehicles:
+            payload = values.get(cname)
+            if payload is not None:
                 heading = _in_role(payload[psi], fp, op) if psi else 0.0
-                size = (40.0, 16.0, 8.0) if role == "usv" else (60.0, 60.0, 10.0)
-                entities.append(vehicle_entity(cname, _in_role(payload[x], fx, ox), _in_role(payload[y], fy, oy),
-                                               heading, VEHICLE_COLORS[role], size=size,
-                                               shape="cube" if role == "usv" else "sphere"))
-        if entities:
-            self.trace.scene_update(t, entities)
+                vehicles.append(Vehicle(cname, _in_role(payload[x], fx, ox), _in_role(payload[y], fy, oy), heading,
+                                        color, 0.0, size, shape))
+        if vehicles:
+            self.trace.vehicle_scene(t, vehicles)  # what scene_update of their vehicle_entity writes
+
+    def scene_from_row(self, t: float, row: np.ndarray) -> None:
+        """`scene(t, values_from_row(row))`, the same message, without building the values of every output."""
+        vals = np.asarray(row, dtype=np.float64).tolist()
+        vehicles = []
+        for (cname, (_, fx, ox), (_, fy, oy), (psi, fp, op), color, size, shape), (ix, iy, ip) in zip(
+                self._vehicles, self._pose_columns):
+            heading = _in_role(vals[ip], fp, op) if psi else 0.0
+            vehicles.append(Vehicle(cname, _in_role(vals[ix], fx, ox), _in_role(vals[iy], fy, oy), heading, color,
+                                    0.0, size, shape))
+        if vehicles:
+            self.trace.vehicle_scene(t, vehicles)
+
+
+def _body(role: str | None) -> tuple[tuple[float, float, float], str]:
+    """A vehicle's size [m] and shape in the scene: a USV's hull, a UAV's sphere."""
+    return ((40.0, 16.0, 8.0), "cube") if role == "usv" else ((60.0, 60.0, 10.0), "sphere")
 
 
 def _in_role(value: float, factor: float, offset: float) -> float:

@@ -4,13 +4,25 @@ Layout of a trace (what a run records in it: README.md, "Scenarios and partner F
 
 * Messages are JSON (message encoding ``json``, schema encoding ``jsonschema``), serialized
   deterministically, so two runs with the same inputs give byte-identical message data.
+* Table channels (``add_table_channel``: a component's outputs when they are all scalar Real, Integer and
+  Boolean, ``/fmu/<component>``) are protobuf instead (message and schema encoding ``protobuf``, which
+  Foxglove reads): the schema is a FileDescriptorSet of message ``seaair.fmu.<Model>``, every field always
+  written, so every message of a channel has one fixed byte layout and k rows are written at once
+  (``write_rows``; orchestrator/trace_tables.py). Field names are the FMU's names made identifiers
+  (``probe[1].T`` -> ``probe_1__T``) with the real name as the field's ``json_name``; the real names, types,
+  descriptions and units are also in the channel's metadata, ``seaair.jsonschema``: the JSON Schema the
+  channel would have as JSON, which :meth:`Trace.json_schema` returns. Readers give the same Python values
+  for both encodings (dicts by the FMU's names; Integer as int, Boolean as bool); NaN and inf, which JSON
+  writes as null, stay NaN and inf in protobuf. Traces written before table channels read as they always did.
 * Log time = publish time = ``start_time_ns`` + simulation time in ns. The start time is a fixed UTC
   default (2026-01-01), or the scenario's, so traces are reproducible and Foxglove shows a real date.
 * Anything non-deterministic (wall clock, status) goes into metadata only: the ``seaair.run`` record,
   written on close. ``seaair.trace`` (written first) holds the time base the reader needs.
 * Events go to ``/events`` as ``foxglove.Log`` (for Foxglove's Log panel) and, with their structured
   fields, to ``/events/detail`` as ``seaair.Event`` (for reports); the Log schema has no room for fields.
-* Chunked, indexed, with a summary section (the mcap Writer's defaults), so readers can seek.
+* Chunked, indexed, with a summary section (the mcap Writer's defaults), so readers can seek. Chunks are
+  compressed with zstd at ``ZSTD_LEVEL`` (mcap's own level 3 where this mcap's Writer internals are not the
+  ones trace_tables.BulkWriter replaces: then messages go through ``Writer.add_message`` one by one).
 
 A trace is written to a hidden sibling (``.NAME.mcap.partial-<pid>``) and renamed onto its path only
 when it is finished (with an error status too: a finished trace recording an FMU failure is a result), so
@@ -26,8 +38,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import functools
 import json
 import math
+import operator
 import os
 import re
 import time
@@ -35,7 +49,7 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from mcap.reader import make_reader
@@ -51,6 +65,16 @@ from .foxglove_schemas import (
     LOG_SCHEMA,
     SCENE_UPDATE_SCHEMA,
 )
+from .trace_tables import (
+    RECORD_HEADER_SIZE,
+    BulkWriter,
+    TableChannel,
+    TableField,
+    bulk_supported,
+    decode_descriptor,
+    layout_of,
+    message_record,
+)
 
 __all__ = [
     "DEFAULT_START_TIME_NS",
@@ -59,9 +83,12 @@ __all__ = [
     "EVENT_SCHEMA",
     "SCHEMAS",
     "SCENE_TOPIC",
+    "TABLE_SCHEMA_KEY",
+    "TableField",
     "Trace",
     "TraceError",
     "TraceWriter",
+    "Vehicle",
     "canonical_json",
     "format_time_ns",
     "parse_start_time",
@@ -70,6 +97,7 @@ __all__ = [
     "read_trace",
     "scene_update_payload",
     "sim_time_ns",
+    "sim_times_ns",
     "vehicle_entity",
 ]
 
@@ -85,6 +113,13 @@ TRACE_METADATA = "seaair.trace"  # time base and format, written when the trace 
 RUN_METADATA = "seaair.run"  # wall clock and status, written when it closes
 _RESERVED_METADATA = (TRACE_METADATA, RUN_METADATA)
 FORMAT_VERSION = "1"
+# channel metadata of a table (protobuf) channel: the JSON Schema a JSON channel of it would have (units, text)
+TABLE_SCHEMA_KEY = "seaair.jsonschema"
+_BULK = True  # False: table records go through Writer.add_message one by one (what a test compares with)
+# zstd level of chunks. On a mission trace's chunks (bench/trace_cost.py: FMU doubles, scene JSON) level -2
+# takes 1.7 ms/MB to 0.48 of the size, -1 1.9 ms/MB to 0.50, 1 2.4 ms/MB to 0.52, mcap's default 3 5.7 ms/MB
+# to 0.41, lz4 1.4 ms/MB to 0.56: at ~1 kB a step, -2 keeps compression under 2 us a step.
+ZSTD_LEVEL = -2
 
 EVENT_SCHEMA: dict[str, Any] = {
     "title": "seaair.Event",
@@ -162,32 +197,102 @@ def sim_time_ns(sim_time_s: float | int) -> int:
     return round(value * 1e9)
 
 
+def sim_times_ns(sim_times_s: np.ndarray | Sequence[float]) -> np.ndarray:
+    """:func:`sim_time_ns` of every element, as int64: the same rounding (np.round rounds half to even, as
+    round does, on the same float64 product), so a block of rows gets the log times one row at a time would."""
+    times = np.asarray(sim_times_s)
+    if times.dtype.kind in "iu":
+        if times.size and (times.max() > _MAX_WHOLE_S or times.min() < -_MAX_WHOLE_S):
+            raise ValueError("a simulation time is too large for integer ns")
+        return times.astype(np.int64) * 1_000_000_000
+    times = times.astype(np.float64)
+    if not np.all(np.isfinite(times)):
+        raise ValueError(f"simulation times must be finite, got {times[~np.isfinite(times)][0].item()!r}")
+    scaled = np.round(times * 1e9)
+    if np.any(np.abs(scaled) >= 2.0**63):
+        raise ValueError("a simulation time is too large for integer ns")
+    return scaled.astype(np.int64)
+
+
+_MAX_WHOLE_S = (2**63 - 1) // 1_000_000_000
+
+
 # --- deterministic JSON ---------------------------------------------------------------------------
 
 
 def _jsonable(obj: Any, where: str = "payload") -> Any:
     """Plain JSON types only: NaN/inf become None (JSON has no NaN), numpy becomes Python."""
-    if obj is None or isinstance(obj, (str, bool)):
+    try:
+        return _clean(obj)
+    except _NotJson as exc:
+        raise TypeError(exc.message(where)) from None
+
+
+class _NotJson(Exception):
+    """A value or key JSON cannot hold; `path` is filled in on the way out, so the common case builds none."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.path: list[str] = []
+
+    def message(self, where: str) -> str:
+        return f"{where}{''.join(reversed(self.path))} has {self.what}"
+
+
+def _clean(obj: Any) -> Any:
+    # Exact types first: a scene or an agent step is thousands of plain floats, str and dicts.
+    kind = type(obj)
+    if kind is float:
+        return obj if math.isfinite(obj) else None
+    if kind is str or kind is bool or kind is int or obj is None:
+        return obj
+    if kind is dict or isinstance(obj, Mapping):
+        return _clean_mapping(obj)
+    if kind is list or kind is tuple:
+        return _clean_items(obj)
+    return _clean_other(obj)
+
+
+def _clean_mapping(obj: Mapping[Any, Any]) -> dict[str, Any]:
+    out = {}
+    for key, value in obj.items():
+        if type(key) is not str:
+            if isinstance(key, (bool, np.bool_)) or not isinstance(key, (str, int, np.integer)):
+                raise _NotJson(f"a key {key!r} of type {type(key).__name__}; keys must be str")
+            key = str(key)
+        try:
+            out[key] = _clean(value)
+        except _NotJson as exc:
+            exc.path.append(f".{key}")
+            raise
+    return out
+
+
+def _clean_items(obj: Sequence[Any]) -> list[Any]:
+    out = []
+    for i, value in enumerate(obj):
+        try:
+            out.append(_clean(value))
+        except _NotJson as exc:
+            exc.path.append(f"[{i}]")
+            raise
+    return out
+
+
+def _clean_other(obj: Any) -> Any:
+    if isinstance(obj, str):
         return obj
     if isinstance(obj, int):
         return int(obj)  # also flattens int subclasses (IntEnum) to plain int
     if isinstance(obj, float):
         return float(obj) if math.isfinite(obj) else None  # float(): np.float64 is a float subclass
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist(), where)
+        return _clean(obj.tolist())
     if isinstance(obj, np.generic):
-        return _jsonable(obj.item(), where)
-    if isinstance(obj, Mapping):
-        out = {}
-        for key, value in obj.items():
-            if isinstance(key, (bool, np.bool_)) or not isinstance(key, (str, int, np.integer)):
-                raise TypeError(f"{where} has a key {key!r} of type {type(key).__name__}; keys must be str")
-            name = str(key)
-            out[name] = _jsonable(value, f"{where}.{name}")
-        return out
+        return _clean(obj.item())
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(value, f"{where}[{i}]") for i, value in enumerate(obj)]
-    raise TypeError(f"{where} has a value of type {type(obj).__name__}, which is not JSON-serializable")
+        return _clean_items(obj)
+    raise _NotJson(f"a value of type {type(obj).__name__}, which is not JSON-serializable")
 
 
 def canonical_json(payload: Any) -> bytes:
@@ -219,6 +324,23 @@ def _pick_compression() -> CompressionType:
         return CompressionType.LZ4
     except ImportError:
         return CompressionType.NONE
+
+
+def _mcap_writer(stream: Any, chunk_size: int) -> Writer:
+    """The block-appending writer where this mcap allows it, else mcap's own (same messages, one at a time)."""
+    compression = _pick_compression()
+    if _BULK and bulk_supported():
+        return BulkWriter(stream, chunk_size=chunk_size, compression=compression, zstd_level=ZSTD_LEVEL)
+    return Writer(stream, chunk_size=chunk_size, compression=compression)
+
+
+def _int_ns(sim_ns: Any) -> int:
+    if isinstance(sim_ns, (bool, np.bool_)) or not isinstance(sim_ns, (int, np.integer)):
+        raise TypeError(f"sim_ns must be an int number of ns, got {sim_ns!r}; use write() for seconds")
+    return int(sim_ns)
+
+
+_ROW_BY_ROW = 2  # write_rows of at most this many rows encodes them one by one
 
 
 def _foxglove_time(ns: int) -> dict[str, int]:
@@ -295,7 +417,8 @@ class TraceWriter:
         self._wall_start_ns = time.time_ns()
         self._mono_start = time.monotonic()
         self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (channel id, schema name, data)
-        self._schema_ids: dict[tuple[str, bytes], int] = {}
+        self._tables: dict[str, tuple[TableChannel, bytes]] = {}  # table topic -> (encoder, its JSON Schema)
+        self._schema_ids: dict[tuple[str, str, bytes], int] = {}
         self._seen: dict[str, int] = {}  # messages offered per topic, for decimation
         self._written: dict[str, int] = {}
         self._last_sim_ns = 0
@@ -308,7 +431,7 @@ class TraceWriter:
             exc.filename = str(self.path)  # the file asked for, not the temporary name
             raise
         try:
-            self._writer = Writer(self._stream, chunk_size=chunk_size, compression=_pick_compression())
+            self._writer = _mcap_writer(self._stream, chunk_size)
             self._writer.start(profile="", library=f"seaair.trace/{FORMAT_VERSION}; {LIBRARY_IDENTIFIER}")
             # Written first, outside chunks, so that even a truncated trace keeps its time base.
             self._writer.add_metadata(
@@ -355,19 +478,48 @@ class TraceWriter:
         """Register a JSON topic. Registering it again with the same schema is a no-op."""
         self._check_open()
         data = canonical_json(json_schema)
-        known = self._channels.get(topic)
-        if known is not None:
-            if known[1:] != (schema_name, data):
-                raise TraceError(
-                    f"topic {topic!r} is already registered with schema {known[1]!r}, a different one"
-                )
+        if self._registered(topic, schema_name, data, table=False):
             return
-        schema_id = self._schema_ids.get((schema_name, data))
-        if schema_id is None:
-            schema_id = self._io(self._writer.register_schema, name=schema_name, encoding="jsonschema", data=data)
-            self._schema_ids[(schema_name, data)] = schema_id
+        schema_id = self._schema_id(schema_name, "jsonschema", data)
         channel_id = self._io(self._writer.register_channel, topic=topic, message_encoding="json", schema_id=schema_id)
         self._channels[topic] = (channel_id, schema_name, data)
+
+    def add_table_channel(
+        self, topic: str, schema_name: str, fields: Sequence[TableField | Mapping[str, str]], *, title: str = ""
+    ) -> None:
+        """Register a table topic: protobuf message ``schema_name`` (``"seaair.fmu.USV"``) of scalar ``fields``,
+        written with :meth:`write_row` / :meth:`write_rows` (or :meth:`write` of a dict of them). Its JSON
+        Schema (``title``, each field's type, description and unit) goes into the channel's metadata, which
+        ``Trace.json_schema`` reads back. Registering it again with the same fields is a no-op."""
+        self._check_open()
+        layout = layout_of(fields)
+        data = layout.descriptor(schema_name)
+        described = canonical_json(layout.json_schema(title or schema_name))
+        if self._registered(topic, schema_name, data, table=True, described=described):
+            return
+        schema_id = self._schema_id(schema_name, "protobuf", data)
+        channel_id = self._io(self._writer.register_channel, topic=topic, message_encoding="protobuf",
+                              schema_id=schema_id, metadata={TABLE_SCHEMA_KEY: described.decode()})
+        self._channels[topic] = (channel_id, schema_name, data)
+        self._tables[topic] = (TableChannel(channel_id, layout), described)
+
+    def _registered(self, topic: str, schema_name: str, data: bytes, *, table: bool, described: bytes = b"") -> bool:
+        """True when ``topic`` is already registered just so; a different registration is an error."""
+        known = self._channels.get(topic)
+        if known is None:
+            return False
+        was_table = topic in self._tables
+        same_table = not table or (was_table and self._tables[topic][1] == described)
+        if known[1:] != (schema_name, data) or was_table != table or not same_table:
+            raise TraceError(f"topic {topic!r} is already registered with schema {known[1]!r}, a different one")
+        return True
+
+    def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
+        schema_id = self._schema_ids.get((name, encoding, data))
+        if schema_id is None:
+            schema_id = self._io(self._writer.register_schema, name=name, encoding=encoding, data=data)
+            self._schema_ids[(name, encoding, data)] = schema_id
+        return schema_id
 
     # -- messages ---------------------------------------------------------------------------------
 
@@ -378,30 +530,137 @@ class TraceWriter:
     def write_ns(self, topic: str, sim_ns: int, payload: Mapping[str, Any]) -> bool:
         """Like :meth:`write` with an exact integer simulation time in ns (e.g. ``tick * step_ns``)."""
         self._check_open()
-        if isinstance(sim_ns, bool) or not isinstance(sim_ns, (int, np.integer)):
-            raise TypeError(f"sim_ns must be an int number of ns, got {sim_ns!r}; use write() for seconds")
-        if topic not in self._channels:
-            known = ", ".join(sorted(self._channels))
-            raise TraceError(f"unknown topic {topic!r}: call add_channel() for it first (known: {known})")
-        sim_ns = int(sim_ns)
-        seen = self._seen.get(topic, 0)
-        self._seen[topic] = seen + 1
-        self._last_sim_ns = max(self._last_sim_ns, sim_ns)
-        every = self._decimate.get(topic, 1)
-        if seen % every:
+        sim_ns = _int_ns(sim_ns)
+        self._check_topic(topic)
+        if topic in self._tables:
+            return self.write_row(topic, sim_ns, self._row_of(topic, payload))
+        if not self._offer(topic, 1, sim_ns):
             return False
         self._add(topic, sim_ns, canonical_json(payload))
         return True
 
-    def _add(self, topic: str, sim_ns: int, data: bytes) -> None:
+    def write_row(self, topic: str, sim_ns: int, values: Sequence[Any]) -> bool:
+        """One message of a table topic at exact simulation time ``sim_ns`` [ns]: ``values`` in the order of
+        its fields (float, int or bool; an int field takes only an integer value). False if decimated."""
+        self._check_open()
+        if type(sim_ns) is not int:
+            sim_ns = _int_ns(sim_ns)
+        entry = self._tables.get(topic)
+        table = entry[0] if entry is not None else self._table(topic)  # _table raises the error that fits
+        if not self._offer(topic, 1, sim_ns):
+            return False
+        log_time = self.start_time_ns + sim_ns
+        if not 0 <= log_time < 2**64:
+            self._log_time(sim_ns)  # raises
+        sequence = self._written.get(topic, 0)
+        record = table.record(sequence, log_time, values)
+        self._written[topic] = sequence + 1
+        try:
+            self._append_record(table, sequence, log_time, record)
+        except OSError as exc:
+            self._abort(exc)
+            raise
+        return True
+
+    def write_rows(self, topic: str, sim_ns: np.ndarray, rows: np.ndarray) -> int:
+        """k messages of a table topic at once: ``sim_ns`` (k,) integer ns, ``rows`` (k, fields) float64 (an int
+        or bool field carried as a float64). The same messages, bytes and decimation as k calls of
+        :meth:`write_row`, appended to the chunk in one go. Returns how many were written (after decimation)."""
+        self._check_open()
+        table = self._table(topic)
+        times = np.asarray(sim_ns)
+        if times.ndim != 1 or (times.dtype.kind not in "iu" and times.size):
+            raise TypeError(f"sim_ns must be a 1-D array of integer ns, got {times.dtype} of shape {times.shape}")
+        rows = np.asarray(rows, dtype=np.float64)
+        width = len(table.layout.names)
+        if rows.shape != (len(times), width):
+            raise ValueError(f"rows for {topic!r} must have shape ({len(times)}, {width}), got {rows.shape}")
+        if len(times) <= _ROW_BY_ROW:  # the per-row path, without numpy's fixed cost per call
+            return sum(self.write_row(topic, int(t), row) for t, row in zip(times.tolist(), rows.tolist()))
+        seen = self._seen.get(topic, 0)
+        hi = int(times.max())
+        if not self._offer(topic, len(times), hi):
+            return 0
+        every = self._decimate.get(topic, 1)
+        if every > 1:
+            keep = np.flatnonzero(np.arange(seen, seen + len(times)) % every == 0)
+            times, rows = times[keep], rows[keep]
+            hi = int(times.max())
+        lo = int(times.min())
+        self._log_time(lo)
+        self._log_time(hi)
+        log_times = times.astype(np.uint64)  # exact: start + every time is in 0 .. 2**64 - 1, checked above
+        log_times += np.uint64(self.start_time_ns)
+        sequence = self._written.get(topic, 0)
+        block = table.records(sequence, log_times, rows)
+        self._written[topic] = sequence + len(block)
+        try:
+            self._append_block(table, sequence, log_times, block, self.start_time_ns + lo, self.start_time_ns + hi)
+        except OSError as exc:
+            self._abort(exc)
+            raise
+        return len(block)
+
+    def _offer(self, topic: str, k: int, max_sim_ns: int) -> bool:
+        """Count k messages offered on ``topic`` (decimation counts them all); False if none of them is kept."""
+        seen = self._seen.get(topic, 0)
+        self._seen[topic] = seen + k
+        self._last_sim_ns = max(self._last_sim_ns, max_sim_ns)
+        every = self._decimate.get(topic, 1)
+        return -seen % every < k  # the next kept index (a multiple of every) falls in this block
+
+    def _check_topic(self, topic: str) -> None:
+        if topic not in self._channels:
+            known = ", ".join(sorted(self._channels))
+            raise TraceError(f"unknown topic {topic!r}: call add_channel() for it first (known: {known})")
+
+    def _table(self, topic: str) -> TableChannel:
+        self._check_topic(topic)
+        table = self._tables.get(topic)
+        if table is None:
+            raise TraceError(f"topic {topic!r} is a JSON topic: write it with write(), not as rows")
+        return table[0]
+
+    def _row_of(self, topic: str, payload: Mapping[str, Any]) -> list[Any]:
+        names = self._tables[topic][0].layout.names
+        missing = [n for n in names if n not in payload]
+        if missing:
+            raise TraceError(f"a message on table topic {topic!r} lacks field(s) {', '.join(map(repr, missing))}")
+        return [math.nan if payload[n] is None else payload[n] for n in names]
+
+    def _log_time(self, sim_ns: int) -> int:
         log_time = self.start_time_ns + sim_ns
         if log_time < 0:
-            raise ValueError(
-                f"simulation time {sim_ns} ns is before the epoch for start {self.start_time_ns}"
-            )
+            raise ValueError(f"simulation time {sim_ns} ns is before the epoch for start {self.start_time_ns}")
+        if log_time >= 2**64:
+            raise ValueError(f"simulation time {sim_ns} ns is beyond what MCAP log times can express")
+        return log_time
+
+    def _append_record(self, table: TableChannel, sequence: int, log_time: int, record: bytes) -> None:
+        if isinstance(self._writer, BulkWriter):
+            self._writer.add_record(table.channel_id, log_time, record)
+        else:
+            self._writer.add_message(channel_id=table.channel_id, log_time=log_time, publish_time=log_time,
+                                     data=record[RECORD_HEADER_SIZE:], sequence=sequence)
+
+    def _append_block(self, table: TableChannel, sequence: int, log_times: np.ndarray, block: np.ndarray,
+                      lo: int, hi: int) -> None:
+        if isinstance(self._writer, BulkWriter):
+            self._writer.add_records(table.channel_id, log_times, block, lo, hi)
+            return
+        for i, log_time in enumerate(log_times.tolist()):
+            self._writer.add_message(channel_id=table.channel_id, log_time=log_time, publish_time=log_time,
+                                     data=block[i, RECORD_HEADER_SIZE:].tobytes(), sequence=sequence + i)
+
+    def _add(self, topic: str, sim_ns: int, data: bytes) -> None:
+        log_time = self._log_time(sim_ns)
         channel_id = self._channels[topic][0]
         sequence = self._written.get(topic, 0)
         self._written[topic] = sequence + 1
+        if isinstance(self._writer, BulkWriter):  # the record Writer.add_message would build, built at once
+            record = message_record(channel_id, sequence, log_time, data)
+            self._io(self._writer.add_record, channel_id, log_time, record)
+            return
         self._io(
             self._writer.add_message,
             channel_id=channel_id, log_time=log_time, publish_time=log_time, data=data, sequence=sequence
@@ -453,6 +712,20 @@ class TraceWriter:
             entities, timestamp_ns=self.start_time_ns + sim_ns, deletions=deletions
         )
         return self.write_ns(topic, sim_ns, payload)
+
+    def vehicle_scene(self, sim_time_s: float | int, vehicles: Iterable[Vehicle], *, topic: str = SCENE_TOPIC) -> bool:
+        """What ``scene_update(sim_time_s, [vehicle_entity(...) for each vehicle])`` writes, byte for byte, from
+        a template per vehicle: a run's scene every few seconds without building and walking its dicts."""
+        if topic not in self._channels:
+            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
+        sim_ns = sim_time_ns(sim_time_s)
+        self._check_open()
+        if not self._offer(topic, 1, sim_ns):
+            return False
+        vehicles = list(vehicles)
+        template = _scene_template(tuple(v.template_key for v in vehicles))
+        self._add(topic, sim_ns, template.render(vehicles, self.start_time_ns + sim_ns))
+        return True
 
     def flush(self) -> None:
         """Close the current chunk and push it to disk, so that a crash after this loses nothing before it."""
@@ -707,6 +980,105 @@ def scene_update_payload(
     return {"deletions": [dict(d) for d in deletions], "entities": stamped}
 
 
+class Vehicle(NamedTuple):
+    """A vehicle in a scene: the arguments of :func:`vehicle_entity` (for :meth:`TraceWriter.vehicle_scene`)."""
+
+    entity_id: str
+    x: float
+    y: float
+    heading: float
+    color: Color
+    z: float = 0.0
+    size: tuple[float, float, float] = (20.0, 8.0, 4.0)
+    shape: str = "cube"
+    label: str | None = None
+    frame_id: str = MAP_FRAME
+
+    @property
+    def template_key(self) -> tuple[Any, ...]:
+        color = self.color
+        if not isinstance(color, (str, tuple)):
+            color = tuple(sorted(color.items())) if isinstance(color, Mapping) else tuple(color)
+        return (self.entity_id, color, tuple(self.size), self.shape, self.label, self.frame_id)
+
+
+_SLOT = re.compile(r'"\\u0000(\w+)\\u0000"')  # a placeholder string as canonical JSON writes it
+
+
+class _VehicleTemplate:
+    """The canonical JSON of a vehicle_entity with its numbers left open: the entity is built once by
+    vehicle_entity itself, placeholders put at the leaves that vary, so the layout cannot drift from it."""
+
+    def __init__(self, entity_id: str, color: Any, size: tuple[float, ...], shape: str, label: str | None,
+                 frame_id: str) -> None:
+        if isinstance(color, tuple) and color and isinstance(color[0], tuple):
+            color = dict(color)
+        entity = vehicle_entity(entity_id, 0.0, 0.0, 0.0, color, size=size, shape=shape, label=label,
+                                frame_id=frame_id)
+        body, text = entity[f"{shape}s"][0]["pose"], entity["texts"][0]["pose"]  # the arrow shares body's pose
+        _place(body["position"], x="x", y="y", z="z")
+        _place(body["orientation"], z="qz", w="qw")
+        _place(text["position"], x="x", y="y", z="tz")
+        _place(entity["timestamp"], sec="sec", nsec="nsec")
+        pieces = _SLOT.split(canonical_json(entity).decode())
+        # a positional %-format (the fragments' own % doubled) and the names of its slots, in order
+        self.format = "".join(p.replace("%", "%%") if i % 2 == 0 else "%s" for i, p in enumerate(pieces))
+        self.slots = pieces[1::2]
+        length, _, height = (float(s) for s in size)
+        self._height, self._half_length = height, 0.5 * length
+
+    def numbers(self, v: Vehicle) -> tuple[float, ...]:
+        """x, y, z, qz, qw, tz (_VEHICLE_SLOTS) as vehicle_entity and _yaw_pose compute them."""
+        half = 0.5 * float(v.heading)
+        z = v.z
+        return (float(v.x), float(v.y), float(z), math.sin(half), math.cos(half),
+                float(z + self._height + self._half_length))
+
+
+_VEHICLE_SLOTS = ("x", "y", "z", "qz", "qw", "tz")  # what numbers() gives, in order; then the scene's sec, nsec
+
+
+class _SceneTemplate:
+    """A whole foxglove.SceneUpdate of these vehicles (no deletions) as one %-format: one format a scene."""
+
+    def __init__(self, keys: tuple[tuple[Any, ...], ...]) -> None:
+        self.vehicles = [_vehicle_template(key) for key in keys]
+        n = len(_VEHICLE_SLOTS) * len(keys)
+        stamp = {"sec": n, "nsec": n + 1}  # shared by every entity, after the vehicles' numbers
+        order = [stamp[name] if name in stamp else i * len(_VEHICLE_SLOTS) + _VEHICLE_SLOTS.index(name)
+                 for i, t in enumerate(self.vehicles) for name in t.slots]
+        self._pick = operator.itemgetter(*order) if order else (lambda values: ())
+        self.format = '{"deletions":[],"entities":[' + ",".join(t.format for t in self.vehicles) + "]}"
+
+    def render(self, vehicles: Sequence[Vehicle], timestamp_ns: int) -> bytes:
+        numbers: list[float] = []
+        for template, v in zip(self.vehicles, vehicles):
+            numbers += template.numbers(v)
+        finite = math.isfinite(sum(numbers))  # one check for all: NaN and inf carry through a sum
+        texts = list(map(float.__repr__, numbers) if finite else map(_number_json, numbers))
+        texts += divmod(timestamp_ns, 1_000_000_000)
+        return (self.format % self._pick(texts)).encode()
+
+
+def _place(target: dict[str, Any], **slots: str) -> None:
+    for key, name in slots.items():
+        target[key] = f"\0{name}\0"
+
+
+def _number_json(value: float) -> str:
+    return float.__repr__(value) if value - value == 0.0 else "null"  # as canonical_json writes it: NaN, inf
+
+
+@functools.lru_cache(maxsize=256)
+def _vehicle_template(key: tuple[Any, ...]) -> _VehicleTemplate:
+    return _VehicleTemplate(*key)
+
+
+@functools.lru_cache(maxsize=64)
+def _scene_template(keys: tuple[tuple[Any, ...], ...]) -> _SceneTemplate:
+    return _SceneTemplate(keys)
+
+
 # --- reader ---------------------------------------------------------------------------------------
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -793,6 +1165,8 @@ class Trace:
         self._channels: dict[str, Channel] = {}
         self._schema_names: dict[str, str] = {}
         self._schema_data: dict[str, bytes] = {}
+        self._schema_encodings: dict[str, str] = {}
+        self._columns: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}  # protobuf: (times, columns)
         self._counts: dict[str, int] | None = None  # from the summary's statistics
         self._raw: dict[str, list[tuple[int, bytes]]] | None = None
         self._decoded: dict[str, list[tuple[float, dict[str, Any]]]] = {}
@@ -865,6 +1239,7 @@ class Trace:
             schema = schemas.get(channel.schema_id)
             self._schema_names[channel.topic] = schema.name if schema is not None else ""
             self._schema_data[channel.topic] = schema.data if schema is not None else b""
+            self._schema_encodings[channel.topic] = schema.encoding if schema is not None else ""
         for record in metadata:
             self.metadata[record.name] = dict(record.metadata)  # a repeated name: the later record wins
         for record in attachments:
@@ -929,10 +1304,44 @@ class Trace:
         return dict(self._schema_names)
 
     def json_schema(self, topic: str) -> dict[str, Any]:
-        """The JSON Schema registered for ``topic``."""
+        """The JSON Schema registered for ``topic``; for a protobuf (table) topic the one its channel metadata
+        records (types, descriptions with units), else one made from its protobuf schema."""
         self._check_topic(topic)
+        if self._is_table(topic):
+            recorded = self._channels[topic].metadata.get(TABLE_SCHEMA_KEY)
+            if recorded is not None:
+                return json.loads(recorded)
+            schema = self._proto_schema(topic)
+            return {"type": "object", "title": self._schema_names[topic],
+                    "properties": {name: {"type": _JSON_KINDS[kind]} for name, kind in zip(schema.names, schema.kinds)
+                                   if kind in _JSON_KINDS}}
         data = self._schema_data[topic]
         return json.loads(data) if data else {}
+
+    def _is_table(self, topic: str) -> bool:
+        return self._channels[topic].message_encoding == "protobuf" and self._schema_encodings[topic] == "protobuf"
+
+    def _proto_schema(self, topic: str) -> Any:
+        try:
+            return decode_descriptor(self._schema_data[topic], self._schema_names[topic])
+        except Exception as exc:  # a damaged or foreign schema
+            why = _describe(exc)
+            raise TraceError(f"{self.path}: the protobuf schema of {topic!r} cannot be read ({why})") from None
+
+    def _table_columns(self, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(simulation times, every field as a column) of a protobuf topic, all messages decoded at once."""
+        cached = self._columns.get(topic)
+        if cached is None:
+            schema = self._proto_schema(topic)
+            raw = self._load_raw()[topic]
+            try:
+                columns = schema.columns([data for _, data in raw])
+            except ValueError as exc:
+                raise TraceError(f"{self.path}: a message on {topic!r} is not valid protobuf ({exc})") from None
+            log_times = np.fromiter((t for t, _ in raw), np.int64, len(raw))
+            cached = ((log_times - self.start_time_ns) / 1e9, columns)  # as sim_time_s: exact int difference
+            self._columns[topic] = cached
+        return cached
 
     def sim_time_s(self, log_time_ns: int) -> float:
         """Log time (Unix ns) -> simulation time [s] of this trace."""
@@ -964,8 +1373,12 @@ class Trace:
         if cached is not None:
             return cached
         encoding = self._channels[topic].message_encoding
+        if self._is_table(topic):
+            decoded = _rows_of(*self._table_columns(topic))
+            self._decoded[topic] = decoded
+            return decoded
         if encoding != "json":
-            raise TraceError(f"{self.path}: topic {topic!r} has message encoding {encoding!r}, not json")
+            raise TraceError(f"{self.path}: topic {topic!r} has message encoding {encoding!r}, not json or protobuf")
         decoded = []
         for log_time, data in self._load_raw()[topic]:
             try:
@@ -982,8 +1395,12 @@ class Trace:
         Nested objects are flattened with dots (``pose.position.x``); lists and strings are left out.
         A column whose values are all bool is bool, all int is int64, otherwise float64 with NaN where
         a message lacks the field or has null (NaN was written as null). A payload key ``time`` is not
-        a column: ``"time"`` always means the simulation time.
+        a column: ``"time"`` always means the simulation time. A protobuf (table) topic is decoded
+        column-wise: float64, int64 and bool columns as its fields' types, NaN as written.
         """
+        self._check_topic(topic)
+        if self._is_table(topic):
+            return self._table_of_columns(topic, fields)
         rows = [(t, _flatten(payload)) for t, payload in self._decode(topic)]
         if fields is None:
             names: dict[str, None] = {}
@@ -1009,6 +1426,14 @@ class Trace:
             out[name] = _column(values)
         return out
 
+    def _table_of_columns(self, topic: str, fields: Sequence[str] | None) -> dict[str, np.ndarray]:
+        times, columns = self._table_columns(topic)
+        names = [n for n in (columns if fields is None else fields) if n != "time"]
+        for name in names:
+            if name not in columns:
+                raise TraceError(f"{self.path}: no message on {topic!r} has a field {name!r}")
+        return {"time": times.copy(), **{name: columns[name].copy() for name in names}}
+
     def events(self) -> list[dict[str, Any]]:
         """The run's events (``seaair.Event`` dicts: time, name, level, message, fields) in time order."""
         if EVENTS_DETAIL_TOPIC not in self._channels:
@@ -1018,6 +1443,18 @@ class Trace:
     def __repr__(self) -> str:
         state = "complete" if self._complete else "incomplete"
         return f"Trace({str(self.path)!r}, {len(self._channels)} topics, {state})"
+
+
+_JSON_KINDS = {"double": "number", "int": "integer", "uint": "integer", "bool": "boolean"}
+
+
+def _rows_of(times: np.ndarray, columns: Mapping[str, np.ndarray]) -> list[tuple[float, dict[str, Any]]]:
+    """(time, payload) per message from decoded columns: Python float, int and bool, as JSON decoding gives."""
+    names = list(columns)
+    if not names:
+        return [(t, {}) for t in times.tolist()]
+    rows = zip(*(columns[n].tolist() for n in names))
+    return [(t, dict(zip(names, row))) for t, row in zip(times.tolist(), rows)]
 
 
 def _flatten(payload: Any, prefix: str = "") -> dict[str, Any]:

@@ -24,9 +24,11 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .orchestrator.runner import RunResult
 from .orchestrator.scenario import Scenario
@@ -63,10 +65,26 @@ class PipeTraceWriter:
     def add_channel(self, *args: Any, **kwargs: Any) -> None:
         self._send("add_channel", args, kwargs)
 
+    def add_table_channel(self, *args: Any, **kwargs: Any) -> None:
+        self._send("add_table_channel", args, kwargs)
+
     def write(self, topic: str, sim_time_s: float, payload: Mapping[str, Any]) -> bool:
         self._last_sim = max(self._last_sim, float(sim_time_s))
         self._send("write", (topic, sim_time_s, payload), {})
         return True  # the runners write without decimation; the parent's writer applies any
+
+    def write_row(self, topic: str, sim_ns: int, values: Sequence[Any]) -> bool:
+        self._last_sim = max(self._last_sim, sim_ns / 1e9)
+        self._send("write_row", (topic, sim_ns, list(values)), {})
+        return True
+
+    def write_rows(self, topic: str, sim_ns: np.ndarray, rows: np.ndarray) -> int:
+        """A block of rows: one frame (the arrays pickled as they are), written by the parent in one call."""
+        sim_ns = np.asarray(sim_ns)
+        if len(sim_ns):
+            self._last_sim = max(self._last_sim, int(sim_ns.max()) / 1e9)
+        self._send("write_rows", (topic, sim_ns, np.ascontiguousarray(rows, dtype=np.float64)), {})
+        return len(sim_ns)
 
     def event(self, sim_time_s: float, *args: Any, **kwargs: Any) -> None:
         self._last_sim = max(self._last_sim, float(sim_time_s))
@@ -74,6 +92,10 @@ class PipeTraceWriter:
 
     def scene_update(self, sim_time_s: float, *args: Any, **kwargs: Any) -> bool:
         self._send("scene_update", (sim_time_s, *args), kwargs)
+        return True
+
+    def vehicle_scene(self, sim_time_s: float, *args: Any, **kwargs: Any) -> bool:
+        self._send("vehicle_scene", (sim_time_s, *args), kwargs)
         return True
 
     def flush(self) -> None:
