@@ -13,9 +13,9 @@ from pathlib import Path
 
 from seaair.orchestrator.trace import TRACE_METADATA, TraceError, read_trace
 
-from .pdf import Page, write_pdf
+from .pdf import Page, Stopwatch, Timing, write_pdf
 
-__all__ = ["ReportError", "ReportResult", "make_report"]
+__all__ = ["ReportError", "ReportResult", "Timing", "make_report"]
 
 
 class ReportError(ValueError):
@@ -32,6 +32,8 @@ class ReportResult:
     sources: list[Path]  # traces (or summary.json) the report was made from
     incomplete: list[str] = field(default_factory=list)  # why a source was not complete, one per source
     warnings: list[str] = field(default_factory=list)  # pages that could not be drawn
+    # what each step cost: "load" (reading the traces), then each page's drawing, then "finish"
+    timings: list[Timing] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
@@ -83,20 +85,24 @@ def make_report(path_or_dir: str | Path, output: str | Path, figures_dir: str | 
         from .batch import BatchError, load_batch
         from .figures_batch import batch_pages
 
+        watch = Stopwatch()
         try:
             batch = load_batch(src)
         except BatchError as exc:
             raise ReportError(str(exc)) from None
+        load = watch.lap("load")
         written = write_pdf(batch_pages(batch), out, title=f"seaair batch report: {batch.scenario}",
                             footer=f"batch {src.name}", figures_dir=figures_dir)
         return ReportResult(out, "batch", written.pages, written.titles, written.figures, [src / "summary.json"],
-                            [], written.warnings)
+                            [], written.warnings, [load, *written.timings])
     if src.is_dir():
         return _folder_report(src, out, figures_dir)
+    watch = Stopwatch()
     kind, title, pages, problem = _trace_pages(src)
+    load = watch.lap("load")
     written = write_pdf(pages, out, title=title, footer=src.name, figures_dir=figures_dir)
     return ReportResult(out, kind, written.pages, written.titles, written.figures, [src],
-                        [problem] if problem else [], written.warnings)
+                        [problem] if problem else [], written.warnings, [load, *written.timings])
 
 
 def _folder_report(src: Path, out: Path, figures_dir: str | Path | None) -> ReportResult:
@@ -105,6 +111,7 @@ def _folder_report(src: Path, out: Path, figures_dir: str | Path | None) -> Repo
     traces = sorted(p for p in src.rglob("*.mcap") if p.is_file())
     if not traces:
         raise ReportError(f"{src} holds no summary.json and no .mcap traces: nothing to report")
+    watch = Stopwatch()
     pages: list[Page] = []
     contents: list[list[str]] = []
     problems: list[str] = []
@@ -128,7 +135,8 @@ def _folder_report(src: Path, out: Path, figures_dir: str | Path | None) -> Repo
     cover = Page("contents", "Contents", lambda: table_pages(
         f"Report on {len(traces)} traces in {src.name}", rows, [0.3, 0.1, 0.6], header=["trace", "kind", "state"],
         subtitle="one section per trace, in this order; each starts with its title page"), footer=src.name)
+    load = watch.lap("load")
     written = write_pdf([cover, *pages], out, title=f"seaair report: {src.name}", footer=src.name,
                         figures_dir=figures_dir)
     return ReportResult(out, "traces", written.pages, written.titles, written.figures, traces, problems,
-                        written.warnings)
+                        written.warnings, [load, *written.timings])

@@ -10,6 +10,7 @@ import json
 import math
 import re
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 from seaair.orchestrator.envs.settings import CommonSettings, RendezvousSettings
 from seaair.orchestrator.fmu import FmuError
 from seaair.orchestrator.roles import ROLES, role_of
-from seaair.orchestrator.trace import Trace
+from seaair.orchestrator.trace import Trace, TraceError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -54,28 +55,17 @@ def _loads(text: str | None, default: Any) -> Any:
         return default
 
 
-def fast_table(trace: Trace, topic: str, fields: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Like ``Trace.table`` (time + numeric columns, NaN for null or absent) but column-wise: several
-    times faster on the flat payloads of /fmu and /agents topics, which is what keeps a report of a long
-    run quick. Falls back to ``Trace.table`` for nested payloads."""
-    msgs = list(trace.messages(topic))
-    out: dict[str, np.ndarray] = {"time": np.fromiter((t for t, _ in msgs), float, len(msgs))}
-    if fields is None:
-        names: dict[str, None] = {}
-        for _, payload in msgs[:: max(1, len(msgs) // 50)] + msgs[-1:]:
-            names.update(dict.fromkeys(payload))
-        fields = list(names)
-    for name in fields:
-        if name == "time":
-            continue
-        values = [payload.get(name) for _, payload in msgs]
-        try:
-            out[name] = np.array(values, dtype=float)  # None -> NaN, bool -> 0/1
-        except (TypeError, ValueError):
-            if any(isinstance(v, dict) for v in values):
-                return trace.table(topic)
-            continue  # strings and lists are not columns
-    return out
+def columns(trace: Trace, topic: str, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """``time`` and float columns (NaN for null or absent) of a topic's scalar fields, by ``Trace.table``:
+    only ``fields`` when given, so that a reader with a columnar path decodes no more than a page draws.
+    Fields the schema lists but no message carries (a trace cut short) are simply absent."""
+    try:
+        table = trace.table(topic, fields)
+    except TraceError:  # a listed field that no message has: take what there is
+        table = trace.table(topic)
+        if fields is not None:
+            table = {k: v for k, v in table.items() if k == "time" or k in fields}
+    return {name: np.asarray(values, dtype=float) for name, values in table.items()}
 
 
 def _columns(payloads: list[tuple[float, dict[str, Any]]], keep_null: bool = False) -> dict[str, np.ndarray]:
@@ -112,6 +102,11 @@ def _flatten(payload: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 # --- run traces -----------------------------------------------------------------------------------
+
+
+# What the pages draw of each vehicle role (our names): only these columns of its topic are decoded.
+DRAWN = {"usv": ("x", "y", "psi", "r", "U", "sog", "soc"),
+         "uav": ("x", "y", "V", "distance", "range_left", "energy_used", "soc", "phase")}
 
 
 @dataclass
@@ -353,7 +348,8 @@ def load_run(trace: Trace) -> RunData:
         aliases = _aliases(components.get(name))
         ours = {fmu_name: our for our, fmu_name in aliases.items()}
         units = _outputs(trace, f"/fmu/{name}")
-        table = fast_table(trace, f"/fmu/{name}")
+        wanted = [aliases.get(our, our) for our in DRAWN[role]]
+        table = columns(trace, f"/fmu/{name}", [f for f in wanted if f in units] if units else None)
         data = {"time": table["time"]}
         for col, values in table.items():
             if col == "time":
@@ -378,7 +374,7 @@ def load_run(trace: Trace) -> RunData:
     agents = {}
     for topic in trace.topics:
         if topic.startswith("/agents/"):
-            agents[topic[len("/agents/"):]] = fast_table(trace, topic)
+            agents[topic[len("/agents/"):]] = columns(trace, topic)
     metrics: dict[str, dict[str, Any]] = {}
     if "/mission/metrics" in trace.topics:
         for _, payload in trace.messages("/mission/metrics"):
@@ -431,7 +427,7 @@ def _load_eddy(trace: Trace, name: str, fmus: dict[str, Any], resolved: dict[str
             for q in ("T", "T_true"):
                 wanted[f"{v.probe}.{q}"] = aliases.get(f"{v.probe}.{q}", f"{v.probe}.{q}")
     present = {our: fmu for our, fmu in wanted.items() if fmu in available} if available else wanted
-    table = fast_table(trace, topic, list(present.values()))
+    table = columns(trace, topic, list(present.values()))
     data = {"time": table["time"]}
     for our, fmu_name in present.items():
         if fmu_name in table:

@@ -10,13 +10,14 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator, MultipleLocator
+from matplotlib.ticker import MaxNLocator
 
 from .data import RunData, Vehicle
+from .labels import Label, vertical_labels
 from .maps import MapFrame, geometry_page, map_page, snapshots_page
 from .pages import add_banner, content_axes, draw_table, new_page, no_data, table_pages, wrap
 from .pdf import Page
-from .style import METRIC_LABELS, decimate, fmt, metric_label, metric_unit, time_scale
+from .style import METRIC_LABELS, RASTER_POINTS, decimate, envelope, fmt, metric_label, metric_unit, time_scale
 
 UAV_PHASES = {0: "on deck", 1: "take-off", 2: "outbound", 3: "inbound", 4: "landed", 5: "battery empty"}
 PHASE_COLORS = {0: "#d9d9d9", 1: "#fdae6b", 2: "#9ecae1", 3: "#a1d99b", 4: "#bdbdbd", 5: "#fb6a4a"}
@@ -186,11 +187,19 @@ def _time_axis(ax: Axes, run: RunData) -> tuple[float, str]:
     ts, tu = time_scale(run.t_end)
     ax.set_xlabel(f"simulation time [{tu}]")
     ax.set_xlim(0, max(run.t_end, 1e-9) / ts)
+    ax.xaxis.set_major_locator(time_locator(tu))
     return ts, tu
 
 
+def time_locator(unit: str) -> MaxNLocator:
+    """Six to eight ticks on a page-wide time axis, at steps a clock reads (10, 20, 30, 60 min; 0.5, 1 h):
+    each tick costs a report milliseconds to draw, and the default's ten say no more."""
+    steps = [1, 2, 2.5, 5, 10] if unit == "h" else [1, 2, 3, 5, 6, 10]
+    return MaxNLocator(nbins=7, steps=steps)
+
+
 def _plot(ax: Axes, t: np.ndarray, y: np.ndarray, ts: float, **kw: Any) -> None:
-    idx = decimate(t.size)
+    idx = envelope(y)  # min/max per run of samples: as drawn from every sample, at a fraction of the cost
     ax.plot(t[idx] / ts, y[idx], **kw)
 
 
@@ -209,12 +218,13 @@ def _temperatures(run: RunData, usv: Vehicle) -> tuple[np.ndarray, np.ndarray | 
     return run.eddy.data["time"], meas, true
 
 
-def _event_lines(ax: Axes, run: RunData, names: tuple[str, ...], ts: float, label: bool = False) -> None:
+def _event_lines(ax: Axes, run: RunData, names: tuple[str, ...], ts: float) -> list[Label]:
+    """Dotted lines at these events; their labels, for :func:`vertical_labels` to place."""
+    labels = []
     for e in run.events_named(*names):
         ax.axvline(float(e["time"]) / ts, color="0.35", lw=0.8, ls=":")
-        if label:
-            ax.annotate(e["name"].replace("_", " "), (float(e["time"]) / ts, 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(2, -2), textcoords="offset points", rotation=90, fontsize=7, va="top", color="0.3")
+        labels.append(Label(float(e["time"]) / ts, e["name"].replace("_", " ")))
+    return labels
 
 
 # --- mission 1 ------------------------------------------------------------------------------------
@@ -315,7 +325,9 @@ def temperature_page(run: RunData, usvs: list[Vehicle], banner: str | None) -> F
             if true is not None:
                 err = meas - true
                 label += f" (error σ = {np.nanstd(err):.3g} °C)"
-            ax.plot(t[idx] / ts, meas[idx], ".", ms=1.5, alpha=0.35, color=c, label=label)
+            # thousands of noisy dots: an image in the page, not one vector marker each
+            ax.plot(t[idx] / ts, meas[idx], ".", ms=1.5, alpha=0.35, color=c, label=label,
+                    rasterized=bool(meas[idx].size > RASTER_POINTS))
         if true is not None:
             _plot(ax, t, true, ts, color="black", lw=1.1, label="true")
         if usv.target_T is not None:
@@ -365,15 +377,15 @@ def heading_speed_page(run: RunData, banner: str | None) -> Figure:
             no_data(ax, f"no {label.split(' [')[0]} output in this trace")
         elif ax is axes[0] or ax is axes[2]:
             ax.legend(loc="upper right", ncol=min(6, len(ax.lines)), fontsize=7)
-    axes[0].yaxis.set_major_locator(MultipleLocator(90) if _span(axes[0]) <= 1080 else MaxNLocator(8))
+    axes[0].yaxis.set_major_locator(heading_locator())
     for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
     return fig
 
 
-def _span(ax: Axes) -> float:
-    lo, hi = ax.dataLim.intervaly
-    return float(hi - lo) if np.isfinite(hi - lo) else 0.0
+def heading_locator() -> MaxNLocator:
+    """Ticks for angles in degrees at any span: at least three, on 15, 30, 45 or 90 degrees (times ten)."""
+    return MaxNLocator(nbins=6, steps=[1, 1.5, 3, 4.5, 9, 10], min_n_ticks=3)
 
 
 # --- mission 2 ------------------------------------------------------------------------------------
@@ -502,15 +514,16 @@ def uav_page(run: RunData, banner: str | None) -> Figure:
         ax.tick_params(labelbottom=False)
     colors = _colors(run)
     reads = run.read_times()
-    for i, ax in enumerate(axes):
-        _event_lines(ax, run, ("launched", "turned_back", "landed", "battery_empty"), ts, label=(i == 0))
+    for ax in axes:
+        labels = _event_lines(ax, run, ("launched", "turned_back", "landed", "battery_empty"), ts)
         for usv, t_read in reads.items():
             ax.axvline(t_read / ts, color=colors.get(usv, "0.3"), lw=1.2, ls="-", alpha=0.8)
-            if i == 0:
-                ax.annotate(f"{usv} read", (t_read / ts, 0.5), xycoords=("data", "axes fraction"), xytext=(2, 0),
-                            textcoords="offset points", rotation=90, fontsize=7, color=colors.get(usv, "0.3"))
+    labels += [Label(t_read / ts, f"{usv} read", colors.get(usv, "0.3")) for usv, t_read in reads.items()]
+    vertical_labels(axes[0], labels)  # once, on the top panel
     handles = [Line2D([], [], color=PHASE_COLORS[p], lw=8, alpha=0.5, label=UAV_PHASES[p]) for p in (1, 2, 3)]
-    axes[0].legend(handles=axes[0].lines[:1] + handles, loc="upper left", ncol=4, fontsize=7)
+    # above the panel, where it hides no event label
+    axes[0].legend(handles=axes[0].lines[:1] + handles, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4,
+                   fontsize=7, borderaxespad=0.3)
     return fig
 
 

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from .data import TrainingData
 from .pages import content_axes, draw_table, new_page, no_data, table_pages, wrap
 from .pdf import Page
-from .style import binned, decimate, fmt, metric_label, metric_unit, moving_average
+from .style import binned, envelope, fmt, metric_label, metric_unit, moving_average
 
 WINDOW = 50  # episodes in the moving average, as the paper's Figure 12
 EVAL_COLUMNS = 9  # evaluation episodes per block of the Table 3 layout
@@ -104,7 +104,7 @@ def _agent_label(agent: str) -> str:
 
 
 def _series(ax: Axes, x: np.ndarray, y: np.ndarray, color: str, label: str, window: int = WINDOW) -> None:
-    idx = decimate(x.size)
+    idx = envelope(y)  # the best and worst episodes stay visible however long the training
     ax.plot(x[idx], y[idx], color=color, lw=0.6, alpha=0.45, label=f"{label}")
     ax.plot(x[idx], moving_average(y, window)[idx], color=color, lw=1.8, label=f"{label}, {window}-episode mean")
 

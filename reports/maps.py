@@ -3,9 +3,12 @@ Figure 22) and a sequence of snapshots (the paper's Appendix A)."""
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
@@ -13,14 +16,17 @@ from matplotlib.patheffects import withStroke
 from matplotlib.ticker import MaxNLocator
 
 from .data import RunData, Vehicle
+from .labels import legend_size
 from .pages import new_page, no_data
-from .style import FIELD_CMAP, decimate, length_scale, time_scale, vehicle_color
+from .style import FIELD_CMAP, RASTER_POINTS, decimate, length_scale, time_scale, vehicle_color
 
 Extent = tuple[float, float, float, float]  # xmin, xmax, ymin, ymax [m]
 GRID_MAP = 260
-GRID_SNAPSHOT = 120
+GRID_SNAPSHOT = 90  # a panel a quarter of the page wide: 30 points an inch
 GRID_LEVELS = 60  # coarse: colour levels and the steadiness test need the field's range, not its detail
 SNAPSHOT_EVENTS = ("acquired", "launched", "data_read", "turned_back", "landed", "battery_empty")
+LEGEND_FONT = 8.0
+PAGE_TOP, PAGE_BOTTOM = 0.86, 0.08  # of a map page's panels, in figure fractions
 
 
 def _bbox(xs: list[np.ndarray], ys: list[np.ndarray], pad_frac: float = 0.06, min_pad: float = 25.0) -> Extent:
@@ -173,19 +179,28 @@ class MapFrame:
         s = self.scale
         lo, hi = float(np.nanmin(temp)), float(np.nanmax(temp))
         several = len({u.target_T for u in self.run.usvs if u.target_T is not None}) > 1
-        drawn: set[float] = set()
+        colors: dict[float, str] = {}  # target -> colour; a target two USVs share: the later one's, on top
         for usv in self.run.usvs:
             target = usv.target_T
-            if target is None or not lo < target < hi or (not several and target in drawn):
+            if target is None or not lo < target < hi or (not several and target in colors):
                 continue
-            drawn.add(target)
-            color = self.colors[usv.name] if several else "black"
+            colors[target] = self.colors[usv.name] if several else "black"
+            handles.append(Line2D([], [], color=colors[target], ls="--", lw=lw, label=target_label(usv, several)))
+        if colors:
+            targets = sorted(colors)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                ax.contour(gx / s, gy / s, temp, levels=[target], colors=[color], linestyles="--", linewidths=lw)
-            handles.append(Line2D([], [], color=color, ls="--", lw=lw, label=f"target isotherm {target:.2f} °C"
-                                  + (f" ({usv.name})" if several else "")))
+                # one contour call for all the targets: each call sets up the contour generator anew
+                ax.contour(gx / s, gy / s, temp, levels=targets, colors=[colors[k] for k in targets], linestyles="--",
+                           linewidths=lw)
         return handles
+
+    def legend_labels(self, *extra: str) -> list[str]:
+        """Every label a map page's legend may show (vehicles, targets, centre, ends) and ``extra``."""
+        several = len({u.target_T for u in self.run.usvs if u.target_T is not None}) > 1
+        targets = [target_label(u, several) for u in self.run.usvs if u.target_T is not None and self.field is not None]
+        ends = [str(h.get_label()) for h in endpoint_handles(bool(self.run.uavs))]
+        return [v.name for v in self.run.vehicles] + targets + ["eddy centre and its path", *extra, *ends]
 
     def draw_centre(self, ax: Axes, upto: float | None = None, marker_size: float = 9) -> list[Line2D]:
         eddy = self.run.eddy
@@ -238,12 +253,45 @@ class MapFrame:
             temps.append(col[:n][idx])
         if not xs:
             return None
+        n = sum(x.size for x in xs)
         return ax.scatter(np.concatenate(xs) / self.scale, np.concatenate(ys) / self.scale, c=np.concatenate(temps),
-                          cmap=FIELD_CMAP, s=7, zorder=3, linewidths=0)
+                          cmap=FIELD_CMAP, s=7, zorder=3, linewidths=0, rasterized=n > RASTER_POINTS)
 
     def vehicle_handles(self) -> list[Line2D]:
         return [Line2D([], [], color=self.colors[v.name], ls="--" if v.role == "uav" else "-", label=v.name)
                 for v in self.run.vehicles]
+
+
+def target_label(usv: Vehicle, several: bool) -> str:
+    return f"target isotherm {usv.target_T:.2f} °C" + (f" ({usv.name})" if several else "")
+
+
+@dataclass(frozen=True)
+class SideColumn:
+    """The right-hand column of a map page, sized to its legend: the legend on top, the colour bar
+    under it, so that a legend of many entries neither squeezes the maps nor hides them."""
+
+    x: float  # where it starts [figure fraction]
+    legend_height: float  # [figure fraction]
+
+    @classmethod
+    def for_labels(cls, fig: Figure, labels: Sequence[str]) -> SideColumn:
+        width, height = legend_size(labels, LEGEND_FONT)
+        return cls(0.985 - width / (fig.get_figwidth() * 72.0), height / (fig.get_figheight() * 72.0))
+
+    @property
+    def maps_right(self) -> float:
+        return self.x - 0.035
+
+    def legend(self, fig: Figure, handles: list[Line2D]) -> None:
+        fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(self.x, PAGE_TOP), fontsize=LEGEND_FONT,
+                   borderaxespad=0.0)
+
+    def colorbar(self, fig: Figure, mappable: ScalarMappable, label: str) -> None:
+        top = PAGE_TOP - self.legend_height - 0.08
+        bottom = PAGE_BOTTOM + 0.04
+        cax = fig.add_axes((self.x + 0.01, bottom, 0.013, max(top - bottom, 0.12)))
+        fig.colorbar(mappable, cax=cax).set_label(label)
 
 
 def endpoint_handles(uav: bool) -> list[Line2D]:
@@ -279,7 +327,9 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
                    if frame.field is not None else "temperature measured along the tracks")]
     if zooms:
         return _map_with_zooms(run, frame, fig, panels[0], zooms)
-    gs = fig.add_gridspec(1, len(panels), left=0.07, right=0.86, top=0.86, bottom=0.2, wspace=0.22)
+    side = SideColumn.for_labels(fig, frame.legend_labels())
+    gs = fig.add_gridspec(1, len(panels), left=0.07, right=side.maps_right, top=PAGE_TOP, bottom=PAGE_BOTTOM,
+                          wspace=0.22)
     axes = [fig.add_subplot(gs[0, i]) for i in range(len(panels))]
     boxes = [fit_aspect(ext if ext is not None else frame.bbox, slot_aspect(fig, ax))
              for ax, (_, ext, _) in zip(axes, panels)]
@@ -301,12 +351,9 @@ def map_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
         frame.setup(ax, box)
         ax.set_title(title)
         ax.grid(alpha=0.25)
-    fig.legend(handles=frame.vehicle_handles() + handles + centre + endpoint_handles(bool(run.uavs)),
-               loc="lower center", bbox_to_anchor=(0.46, 0.015), ncol=5, fontsize=8)
+    side.legend(fig, frame.vehicle_handles() + handles + centre + endpoint_handles(bool(run.uavs)))
     if mappable is not None:
-        cax = fig.add_axes((0.9, 0.25, 0.013, 0.55))
-        fig.colorbar(mappable, cax=cax).set_label(
-            "temperature [°C]" if frame.field is not None else "measured temperature [°C]")
+        side.colorbar(fig, mappable, "temperature [°C]" if frame.field is not None else "measured temperature [°C]")
     if not run.vehicles:
         no_data(axes[0], "no vehicle positions in this trace")
     return fig
@@ -318,7 +365,9 @@ def _map_with_zooms(run: RunData, frame: MapFrame, fig: Figure, whole: tuple[flo
     t, _, title = whole
     n = len(zooms)
     rows, cols = (n, 1) if n <= 3 else (2, 2)
-    outer = fig.add_gridspec(1, 2, left=0.06, right=0.86, top=0.86, bottom=0.2, wspace=0.18, width_ratios=[1.25, 1])
+    side = SideColumn.for_labels(fig, frame.legend_labels())
+    outer = fig.add_gridspec(1, 2, left=0.06, right=side.maps_right, top=PAGE_TOP, bottom=PAGE_BOTTOM, wspace=0.18,
+                             width_ratios=[1.25, 1])
     ax = fig.add_subplot(outer[0, 0])
     inner = outer[0, 1].subgridspec(rows, cols, hspace=0.35, wspace=0.3)
     zaxes = [fig.add_subplot(inner[i // cols, i % cols]) for i in range(n)]
@@ -342,11 +391,9 @@ def _map_with_zooms(run: RunData, frame: MapFrame, fig: Figure, whole: tuple[flo
         frame.setup(zax, zbox, labels=False)
         zax.set_title(f"zoom on {usv.name}", fontsize=9)
         zax.tick_params(labelsize=7)
-    fig.legend(handles=frame.vehicle_handles() + handles + centre + endpoint_handles(False),
-               loc="lower center", bbox_to_anchor=(0.46, 0.015), ncol=5, fontsize=8)
+    side.legend(fig, frame.vehicle_handles() + handles + centre + endpoint_handles(False))
     if mappable is not None:
-        cax = fig.add_axes((0.9, 0.25, 0.013, 0.55))
-        fig.colorbar(mappable, cax=cax).set_label("temperature [°C]")
+        side.colorbar(fig, mappable, "temperature [°C]")
     return fig
 
 
@@ -357,7 +404,8 @@ def geometry_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
                    "big dots: USV when all its data had been read; dotted circle: radio range d_max around it; "
                    "thin line: to the UAV at that moment", banner)
     exts: list[Extent | None] = [None] + ([frame.zoom] if frame.zoom is not None else [])
-    gs = fig.add_gridspec(1, len(exts), left=0.07, right=0.97, top=0.86, bottom=0.2, wspace=0.22,
+    side = SideColumn.for_labels(fig, frame.legend_labels("data read", "mother ship", "UAV turned back"))
+    gs = fig.add_gridspec(1, len(exts), left=0.07, right=side.maps_right, top=PAGE_TOP, bottom=PAGE_BOTTOM, wspace=0.22,
                           width_ratios=[1.0] + ([1.6] if len(exts) == 2 else []))
     s = frame.scale
     d_max = run.d_max()
@@ -404,8 +452,7 @@ def geometry_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
             _zoom_box(ax, frame, boxes[1])
         frame.setup(ax, box)
         ax.set_title("whole round trip" if ext is None else "zoom on the USVs")
-    fig.legend(handles=frame.vehicle_handles() + marks + handles + centre + endpoint_handles(bool(uav)),
-               loc="lower center", bbox_to_anchor=(0.5, 0.015), ncol=5, fontsize=8)
+    side.legend(fig, frame.vehicle_handles() + marks + handles + centre + endpoint_handles(bool(uav)))
     return fig
 
 
@@ -462,10 +509,14 @@ def snapshots_page(run: RunData, frame: MapFrame, banner: str | None) -> Figure:
                             lw=1.2, zorder=6)
         frame.setup(ax, box, labels=False)
         ax.set_title(f"({chr(97 + i)}) t = {t / ts:.4g} {tu}" + (f": {what}" if what else ""), fontsize=8.5)
-        ax.tick_params(labelsize=7)
-        if i % 3 == 0:
+        # every panel shows the same box: its numbers once per row and column, on the outer panels
+        left, bottom = i % 3 == 0, i + 3 >= len(snaps)
+        ax.tick_params(labelsize=7, labelleft=left, labelbottom=bottom)
+        for axis in (ax.xaxis, ax.yaxis):  # a small panel: four intervals are enough (each tick costs ms)
+            axis.set_major_locator(MaxNLocator(nbins=4))
+        if left:
             ax.set_ylabel(f"y [{frame.unit}]", fontsize=8)
-        if i // 3 == 2:
+        if bottom:
             ax.set_xlabel(f"x [{frame.unit}]", fontsize=8)
     handles = [Line2D([], [], color=frame.colors[v.name], marker="s" if v.role == "usv" else "^",
                       ls="--" if v.role == "uav" else "-", label=v.name) for v in run.vehicles]

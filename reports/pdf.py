@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,12 +39,35 @@ class Page:
     footer: str | None = None  # overrides the report's footer (a folder report names each page's trace)
 
 
+@dataclass(frozen=True)
+class Timing:
+    """What one step of making a report cost: wall clock and this process's CPU time [s]."""
+
+    name: str
+    wall_s: float
+    cpu_s: float
+
+
+class Stopwatch:
+    """Times steps one after another: each :meth:`lap` closes the step begun at the previous one."""
+
+    def __init__(self) -> None:
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+
+    def lap(self, name: str) -> Timing:
+        wall, cpu = time.perf_counter(), time.process_time()
+        timing = Timing(name, wall - self._wall, cpu - self._cpu)
+        self._wall, self._cpu = wall, cpu
+        return timing
+
+
 @dataclass
 class Written:
     pages: int = 0
     titles: list[str] = field(default_factory=list)  # one per PDF page
     figures: list[Path] = field(default_factory=list)  # PNG files written
     warnings: list[str] = field(default_factory=list)  # pages that could not be drawn
+    timings: list[Timing] = field(default_factory=list)  # one per Page (drawing and writing it), then "finish"
 
 
 def _slug(text: str) -> str:
@@ -62,6 +86,7 @@ def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: 
         png_dir.mkdir(parents=True, exist_ok=True)
     partial = _partial(output)  # hidden and per process: two reports into one folder do not collide
     written = Written()
+    watch = Stopwatch()
     try:
         with matplotlib.rc_context(RC_PARAMS), PdfPages(partial, metadata={**PDF_METADATA, "Title": title}) as pdf:
             for page in pages:
@@ -76,7 +101,9 @@ def write_pdf(pages: Sequence[Page], output: str | Path, *, title: str, footer: 
                         png = png_dir / f"{written.pages:02d}-{_slug(page.name)}{suffix}.png"
                         _save_png(fig, png)
                         written.figures.append(png)
+                written.timings.append(watch.lap(page.name))
         os.replace(partial, output)
+        written.timings.append(watch.lap("finish"))  # fonts and cross-reference table, written on close
     finally:
         partial.unlink(missing_ok=True)
     return written

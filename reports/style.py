@@ -12,9 +12,11 @@ from cycler import cycler
 PAGE_SIZE = (11.69, 8.27)  # A4 landscape [in]
 PNG_DPI = 110
 MAX_POINTS = 4000  # per plotted line: more is invisible at page resolution and slows the PDF down
+LINE_POINTS = 2400  # per time series: 1200 min/max bins over a page's width, finer than its PNG's pixels
+RASTER_POINTS = 2000  # a scatter of more markers than this is drawn as an image inside the vector page
 
 # Fixed so that a report depends on its traces only, never on a user's matplotlibrc, and so that
-# output bytes are reproducible (hash salt, embedded fonts, no rasterization by size).
+# output bytes are reproducible (hash salt, embedded fonts; what is rasterized depends on the data only).
 RC_PARAMS: dict[str, Any] = {
     "figure.figsize": PAGE_SIZE,
     "figure.dpi": 100,
@@ -22,6 +24,9 @@ RC_PARAMS: dict[str, Any] = {
     "font.family": "DejaVu Sans",
     "font.size": 9,
     "axes.titlesize": 10,
+    # A fixed title height: matplotlib otherwise measures every axes' tick labels to lift its title over
+    # them, a tenth of a report's drawing time; no axes here has tick labels on top.
+    "axes.titley": 1.0,
     "axes.labelsize": 9,
     "axes.grid": True,
     "grid.alpha": 0.3,
@@ -29,7 +34,9 @@ RC_PARAMS: dict[str, Any] = {
     "legend.framealpha": 0.85,
     "lines.linewidth": 1.2,
     "image.cmap": "RdYlBu_r",
-    "pdf.fonttype": 42,
+    # Type 3 (matplotlib's default) rather than 42: subsetting a TrueType font with fontTools cost about
+    # 0.15 s per font face in every report; Type 3 text is still embedded, searchable and copyable.
+    "pdf.fonttype": 3,
     "pdf.compression": 6,
     "svg.hashsalt": "seaair-reports",
     "path.simplify": True,
@@ -71,6 +78,28 @@ def decimate(n: int, max_points: int = MAX_POINTS) -> slice | np.ndarray:
         return slice(None)
     idx = np.unique(np.r_[np.arange(0, n, int(math.ceil(n / max_points))), n - 1])
     return idx
+
+
+def envelope(y: np.ndarray, max_points: int = LINE_POINTS) -> slice | np.ndarray:
+    """Indices of at most ``max_points`` samples of a dense series that draw as the whole series does at
+    page resolution: the first and last, and in each of ``max_points // 2 - 1`` equal runs of samples its
+    smallest and largest value, in time order. A one-step spike keeps its height (a stride would skip it);
+    a run with a NaN keeps one, so a gap stays a gap."""
+    y = np.asarray(y, dtype=float)
+    n = y.size
+    if n <= max_points:
+        return slice(None)
+    width = -(-n // max(max_points // 2 - 1, 1))  # samples per run, so that at most that many runs
+    runs = -(-n // width)
+    padded = np.concatenate([y, np.full(runs * width - n, y[-1])]).reshape(runs, width)
+    nan = np.isnan(padded)
+    lo = np.where(nan, np.inf, padded).argmin(axis=1)
+    hi = np.where(nan, -np.inf, padded).argmax(axis=1)
+    gap = nan.any(axis=1)
+    lo = np.where(gap, nan.argmax(axis=1), lo)  # the run's first NaN instead of its minimum
+    base = np.arange(runs) * width
+    idx = np.concatenate([[0, n - 1], np.minimum(base + lo, n - 1), np.minimum(base + hi, n - 1)])
+    return np.unique(idx)
 
 
 def binned(x: np.ndarray, y: np.ndarray, bins: int = 1500) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

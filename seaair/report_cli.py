@@ -44,6 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="report.pdf", default=None,
                    help="where to write the PDF (default: the trace's name with .pdf, or DIR/report.pdf)")
     p.add_argument("--figures", metavar="DIR", default=None, help="also write every page as a PNG into DIR")
+    p.add_argument("--timings", action="store_true",
+                   help="say what each step cost: reading the traces, each page, writing the fonts")
     p.set_defaults(func=cmd_report)
     return p
 
@@ -65,6 +67,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     print(f"wrote {result.output}: {result.kind} report, {result.pages} pages, from {len(result.sources)} "
           f"source{'s' if len(result.sources) != 1 else ''} in {took:.1f} s"
           + (f"; {len(result.figures)} PNGs in {args.figures}" if args.figures else ""))
+    if args.timings:
+        for step in result.timings:
+            print(f"  {step.name:<16} {step.wall_s:6.2f} s wall  {step.cpu_s:6.2f} s CPU")
     for problem in result.incomplete:
         print(f"  INCOMPLETE: {problem}", file=sys.stderr)
     for warning in result.warnings:

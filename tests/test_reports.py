@@ -223,10 +223,149 @@ def test_cli(traces: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixt
     err = capsys.readouterr().err
     assert "seaair: error:" in err and "not an MCAP trace" in err and "Traceback" not in err
     out = tmp_path / "r.pdf"
-    assert cli.main(["report", str(traces["m1"]), "-o", str(out)]) == 0
-    assert "wrote" in capsys.readouterr().out and out.exists()
+    assert cli.main(["report", str(traces["m1"]), "-o", str(out), "--timings"]) == 0
+    printed = capsys.readouterr().out
+    assert "wrote" in printed and out.exists()
+    assert re.search(r"^\s+load\s+[\d.]+ s wall", printed, re.M) and re.search(r"^\s+snapshots\s", printed, re.M)
 
 
 def test_moving_average() -> None:
     y = np.arange(1.0, 6.0)
     assert np.allclose(moving_average(y, 2), [1.0, 1.5, 2.5, 3.5, 4.5])
+
+
+# --- drawing dense series and placing text ----------------------------------------------------------------
+
+
+def test_envelope_keeps_extremes_and_endpoints() -> None:
+    from seaair.reports.style import envelope
+
+    rng = np.random.default_rng(1)
+    y = np.cumsum(rng.normal(size=100_003))
+    y[31_337] += 500.0  # a one-sample spike a stride would skip
+    y[77_777] -= 500.0
+    y[50_000:50_010] = np.nan  # a gap
+    idx = envelope(y, 2400)
+    assert isinstance(idx, np.ndarray) and idx.size <= 2400
+    assert np.all(np.diff(idx) > 0)  # in time order, each sample once
+    assert idx[0] == 0 and idx[-1] == y.size - 1
+    assert {31_337, 77_777} <= set(idx.tolist())
+    assert np.nanmax(y[idx]) == np.nanmax(y) and np.nanmin(y[idx]) == np.nanmin(y)
+    assert np.isnan(y[idx]).any()  # the gap stays a gap
+    assert envelope(np.arange(100.0), 2400) == slice(None)  # short series: every sample
+
+
+def _renderer(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return FigureCanvasAgg(fig).get_renderer()
+
+
+def _overlap(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def test_vertical_labels_neither_overlap_nor_leave_the_axes() -> None:
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from seaair.reports.labels import Label, vertical_labels
+    from seaair.reports.style import RC_PARAMS
+
+    with matplotlib.rc_context(RC_PARAMS):
+        fig = Figure(figsize=(11.69, 8.27))
+        ax = fig.add_axes((0.08, 0.6, 0.84, 0.25))
+        ax.set_xlim(0, 172)
+        # crowded as in a mission: launch at the very start, reads and a turn back 1 s apart, landing at the end
+        xs = [0.0, 60.0, 60.1, 89.3, 116.27, 116.28, 116.3, 171.9, 172.0]
+        labels = [Label(x, name) for x, name in zip(xs, ["launched", "take-off", "outbound", "usv_2 read",
+                                                         "usv_0 read", "turned back", "battery empty", "landed",
+                                                         "end"])]
+        texts = vertical_labels(ax, labels)
+        renderer = _renderer(fig)
+        boxes = [t.get_window_extent(renderer) for t in texts]
+    assert len(boxes) == len(labels)
+    inside = ax.get_window_extent(renderer)
+    for i, box in enumerate(boxes):
+        assert inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1, \
+            texts[i].get_text()
+        for j in range(i):
+            assert not _overlap(box, boxes[j]), (texts[i].get_text(), texts[j].get_text())
+
+
+def _page(run, name: str):
+    from seaair.reports.figures_run import run_pages
+
+    page = next(p for p in run_pages(run) if p.name == name)
+    fig = page.draw()
+    return fig[0] if isinstance(fig, list) else fig
+
+
+def test_uav_page_labels_are_readable(traces: dict[str, Path]) -> None:
+    import matplotlib
+
+    from seaair.reports.style import RC_PARAMS
+
+    run = load_run(read_trace(traces["m2"]))
+    with matplotlib.rc_context(RC_PARAMS):
+        fig = _page(run, "uav")
+        renderer = _renderer(fig)
+        top = fig.axes[0]
+        texts = [t for t in top.texts if t.get_rotation() == 90]
+        boxes = [t.get_window_extent(renderer) for t in texts]
+        legend = top.get_legend().get_window_extent(renderer)
+    names = {t.get_text() for t in texts}
+    assert "launched" in names and any(n.endswith(" read") for n in names)
+    page, frame = fig.bbox, top.get_window_extent(renderer)
+    for i, box in enumerate(boxes):
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 and box.y1 <= page.y1
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+        assert not _overlap(box, legend)  # the legend hides no label
+        assert not any(_overlap(box, other) for other in boxes[:i])
+
+
+def test_heading_axis_has_ticks_at_any_span(traces: dict[str, Path]) -> None:
+    import matplotlib
+
+    from seaair.reports.figures_run import heading_locator
+    from seaair.reports.style import RC_PARAMS
+
+    for lo, hi in ((-47.0, 8.0), (-5.0, 5.0), (0.0, 1400.0), (-3.0, -2.9)):
+        ticks = [t for t in heading_locator().tick_values(lo, hi) if lo <= t <= hi]
+        assert len(ticks) >= 3, (lo, hi, ticks)
+    run = load_run(read_trace(traces["m2"]))
+    with matplotlib.rc_context(RC_PARAMS):
+        ax = _page(run, "heading-speed").axes[0]
+        lo, hi = ax.get_ylim()
+        assert len([t for t in ax.get_yticks() if lo <= t <= hi]) >= 3
+
+
+def test_map_legends_stay_beside_the_maps(traces: dict[str, Path]) -> None:
+    import matplotlib
+
+    from seaair.reports.style import RC_PARAMS
+
+    run = load_run(read_trace(traces["m2"]))
+    with matplotlib.rc_context(RC_PARAMS):
+        for name in ("map", "rendezvous"):
+            fig = _page(run, name)
+            renderer = _renderer(fig)
+            legend = fig.legends[0].get_window_extent(renderer)
+            assert len(fig.legends[0].get_texts()) >= 10  # the crowded case this is about
+            assert fig.bbox.x0 <= legend.x0 and legend.x1 <= fig.bbox.x1 and legend.y0 >= fig.bbox.y0
+            for ax in fig.axes:  # maps and colour bar (with its tick labels)
+                assert not _overlap(legend, ax.get_tightbbox(renderer)), name
+
+
+def test_same_trace_same_bytes_with_rasterized_points(traces: dict[str, Path], tmp_path: Path) -> None:
+    """Mission 2's temperature page draws its thousands of measured points as an image: still the same bytes."""
+    first, second = tmp_path / "a.pdf", tmp_path / "b.pdf"
+    result = make_report(traces["m2"], first)
+    make_report(traces["m2"], second)
+    data = first.read_bytes()
+    assert data == second.read_bytes() and b"/Subtype /Image" in data
+    from seaair.reports.figures_run import run_pages
+
+    pages = [p.name for p in run_pages(load_run(read_trace(traces["m2"])))]
+    assert [t.name for t in result.timings] == ["load", *pages, "finish"]  # what each step cost
+    assert all(t.wall_s >= 0 and t.cpu_s >= 0 for t in result.timings)
