@@ -10,6 +10,8 @@ FMUS   := $(FMU_DIR)/Eddy.fmu $(FMU_DIR)/USV.fmu $(FMU_DIR)/UAV.fmu $(FMU_DIR)/l
 # Test fixtures (fmus/testing), not models: `make SEAAIR_TEST_FMUS=OFF fmus` leaves them out.
 SEAAIR_TEST_FMUS ?= ON
 TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu build/fmus/testing/AllTypes3.fmu)
+# The benchmarks' C floor (fmus/bench/c_floor.c): a build-tree library, not shipped.
+BENCH_LIBS := build/cmake/bench/libseaair_c_floor.so
 FMU_SOURCES := $(shell find fmus -type f 2>/dev/null)
 
 .PHONY: all venv fmus sysdeps test test-fast demo bench lint wheel clean
@@ -26,14 +28,14 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 # The FMI headers come from the installed fmpy (its c-code folder).
-$(FMUS) $(TEST_FMUS) &: $(STAMP) $(FMU_SOURCES)
+$(FMUS) $(TEST_FMUS) $(BENCH_LIBS) &: $(STAMP) $(FMU_SOURCES)
 	cmake -S fmus -B build/cmake -DCMAKE_BUILD_TYPE=Release -DPython3_EXECUTABLE=$(abspath $(BIN)/python) \
 	      -DFMU_OUTPUT_DIR=$(abspath $(FMU_DIR)) -DTEST_FMU_OUTPUT_DIR=$(abspath build/fmus/testing) \
 	      -DSEAAIR_TEST_FMUS=$(SEAAIR_TEST_FMUS) >/dev/null
 	cmake --build build/cmake --parallel 2
-	@touch $(FMUS) $(TEST_FMUS)
+	@touch $(FMUS) $(TEST_FMUS) $(BENCH_LIBS)
 
-fmus: $(FMUS) $(TEST_FMUS)
+fmus: $(FMUS) $(TEST_FMUS) $(BENCH_LIBS)
 
 # The tests' system libraries: TBB for ecos (the second SSP engine of tests/test_ssp_export.py), valgrind for
 # the FMUs' memory checks. Installed with apt-get when run as root (as CI does), else named.

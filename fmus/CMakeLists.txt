@@ -118,6 +118,17 @@ if(SEAAIR_INSTALL_FMUS)
   install(TARGETS seaair_loop LIBRARY DESTINATION ${SEAAIR_FMU_INSTALL_DIR})
 endif()
 
+# The benchmarks' C floor (fmus/bench/c_floor.c, driven by bench/c_floor.py): the FMI calls of a step in a
+# plain C loop, what bench/cosim_step.py and bench/scaling.py compare the master with. A build-tree library,
+# <build>/bench/libseaair_c_floor.so (`make fmus`: build/cmake/bench/), never installed.
+option(SEAAIR_BENCH_LIBS "Also build the benchmarks' C floor library into <build>/bench" ON)
+if(SEAAIR_BENCH_LIBS)
+  add_library(seaair_c_floor SHARED bench/c_floor.c)
+  target_include_directories(seaair_c_floor PRIVATE ${FMI_HEADERS_DIR})
+  target_compile_options(seaair_c_floor PRIVATE -ffp-contract=off)
+  set_target_properties(seaair_c_floor PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+endif()
+
 # Test fixtures (a partner-style FMI 2.0 USV with fault injection, a minimal FMI 3.0 FMU), packaged apart
 # into TEST_FMU_OUTPUT_DIR: see testing/CMakeLists.txt. They are not models and are not shipped.
 option(SEAAIR_TEST_FMUS "Also build the test-fixture FMUs of fmus/testing into TEST_FMU_OUTPUT_DIR" ON)
