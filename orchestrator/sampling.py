@@ -33,9 +33,9 @@ class Differs:
 
 
 @dataclass(frozen=True, slots=True)
-class Within:
-    """Stop after a row where points (ax, ay) and (bx, by) (columns) are within `radius` of each other, by
-    (dx*dx + dy*dy) <= radius**2 computed as the C loop does."""
+class _Distance:
+    """Points (ax, ay) and (bx, by) (columns) against `radius`, by dx*dx + dy*dy and radius**2 as the C loop
+    computes them."""
 
     ax: int
     ay: int
@@ -43,30 +43,34 @@ class Within:
     by: int
     radius: float
 
-    def table(self) -> tuple[int, int, int, int, int, float]:
-        return (STOP_WITHIN, self.ax, self.ay, self.bx, self.by, self.radius * self.radius)
-
-    def holds(self, row: np.ndarray) -> bool:
-        dx, dy = row[self.ax] - row[self.bx], row[self.ay] - row[self.by]
-        return bool(dx * dx + dy * dy <= self.radius * self.radius)
-
-
-@dataclass(frozen=True, slots=True)
-class Beyond:
-    """Stop after a row where points (ax, ay) and (bx, by) are farther apart than `radius` (as `Within`)."""
-
-    ax: int
-    ay: int
-    bx: int
-    by: int
-    radius: float
+    KIND = 0
 
     def table(self) -> tuple[int, int, int, int, int, float]:
-        return (STOP_BEYOND, self.ax, self.ay, self.bx, self.by, self.radius * self.radius)
+        return (self.KIND, self.ax, self.ay, self.bx, self.by, self.radius * self.radius)
+
+    def _apart(self, row: np.ndarray) -> float:
+        dx, dy = row[self.ax] - row[self.bx], row[self.ay] - row[self.by]
+        return dx * dx + dy * dy
+
+
+class Within(_Distance):
+    """Stop after a row where the two points are within `radius` of each other."""
+
+    __slots__ = ()
+    KIND = STOP_WITHIN
 
     def holds(self, row: np.ndarray) -> bool:
-        dx, dy = row[self.ax] - row[self.bx], row[self.ay] - row[self.by]
-        return bool(dx * dx + dy * dy > self.radius * self.radius)
+        return bool(self._apart(row) <= self.radius * self.radius)
+
+
+class Beyond(_Distance):
+    """Stop after a row where the two points are farther apart than `radius`."""
+
+    __slots__ = ()
+    KIND = STOP_BEYOND
+
+    def holds(self, row: np.ndarray) -> bool:
+        return bool(self._apart(row) > self.radius * self.radius)
 
 
 Stop = Differs | Within | Beyond
