@@ -14,7 +14,6 @@ Prints JSON and writes it to bench/results/batch_scaling.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import resource
@@ -25,6 +24,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+from publish import publish  # noqa: E402
 
 from seaair.batch import run_batch  # noqa: E402
 
@@ -104,10 +105,7 @@ def main() -> None:
                     "loadavg_before": [round(x, 2) for x in load_before],
                     "loadavg_after": [round(x, 2) for x in os.getloadavg()]},
     }
-    text = json.dumps(report, indent=2)
-    print(text)
-    RESULT.parent.mkdir(parents=True, exist_ok=True)
-    RESULT.write_text(text + "\n", encoding="utf-8")
+    publish(report, RESULT)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,6 @@ import abc  # noqa: E402
 import argparse  # noqa: E402
 import ctypes  # noqa: E402
 import gc  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import shutil  # noqa: E402
 import statistics  # noqa: E402
@@ -58,6 +57,7 @@ import fmpy  # noqa: E402
 import numpy as np  # noqa: E402
 from c_floor import CFloor, build_ids, load_library, real_outputs, same_values  # noqa: E402
 from fmpy import fmi2  # noqa: E402
+from publish import publish  # noqa: E402
 
 from seaair.orchestrator.fmu import describe  # noqa: E402
 from seaair.orchestrator.scenario import Scenario, load_scenario  # noqa: E402
@@ -585,11 +585,7 @@ def main(argv: list[str] | None = None) -> int:
                     "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "fmpy": fmpy.__version__, "numpy": np.__version__, "ecos": m["ecos"]},
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if not args.no_write:
-        RESULT.parent.mkdir(parents=True, exist_ok=True)
-        RESULT.write_text(text + "\n")
+    publish(result, None if args.no_write else RESULT)
     bad = [k for k, same in result["same_trajectory"].items() if not same]
     if bad:
         print(f"cosim_step: {', '.join(bad)} did not end on the Python master's values", file=sys.stderr)

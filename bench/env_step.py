@@ -22,13 +22,12 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from publish import machine, publish  # noqa: E402
 
 from seaair.orchestrator.envs import make  # noqa: E402
 from seaair.orchestrator.master import Writer  # noqa: E402
@@ -163,17 +162,14 @@ def main() -> None:
     out = {
         "benchmark": "env_step",
         "command": "python bench/env_step.py " + f"--rounds {args.rounds} --decisions {args.decisions}",
-        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
-                    "load_1min": os.getloadavg()[0]},
+        "machine": machine(),
         "target": f"env_over_master <= {TARGET} per scenario",
         "env_over_master": {n: s["env_over_master"]["median"] for n, s in scenarios.items()},
         "meets_target": {n: s["env_over_master"]["median"] <= TARGET for n, s in scenarios.items()},
         "scenarios": scenarios,
         "elapsed_s": round(time.perf_counter() - t0, 1),
     }
-    RESULT.parent.mkdir(parents=True, exist_ok=True)
-    RESULT.write_text(json.dumps(out, indent=2) + "\n")
-    print(json.dumps(out, indent=2))
+    publish(out, RESULT)
 
 
 if __name__ == "__main__":

@@ -30,8 +30,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
@@ -41,6 +39,8 @@ import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
+
+from publish import machine, publish  # noqa: E402
 
 from seaair import runs  # noqa: E402
 from seaair.agents.checkpoint import pretrained_names  # noqa: E402
@@ -171,12 +171,8 @@ def main() -> None:
         measured = contest(contenders, warm, args.rounds, Path(folder))
     out = {"scenario": scenario.name, "policy": policy, "mode": args.mode, "rounds": args.rounds,
            "sim_hours": scenario.duration / 3600.0, **measured,
-           "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
-                       "load": os.getloadavg()[0]}}
-    text = json.dumps(out, indent=2)
-    print(text)
-    RESULT.parent.mkdir(parents=True, exist_ok=True)
-    RESULT.write_text(text + "\n", encoding="utf-8")
+           "machine": machine()}
+    publish(out, RESULT)
 
 
 if __name__ == "__main__":

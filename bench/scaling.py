@@ -39,7 +39,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import ctypes  # noqa: E402
 import gc  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
 import shutil  # noqa: E402
@@ -53,6 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import numpy as np  # noqa: E402
 from c_floor import CFloor, build_ids, load_library, real_outputs, same_values  # noqa: E402
+from publish import publish  # noqa: E402
 
 from seaair.orchestrator.master import ComponentSpec, Master, split_name  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
@@ -300,11 +300,7 @@ def main(argv: list[str] | None = None) -> int:
                     "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
                     "numpy": np.__version__},
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if not args.no_write:
-        RESULT.parent.mkdir(parents=True, exist_ok=True)
-        RESULT.write_text(text + "\n")
+    publish(result, None if args.no_write else RESULT)
     bad = [f"{n}: {k}" for n, f in fleets.items() for k, ok in f["same_trajectory"].items() if not ok]
     if bad:
         print(f"scaling: {', '.join(bad)} did not end on the Python master's values", file=sys.stderr)

@@ -30,9 +30,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
-import platform  # noqa: E402
 import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -43,6 +41,7 @@ from typing import Any  # noqa: E402
 from unittest import mock  # noqa: E402
 
 import numpy as np  # noqa: E402
+from publish import machine, publish  # noqa: E402
 
 from seaair import runs  # noqa: E402
 from seaair.agents.checkpoint import pretrained_names  # noqa: E402
@@ -268,14 +267,11 @@ def main() -> None:
                                                                      / scenario.step_size)),
                                 steps=min(scenario.steps, 3600)),
         "compression": compression_cost(folder / "tables.mcap"),
-        "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(), "load": os.getloadavg()[0]},
+        "machine": machine(),
     }
     out["mcap_bytes_per_sim_hour"]["after_over_before"] = (
         out["mcap_bytes_per_sim_hour"]["after"] / out["mcap_bytes_per_sim_hour"]["before_json"])
-    text = json.dumps(out, indent=2)
-    print(text)
-    RESULT.parent.mkdir(parents=True, exist_ok=True)
-    RESULT.write_text(text + "\n", encoding="utf-8")
+    publish(out, RESULT)
 
 
 if __name__ == "__main__":
