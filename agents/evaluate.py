@@ -43,6 +43,12 @@ def run_episode(env: Any, policy: Any, seed: int, step_rewards: list[float] | No
     return {**metrics, "return": ret}
 
 
+def acquired_fraction(runs: list[dict[str, Any]]) -> float:
+    """The fraction of episodes that acquired the isotherm (an acquire time; None or NaN: never)."""
+    return float(np.mean([r.get("acquire_time_s") is not None and math.isfinite(r["acquire_time_s"])
+                          for r in runs]))
+
+
 def _agg(values: list[float], how: str = "mean") -> float:
     v = np.asarray([x for x in values if x is not None], dtype=float)
     v = v[np.isfinite(v)]
@@ -61,7 +67,7 @@ def evaluate(env: Any, policy: Any, episodes: int = 5, seed: int = 10_000,
                     "cross_track_var_m2", "energy_wh"):
             out[key] = _agg([r.get(key) for r in runs])
         out["cross_track_max_m"] = _agg([r.get("cross_track_max_m") for r in runs], "max")
-        out["acquired_frac"] = float(np.mean([math.isfinite(r.get("acquire_time_s", math.nan)) for r in runs]))
+        out["acquired_frac"] = acquired_fraction(runs)
     elif runs and "usvs_read" in runs[0]:
         out["success_rate"] = float(np.mean([bool(r["success"]) for r in runs]))
         out["usvs_read_mean"] = _agg([r["usvs_read"] for r in runs])

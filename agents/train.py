@@ -109,7 +109,7 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
                 "step": learner.updates_done(), "episode": ep, "critic_loss": _mean(stats, "critic_loss"),
                 "actor_loss": _mean(stats, "actor_loss"), "q_mean": _mean(stats, "q_mean")})
             postfix = {"return": f"{ep_return:.2f}"}
-            if "cross_track_mean_m" in metrics and math.isfinite(metrics["cross_track_mean_m"]):
+            if metrics.get("cross_track_mean_m") is not None and math.isfinite(metrics["cross_track_mean_m"]):
                 postfix["xtrack_m"] = f"{metrics['cross_track_mean_m']:.2f}"
             if "usvs_read" in metrics:
                 postfix["read"] = metrics["usvs_read"]

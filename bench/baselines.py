@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from seaair.agents.evaluate import acquired_fraction  # noqa: E402
 from seaair.agents.policy import load_policy  # noqa: E402
 from seaair.orchestrator.envs import make  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
@@ -91,7 +92,7 @@ def summarize_mission1(runs: list[dict]) -> dict:
     out = {"episodes": len(runs)}
     for k in M1_KEYS:
         out[k] = _stats([r.get(k, math.nan) for r in runs])
-    out["acquired_frac"] = float(np.mean([math.isfinite(r.get("acquire_time_s", math.nan)) for r in runs]))
+    out["acquired_frac"] = acquired_fraction(runs)
     out["lap_ok_frac"] = float(np.mean([r.get("laps", 0.0) >= 1.0 for r in runs]))
     return out
 

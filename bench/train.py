@@ -71,7 +71,7 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.ddpg import DDPGLearner, preset  # noqa: E402
-from seaair.agents.evaluate import json_safe, run_episode  # noqa: E402
+from seaair.agents.evaluate import acquired_fraction, json_safe, run_episode  # noqa: E402
 from seaair.agents.train import train  # noqa: E402
 from seaair.orchestrator.envs import make, make_gym  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
@@ -124,7 +124,7 @@ def evaluate_policy(policy: Any, condition: str, env_overrides: dict[str, Any], 
         out[key] = (float(vals.max()) if key == "cross_track_max_m" else float(vals.mean())) if vals.size else None
     out["between_episode_var_m2"] = float(finite.var()) if finite.size else None
     out["laps_min"] = float(min(r["laps"] for r in runs))
-    out["acquired_frac"] = float(np.mean([math.isfinite(r.get("acquire_time_s", math.nan)) for r in runs]))
+    out["acquired_frac"] = acquired_fraction(runs)
     return out
 
 

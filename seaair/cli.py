@@ -86,15 +86,16 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def format_metrics(metrics: dict) -> str:
+    """One line a metric; a metric without a value (None: a USV never read, an isotherm never acquired) is n/a."""
+    def text(x: Any) -> str:
+        return "n/a" if x is None else f"{x:.4g}" if isinstance(x, float) else str(x)
+
     lines = []
     for k, v in metrics.items():
-        if isinstance(v, float):
-            lines.append(f"  {k:24s} {v:.4g}")
-        elif isinstance(v, dict):
-            lines.append(f"  {k:24s} " + ", ".join(f"{a}: {x:.4g}" if isinstance(x, float) else f"{a}: {x}"
-                                                  for a, x in v.items()))
+        if isinstance(v, dict):
+            lines.append(f"  {k:24s} " + ", ".join(f"{a}: {text(x)}" for a, x in v.items()))
         else:
-            lines.append(f"  {k:24s} {v}")
+            lines.append(f"  {k:24s} {text(v)}")
     return "\n".join(lines)
 
 

@@ -95,11 +95,10 @@ def test_rendezvous_parallel_api(observation, reward, comms):
 @pytest.mark.filterwarnings("error")
 @pytest.mark.parametrize("observation,reward,comms", RDV_VARIANTS)
 def test_rendezvous_parallel_seed(observation, reward, comms):
-    # The seed test stops at the first termination and counts agent-steps: with the default 5 km radio
-    # range nobody is read in this hour, so 4 agents x 6 cycles = 24 of the 30 decisions are compared,
-    # short of the last one, whose metrics hold NaN read times (test_same_seed_same_episode covers it).
+    # The whole hour, to its last decision, whose episode metrics say which USVs were never read (None,
+    # not NaN: NaN is not equal to itself, and PettingZoo compares infos with ==)
     parallel_seed_test(lambda: rdv_env(observation=observation, reward=reward, comms=comms, d_max=5000.0),
-                       num_cycles=6)
+                       num_cycles=100)
 
 
 @pytest.mark.parametrize("variant", ISO_VARIANTS + RDV_VARIANTS, ids=lambda v: "-".join(map(str, v)))

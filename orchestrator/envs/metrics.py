@@ -1,7 +1,6 @@
 """Episode metrics from ground truth, accumulated decision by decision."""
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -35,11 +34,11 @@ class TrackingMetrics:
         err = np.asarray(self.errors)
         has = err.size > 0
         return {
-            "cross_track_mean_m": float(err.mean()) if has else math.nan,
-            "cross_track_rms_m": float(np.sqrt((err**2).mean())) if has else math.nan,
-            "cross_track_max_m": float(err.max()) if has else math.nan,
-            "cross_track_var_m2": float(err.var()) if has else math.nan,
-            "acquire_time_s": float(self.acquire_time) if self.acquire_time is not None else math.nan,
+            "cross_track_mean_m": float(err.mean()) if has else None,
+            "cross_track_rms_m": float(np.sqrt((err**2).mean())) if has else None,
+            "cross_track_max_m": float(err.max()) if has else None,
+            "cross_track_var_m2": float(err.var()) if has else None,
+            "acquire_time_s": float(self.acquire_time) if self.acquire_time is not None else None,
             "within_tolerance_frac": float((err <= self.tolerance).mean()) if has else 0.0,
             "laps": float(self.swept.laps),
             "angle_swept_rad": float(self.swept.total),
@@ -56,5 +55,5 @@ def mean_over(results: list[dict[str, Any]]) -> dict[str, float]:
             continue
         vals = np.array([r.get(key) for r in results], dtype=float)
         finite = vals[np.isfinite(vals)]
-        out[key] = float(finite.mean()) if finite.size else math.nan
+        out[key] = float(finite.mean()) if finite.size else None
     return out

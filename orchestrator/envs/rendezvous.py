@@ -566,14 +566,15 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             "usvs_read": n_read,
             "success": bool(n_read == len(self.usvs) and landed),
             "uav_distance_km": uav["distance"] / 1000.0,
-            "uav_distance_lower_bound_km": self.lower_bound_m / 1000.0,
-            "uav_distance_ratio": (uav["distance"] / self.lower_bound_m if self.lower_bound_m > 0 else math.nan),
+            "uav_distance_lower_bound_km": (self.lower_bound_m / 1000.0 if math.isfinite(self.lower_bound_m)
+                                            else None),
+            "uav_distance_ratio": (uav["distance"] / self.lower_bound_m if self.lower_bound_m > 0 else None),
             "uav_energy_wh": uav["energy_used"],
             "uav_energy_left_wh": max(0.0, self.E_bat - uav["energy_used"]),
             "uav_landed": landed,
             "uav_battery_empty": uav["phase"] == EMPTY,
             "mission_time_s": self.master.time,
-            "read_times_s": {u: math.nan if v.read_time is None else v.read_time for u, v in self.vehicles.items()},
+            "read_times_s": {u: v.read_time for u, v in self.vehicles.items()},
             "min_distance_m": {u: v.min_distance for u, v in self.vehicles.items()},
         }
 
