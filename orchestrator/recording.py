@@ -21,7 +21,7 @@ import numpy as np
 from . import units
 from .master import Master
 from .scenario import DEFAULT_START_TIME, Scenario
-from .trace import TableField, TraceWriter, Vehicle, parse_start_time, sim_time_ns, sim_times_ns
+from .trace import TableField, TraceWriter, Vehicle, VehicleScene, parse_start_time, sim_time_ns, sim_times_ns
 from .trace_tables import proto_identifier
 
 VEHICLE_COLORS = {"usv": (0.1, 0.45, 0.85, 1.0), "uav": (0.9, 0.3, 0.1, 1.0)}
@@ -194,6 +194,21 @@ class OutputRecorder:
         column = {n: i for i, n in enumerate(self.names)}
         self._pose_columns = [tuple(column.get(f"{c}.{name}", -1) for name, _, _ in pose)
                               for c, pose in self._poses.items()]
+        self._prepare_scene()
+
+    def _prepare_scene(self) -> None:
+        """What scene_from_row needs, made once: where each vehicle's x, y and heading sit in a row (a heading
+        without an output: column -1, overwritten with 0.0), their (factor, offset) to the role's units (m,
+        rad), and the scene's template."""
+        self._scene_vehicles = [Vehicle(c, 0.0, 0.0, 0.0, color, 0.0, size, shape)
+                                for c, _, _, _, color, size, shape in self._vehicles]
+        self._pose_take = np.array([i for columns in self._pose_columns for i in columns], np.intp)
+        self._pose_units = [(factor, offset) for _, x, y, psi, *_ in self._vehicles
+                            for _, factor, offset in (x, y, psi)]
+        self._plain_poses = all(u == (1.0, 0.0) for u in self._pose_units)  # a row's values are the poses
+        self._no_heading = [3 * i + 2 for i, (_, _, _, psi, *_) in enumerate(self._vehicles) if psi[0] is None]
+        # a TraceWriter renders it from the numbers; another writer (a supervised run's pipe) gets Vehicles
+        self._scene = VehicleScene(self._scene_vehicles) if isinstance(self.trace, TraceWriter) else None
 
     def values(self) -> dict[str, dict[str, Any]]:
         return self._grouped(self._read())
@@ -264,16 +279,26 @@ class OutputRecorder:
             self.trace.vehicle_scene(t, vehicles)  # what scene_update of their vehicle_entity writes
 
     def scene_from_row(self, t: float, row: np.ndarray) -> None:
-        """`scene(t, values_from_row(row))`, the same message, without building the values of every output."""
-        vals = np.asarray(row, dtype=np.float64).tolist()
-        vehicles = []
-        for (cname, (_, fx, ox), (_, fy, oy), (psi, fp, op), color, size, shape), (ix, iy, ip) in zip(
-                self._vehicles, self._pose_columns):
-            heading = _in_role(vals[ip], fp, op) if psi else 0.0
-            vehicles.append(Vehicle(cname, _in_role(vals[ix], fx, ox), _in_role(vals[iy], fy, oy), heading, color,
-                                    0.0, size, shape))
-        if vehicles:
-            self.trace.vehicle_scene(t, vehicles)
+        """`scene(t, values_from_row(row))`, the same message, without building the values of every output:
+        the vehicles' poses taken from the row and rendered by the scene prepared for this recorder."""
+        if not self._scene_vehicles:
+            return
+        poses = self._pose_values(row)
+        if self._scene is not None:
+            self.trace.posed_scene(t, self._scene, poses)
+            return
+        each = iter(poses)
+        self.trace.vehicle_scene(t, [Vehicle(v.entity_id, x, y, heading, *v[4:])
+                                     for v, x, y, heading in zip(self._scene_vehicles, each, each, each)])
+
+    def _pose_values(self, row: np.ndarray) -> list[float]:
+        """x, y, heading of every vehicle, flat, in the role's units (m, rad), from one row of `record_rows`."""
+        picked = np.asarray(row, dtype=np.float64)[self._pose_take].tolist()
+        if not self._plain_poses:
+            picked = [_in_role(value, factor, offset) for value, (factor, offset) in zip(picked, self._pose_units)]
+        for k in self._no_heading:
+            picked[k] = 0.0  # a vehicle without a heading output points along +x
+        return picked
 
 
 def _body(role: str | None) -> tuple[tuple[float, float, float], str]:

@@ -31,7 +31,9 @@ that dies hard while writing (SIGKILL, a segfault) leaves its partial file behin
 finish or rename it (:func:`partial_trace_path` names it).
 
 A trace cut short (that partial file of a crashed or killed writer) lacks its summary; :func:`read_trace`
-then reads it as a stream, keeps every complete chunk, and reports ``complete=False`` with the reason.
+then reads it as a stream, keeps every complete chunk, and reports ``complete=False`` with the reason. A
+finished trace's messages are read straight from the chunks its summary indexes (each CRC checked), with
+mcap's reader taking over wherever that read meets anything else (a damaged chunk included).
 """
 
 from __future__ import annotations
@@ -39,21 +41,26 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import functools
+import io
 import json
 import math
 import operator
 import os
 import re
+import struct
 import time
 import warnings
+import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, NamedTuple
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
@@ -89,6 +96,7 @@ __all__ = [
     "TraceError",
     "TraceWriter",
     "Vehicle",
+    "VehicleScene",
     "canonical_json",
     "format_time_ns",
     "parse_start_time",
@@ -716,16 +724,31 @@ class TraceWriter:
     def vehicle_scene(self, sim_time_s: float | int, vehicles: Iterable[Vehicle], *, topic: str = SCENE_TOPIC) -> bool:
         """What ``scene_update(sim_time_s, [vehicle_entity(...) for each vehicle])`` writes, byte for byte, from
         a template per vehicle: a run's scene every few seconds without building and walking its dicts."""
-        if topic not in self._channels:
-            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
-        sim_ns = sim_time_ns(sim_time_s)
-        self._check_open()
-        if not self._offer(topic, 1, sim_ns):
+        sim_ns = self._scene_ns(sim_time_s, topic)
+        if sim_ns is None:
             return False
         vehicles = list(vehicles)
         template = _scene_template(tuple(v.template_key for v in vehicles))
         self._add(topic, sim_ns, template.render(vehicles, self.start_time_ns + sim_ns))
         return True
+
+    def posed_scene(self, sim_time_s: float | int, scene: VehicleScene, poses: Sequence[float], *,
+                    topic: str = SCENE_TOPIC) -> bool:
+        """What :meth:`vehicle_scene` writes of ``scene``'s vehicles at ``poses`` (x [m], y [m], heading [rad] of
+        each, flat), byte for byte, from the scene's one format: a run's scenes without a Vehicle each."""
+        sim_ns = self._scene_ns(sim_time_s, topic)
+        if sim_ns is None:
+            return False
+        self._add(topic, sim_ns, scene.render(poses, self.start_time_ns + sim_ns))
+        return True
+
+    def _scene_ns(self, sim_time_s: float | int, topic: str) -> int | None:
+        """A scene's simulation time [ns] (its topic registered on first use); None when decimation drops it."""
+        if topic not in self._channels:
+            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
+        sim_ns = sim_time_ns(sim_time_s)
+        self._check_open()
+        return sim_ns if self._offer(topic, 1, sim_ns) else None
 
     def flush(self) -> None:
         """Close the current chunk and push it to disk, so that a crash after this loses nothing before it."""
@@ -1020,12 +1043,24 @@ class _VehicleTemplate:
         _place(body["orientation"], z="qz", w="qw")
         _place(text["position"], x="x", y="y", z="tz")
         _place(entity["timestamp"], sec="sec", nsec="nsec")
-        pieces = _SLOT.split(canonical_json(entity).decode())
+        self._pieces = _SLOT.split(canonical_json(entity).decode())  # text, slot name, text, ...
+        texts, self.slots = self.fill({})
         # a positional %-format (the fragments' own % doubled) and the names of its slots, in order
-        self.format = "".join(p.replace("%", "%%") if i % 2 == 0 else "%s" for i, p in enumerate(pieces))
-        self.slots = pieces[1::2]
+        self.format = "%s".join(text.replace("%", "%%") for text in texts)
         length, _, height = (float(s) for s in size)
         self._height, self._half_length = height, 0.5 * length
+
+    def fill(self, fixed: Mapping[str, str]) -> tuple[list[str], list[str]]:
+        """The entity's canonical JSON cut at the slots it leaves open, those not in ``fixed`` (written as its
+        texts): the texts around the open slots, and their names, in order."""
+        texts, slots = [""], []
+        for i, piece in enumerate(self._pieces):
+            if i % 2 == 0 or piece in fixed:
+                texts[-1] += piece if i % 2 == 0 else fixed[piece]
+            else:
+                slots.append(piece)
+                texts.append("")
+        return texts, slots
 
     def numbers(self, v: Vehicle) -> tuple[float, ...]:
         """x, y, z, qz, qw, tz (_VEHICLE_SLOTS) as vehicle_entity and _yaw_pose compute them."""
@@ -1060,13 +1095,69 @@ class _SceneTemplate:
         return (self.format % self._pick(texts)).encode()
 
 
+_POSED_SLOTS = ("x", "y", "qz", "qw")  # what VehicleScene.render writes per vehicle; then sec, nsec
+
+
+class VehicleScene:
+    """The scene of a fixed set of vehicles (what :class:`Vehicle` gives of each but x, y and heading, which it
+    ignores) with only what a pose changes left open: made once, e.g. per run, for
+    :meth:`TraceWriter.posed_scene`, which writes what vehicle_scene of those vehicles at those poses writes,
+    byte for byte, without a Vehicle, a template lookup or a number that cannot change (z and the label's).
+    A number's text is kept while its vehicle's pose repeats: a vehicle that waits costs no float repr."""
+
+    def __init__(self, vehicles: Sequence[Vehicle]) -> None:
+        self.size = len(vehicles)
+        n = len(_POSED_SLOTS) * self.size
+        stamp = {"sec": n, "nsec": n + 1}  # shared by every entity, after the vehicles' numbers
+        texts, order = ['{"deletions":[],"entities":['], []
+        for i, v in enumerate(vehicles):
+            template = _vehicle_template(v.template_key)
+            _, _, z, _, _, tz = template.numbers(v)  # as vehicle_scene computes them; no pose changes them
+            around, slots = template.fill({"z": _number_json(z), "tz": _number_json(tz)})
+            texts[-1] += ("," if i else "") + around[0]
+            texts += around[1:]
+            order += [stamp[name] if name in stamp else i * len(_POSED_SLOTS) + _POSED_SLOTS.index(name)
+                      for name in slots]
+        texts[-1] += "]}"
+        self._parts: list[str] = [""] * (2 * len(texts) - 1)  # the fixed texts, the open slots between them
+        self._parts[0::2] = texts
+        self._pick = operator.itemgetter(*order) if order else (lambda values: ())
+        self._numbers = [""] * (n + 2)  # the texts of the last render: x, y, qz, qw of each vehicle, sec, nsec
+        self._last = [(math.nan, math.nan, math.nan)] * self.size  # the poses they are of (NaN: none yet)
+
+    def render(self, poses: Sequence[float], timestamp_ns: int) -> bytes:
+        """The scene's message with each vehicle at its x [m], y [m], heading [rad] (``poses``, flat)."""
+        if len(poses) != 3 * self.size:
+            raise ValueError(f"a scene of {self.size} vehicles takes {3 * self.size} numbers, got {len(poses)}")
+        numbers, last = self._numbers, self._last
+        each = iter(poses)
+        for i, (x, y, heading) in enumerate(zip(each, each, each)):
+            x, y, heading = float(x), float(y), float(heading)
+            lx, ly, lh = last[i]
+            k = len(_POSED_SLOTS) * i
+            # the same texts where the numbers are (0.0 and -0.0 compare equal but are written apart)
+            if not (heading == lh and heading):
+                half = 0.5 * heading  # as _yaw_pose; an infinite heading raises here, before any text changes
+                qz, qw = math.sin(half), math.cos(half)
+                numbers[k + 2], numbers[k + 3] = _number_json(qz), _number_json(qw)
+            if not (x == lx and y == ly and x and y):
+                numbers[k], numbers[k + 1] = _number_json(x), _number_json(y)
+            last[i] = (x, y, heading)
+        sec, nsec = divmod(timestamp_ns, 1_000_000_000)
+        numbers[-2], numbers[-1] = str(sec), str(nsec)
+        parts = self._parts.copy()
+        parts[1::2] = self._pick(numbers)
+        return "".join(parts).encode()
+
+
 def _place(target: dict[str, Any], **slots: str) -> None:
     for key, name in slots.items():
         target[key] = f"\0{name}\0"
 
 
 def _number_json(value: float) -> str:
-    return float.__repr__(value) if value - value == 0.0 else "null"  # as canonical_json writes it: NaN, inf
+    # as canonical_json writes it (NaN, inf: null); what _SceneTemplate.render writes of any one number
+    return float.__repr__(value) if value - value == 0.0 else "null"
 
 
 @functools.lru_cache(maxsize=256)
@@ -1149,6 +1240,116 @@ def _scan_stream(path: Path) -> _Scan:
     return scan
 
 
+# --- reading chunks directly ----------------------------------------------------------------------
+# A finished trace's messages, read from the chunks its summary indexes without a Python object per record:
+# what SeekingReader.iter_messages(log_time_order=False) with validate_crcs=True gives (chunks in the
+# summary's order, records in chunk order), at a fraction of its cost. Anything it does not read exactly as
+# that reader would raises, and the trace is read with mcap's reader instead.
+
+try:  # the codecs mcap's reader decompresses with, where installed
+    import zstandard as _zstd
+except ImportError:  # pragma: no cover - zstandard is a dependency
+    _zstd = None  # type: ignore[assignment]
+try:
+    import lz4.frame as _lz4
+except ImportError:  # pragma: no cover
+    _lz4 = None  # type: ignore[assignment]
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, record length
+_MESSAGE_START = struct.Struct("<BQH4xQ")  # opcode, length and, if it is a Message: channel id, (sequence), log time
+_CHUNK_HEAD = struct.Struct("<BQQQQII")  # Chunk: opcode, length, start, end, uncompressed size, crc, name length
+_MESSAGE_FIXED = 22  # the Message fields before its data
+_MESSAGE = int(Opcode.MESSAGE)
+_CHUNK = int(Opcode.CHUNK)
+_PARSED_IN_CHUNKS: dict[int, Any] = {int(Opcode.CHANNEL): Channel, int(Opcode.SCHEMA): Schema}
+
+
+class _Unread(Exception):
+    """Something the direct chunk reader does not read as mcap's reader would (mcap's reader then reads it)."""
+
+
+def _read_chunked(path: Path, chunks: Sequence[ChunkIndex], buckets: Mapping[int, list[tuple[int, bytes]]],
+                  known: frozenset[int]) -> None:
+    """(log time, data) of every message in ``chunks`` appended to ``buckets[channel id]``, in file order.
+    Messages of ``known`` channels without a bucket are dropped (a topic registered twice keeps its last
+    channel, as _bucket does); any other channel id, a bad CRC or an unreadable record raises."""
+    with open(path, "rb") as f:
+        for index in chunks:
+            _walk_records(_chunk_data(f, index.chunk_start_offset), buckets, known)
+
+
+def _chunk_data(f: Any, offset: int) -> bytes:
+    """The uncompressed records of the Chunk record at ``offset``, its CRC checked (0: none was written)."""
+    f.seek(offset)
+    head = _exactly(f, _CHUNK_HEAD.size)
+    opcode, _, _, _, size, crc, name_length = _CHUNK_HEAD.unpack(head)
+    if opcode != _CHUNK:
+        raise _Unread(f"no chunk record at offset {offset}")
+    name = _exactly(f, name_length).decode()
+    (data_length,) = struct.unpack("<Q", _exactly(f, 8))
+    data = _decompress(name, _exactly(f, data_length), size)
+    if crc and zlib.crc32(data) != crc:
+        raise _Unread(f"the chunk at offset {offset} fails its CRC")  # mcap's reader then reports the damage
+    return data
+
+
+def _exactly(f: Any, n: int) -> bytes:
+    data = f.read(n)
+    if len(data) != n:
+        raise _Unread("a chunk runs past the end of the file")
+    return data
+
+
+def _decompress(name: str, data: bytes, size: int) -> bytes:
+    # the calls mcap's get_chunk_data_stream makes; it takes any other name for uncompressed data, this refuses it
+    if name == "zstd" and _zstd is not None:
+        return _zstd.decompress(data, size)
+    if name == "lz4" and _lz4 is not None:
+        return _lz4.decompress(data)
+    if name == "":
+        return data
+    raise _Unread(f"chunk compression {name!r}")
+
+
+def _walk_records(data: bytes, buckets: Mapping[int, list[tuple[int, bytes]]], known: frozenset[int]) -> None:
+    """breakup_chunk's walk over one chunk's records, keeping only each message's (log time, data)."""
+    start_of, head = _MESSAGE_START.unpack_from, _RECORD_HEAD.unpack_from
+    pos, end = 0, len(data)
+    last = end - _MESSAGE_START.size
+    channel_id = log_time = 0
+    while pos < end:
+        # one unpack a message; the tail, too short for a whole message, by its header alone
+        if pos <= last:
+            opcode, length, channel_id, log_time = start_of(data, pos)
+        else:
+            opcode, length = head(data, pos)  # struct.error where fewer than 9 bytes are left
+        start = pos + 9
+        pos = start + length
+        if pos > end:
+            raise _Unread("a record runs past the end of its chunk")
+        if opcode == _MESSAGE:
+            if length < _MESSAGE_FIXED:  # so a message that fits was read by start_of, not head
+                raise _Unread("a message record shorter than its fixed fields")
+            bucket = buckets.get(channel_id)
+            if bucket is not None:
+                bucket.append((log_time, data[start + _MESSAGE_FIXED:pos]))
+            elif channel_id not in known:
+                raise _Unread(f"a message on channel {channel_id}, which the summary lacks")
+        elif opcode in _PARSED_IN_CHUNKS:
+            _check_parses(_PARSED_IN_CHUNKS[opcode], data, start, length)
+
+
+def _check_parses(record: Any, data: bytes, start: int, length: int) -> None:
+    """breakup_chunk parses Channel and Schema records by their fields, not their length: the walk stays in
+    step with it only where that parse reads exactly ``length`` bytes."""
+    source = io.BytesIO(data)  # shares the bytes until written to: no copy of the chunk
+    source.seek(start)
+    stream = ReadDataStream(source)
+    record.read(stream)
+    if stream.count != length:
+        raise _Unread(f"a {record.__name__} record whose fields do not fill its length")
+
+
 class Trace:
     """A trace read back. Topics, schemas, metadata and attachments are read when it opens; message
     payloads are decoded per topic on first use and cached (do not modify the returned dicts).
@@ -1169,6 +1370,8 @@ class Trace:
         self._columns: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}  # protobuf: (times, columns)
         self._counts: dict[str, int] | None = None  # from the summary's statistics
         self._raw: dict[str, list[tuple[int, bytes]]] | None = None
+        self._chunks: list[ChunkIndex] = []  # a finished file's chunk indexes: read directly (_read_chunks)
+        self._readable: frozenset[int] = frozenset()  # ids of the summary's channels with their schema
         self._decoded: dict[str, list[tuple[float, dict[str, Any]]]] = {}
         self._complete = True
         self._problem: str | None = None
@@ -1206,6 +1409,9 @@ class Trace:
             metadata = list(reader.iter_metadata())
             attachments = list(reader.iter_attachments())
         self._set_records(summary.schemas, channels, metadata, attachments)
+        self._chunks = list(summary.chunk_indexes)
+        # mcap's reader fails on a message whose channel or schema the summary lacks; so does _read_chunks
+        self._readable = frozenset(c.id for c in channels if c.schema_id == 0 or c.schema_id in summary.schemas)
         if summary.statistics is not None:
             by_id = summary.statistics.channel_message_counts
             self._counts = {c.topic: by_id.get(c.id, 0) for c in channels}
@@ -1255,29 +1461,45 @@ class Trace:
             topic = by_id.get(message.channel_id)
             if topic is not None:
                 raw[topic].append((message.log_time, bytes(message.data)))
-        for items in raw.values():
-            items.sort(key=lambda item: item[0])  # stable: equal times keep their written order
-        self._raw = raw
+        self._raw = _by_time(raw)
 
     def _load_raw(self) -> dict[str, list[tuple[int, bytes]]]:
         # One pass for all topics: every chunk holds all topics, so per-topic reads would decompress
         # the whole file once per topic.
         if self._raw is None:
-            try:
-                with open(self.path, "rb") as f:
-                    reader = make_reader(f, validate_crcs=True)  # a damaged chunk must fail, not decode
-                    messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
-                self._bucket(messages)
-            except Exception as exc:  # a damaged chunk in a finished file
-                scan = _scan_stream(self.path)
-                self._complete = False
-                self._problem = (
-                    f"{self.path} is damaged: its messages could not all be read ({_describe(exc)}), so it "
-                    f"was read sequentially up to the damage ({len(scan.messages)} messages)."
-                )
-                self._bucket(scan.messages)
+            self._raw = self._read_chunks()
+            if self._raw is None:  # not a file the direct read takes as it is (or a damaged one): mcap's reader
+                self._read_messages()
         assert self._raw is not None
         return self._raw
+
+    def _read_chunks(self) -> dict[str, list[tuple[int, bytes]]] | None:
+        """What _read_messages buckets, read from the summary's chunk indexes directly; None where that read
+        meets anything it does not read as mcap's reader would (no index, a bad CRC, an unknown record)."""
+        if not self._chunks:
+            return None
+        buckets = {c.id: [] for c in self._channels.values() if c.id in self._readable}
+        try:
+            _read_chunked(self.path, self._chunks, buckets, self._readable)
+        except Exception:  # _Unread, a decompression or struct error: mcap's reader says what it is
+            return None
+        return _by_time({topic: buckets.get(c.id, []) for topic, c in self._channels.items()})
+
+    def _read_messages(self) -> None:
+        """Every message through mcap's reader, CRCs checked; a damaged file read sequentially up to the damage."""
+        try:
+            with open(self.path, "rb") as f:
+                reader = make_reader(f, validate_crcs=True)  # a damaged chunk must fail, not decode
+                messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
+            self._bucket(messages)
+        except Exception as exc:  # a damaged chunk in a finished file
+            scan = _scan_stream(self.path)
+            self._complete = False
+            self._problem = (
+                f"{self.path} is damaged: its messages could not all be read ({_describe(exc)}), so it "
+                f"was read sequentially up to the damage ({len(scan.messages)} messages)."
+            )
+            self._bucket(scan.messages)
 
     # -- what is in it ----------------------------------------------------------------------------
 
@@ -1335,10 +1557,10 @@ class Trace:
             schema = self._proto_schema(topic)
             raw = self._load_raw()[topic]
             try:
-                columns = schema.columns([data for _, data in raw])
+                columns = schema.columns(list(map(_DATA, raw)))
             except ValueError as exc:
                 raise TraceError(f"{self.path}: a message on {topic!r} is not valid protobuf ({exc})") from None
-            log_times = np.fromiter((t for t, _ in raw), np.int64, len(raw))
+            log_times = np.fromiter(map(_LOG_TIME, raw), np.int64, len(raw))
             cached = ((log_times - self.start_time_ns) / 1e9, columns)  # as sim_time_s: exact int difference
             self._columns[topic] = cached
         return cached
@@ -1445,6 +1667,13 @@ class Trace:
         return f"Trace({str(self.path)!r}, {len(self._channels)} topics, {state})"
 
 
+def _by_time(raw: dict[str, list[tuple[int, bytes]]]) -> dict[str, list[tuple[int, bytes]]]:
+    for items in raw.values():
+        items.sort(key=_LOG_TIME)  # stable: equal times keep their written order
+    return raw
+
+
+_LOG_TIME, _DATA = operator.itemgetter(0), operator.itemgetter(1)  # of a (log time, data) pair
 _JSON_KINDS = {"double": "number", "int": "integer", "uint": "integer", "bool": "boolean"}
 
 

@@ -20,6 +20,7 @@ has them, and where it does not the trace falls back to one ``add_message`` per 
 from __future__ import annotations
 
 import functools
+import itertools
 import re
 import struct
 import zlib
@@ -298,22 +299,41 @@ class TableLayout:
 
     def decode_fixed(self, data: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(rows that have this layout, columns of those rows) from messages of ``self.size`` bytes each."""
-        k = data.shape[0]
-        template = np.frombuffer(self.template, np.uint8)
+        ok = self._matches(data)
+        good = data if ok.all() else data[ok]
+        columns: dict[str, np.ndarray] = {}
+        for first, count, offset, stride, dtype in self.runs:
+            values = _run_values(good, offset, stride, count, dtype)
+            columns.update(zip(self.names[first:first + count], values))
+        return ok, columns
+
+    def _matches(self, data: np.ndarray) -> np.ndarray:
+        """Which rows have this layout's tags (and one-byte bools)."""
+        if not data.shape[0]:
+            return np.zeros(0, bool)
         values = np.zeros(self.size, bool)
         for kind, offset in zip(self.types, self.offsets):
             values[offset:offset + FIELD_TYPES[kind][2]] = True
-        ok = np.all(data[:, ~values] == template[~values], axis=1) if k else np.zeros(0, bool)
+        template = np.frombuffer(self.template, np.uint8)
+        ok = np.all(data[:, ~values] == template[~values], axis=1)
         for kind, offset in zip(self.types, self.offsets):
             if kind == "bool":
                 ok &= data[:, offset] <= 1  # a varint bool of one byte; anything else is not this layout
-        good = data[ok]
-        columns: dict[str, np.ndarray] = {}
-        for name, kind, offset in zip(self.names, self.types, self.offsets):
-            _, _, size, _, dtype, _ = FIELD_TYPES[kind]
-            column = np.ascontiguousarray(good[:, offset:offset + size]).view(dtype)[:, 0]
-            columns[name] = column.astype(bool if kind == "bool" else np.float64 if kind == "double" else np.int64)
-        return ok, columns
+        return ok
+
+
+_READ_AS = {"<f8": np.float64, "<i4": np.int64, "<i8": np.int64, "?": bool}  # a run's dtype -> its columns'
+
+
+def _run_values(rows: np.ndarray, offset: int, stride: int, count: int, dtype: str) -> np.ndarray:
+    """(count, k) values of a run of fields over k rows of bytes: one strided view (what the writer fills),
+    converted in one copy, each field's column a contiguous row of it."""
+    k = rows.shape[0]
+    if not k:
+        return np.zeros((count, 0), _READ_AS[dtype])
+    rows = np.ascontiguousarray(rows)
+    view = np.ndarray((count, k), dtype, buffer=rows, offset=offset, strides=(stride, rows.strides[0]))
+    return view.astype(_READ_AS[dtype], order="C")
 
 
 def _tag_code(tag: bytes) -> str:
@@ -426,24 +446,31 @@ class DecodedSchema:
         """One column per field over all messages: the fixed layout with np.frombuffer where messages have it,
         generic protobuf decoding for the others (fields absent take protobuf's defaults)."""
         k = len(messages)
-        layout = self.layout
+        fixed, cols = self._fixed_columns(messages)
+        if k and fixed.all():  # the common case, every message in the layout: its columns are the table
+            return cols
         out = {name: np.zeros(k, _COLUMN_DTYPES[kind]) for name, kind in zip(self.names, self.kinds)
                if kind != "skip"}
-        fixed = np.zeros(k, bool)
-        if layout is not None and k:
-            sizes = np.fromiter((len(m) for m in messages), np.int64, k)
-            fixed = sizes == layout.size
-            if fixed.any():
-                data = np.frombuffer(b"".join(m for m, f in zip(messages, fixed) if f), np.uint8)
-                ok, cols = layout.decode_fixed(data.reshape(-1, layout.size))
-                where = np.flatnonzero(fixed)
-                fixed[where[~ok]] = False
-                for name, col in cols.items():
-                    out[name][where[ok]] = col
+        where = np.flatnonzero(fixed)
+        for name, col in cols.items():
+            out[name][where] = col
         for i in np.flatnonzero(~fixed):
             for name, value in self.decode(messages[i]).items():
                 out[name][i] = value
         return out
+
+    def _fixed_columns(self, messages: Sequence[bytes]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(which messages have the fixed layout, the columns of those): one np.frombuffer over them all."""
+        k, layout = len(messages), self.layout
+        if layout is None or not k:
+            return np.zeros(k, bool), {}
+        fixed = np.fromiter(map(len, messages), np.int64, k) == layout.size
+        if not fixed.any():
+            return fixed, {}
+        blob = b"".join(messages if fixed.all() else itertools.compress(messages, fixed.tolist()))
+        ok, cols = layout.decode_fixed(np.frombuffer(blob, np.uint8).reshape(-1, layout.size))
+        fixed[np.flatnonzero(fixed)[~ok]] = False  # the right size but not the layout's tags: decoded generically
+        return fixed, cols
 
     def decode(self, data: bytes) -> dict[str, Any]:
         """One message, generically: every known scalar field, absent ones at their defaults."""

@@ -164,3 +164,31 @@ def test_an_fmu_error_ends_the_run_cleanly_with_an_event(tmp_path):
     last = trace.events()[-1]
     assert last["name"] == "fmu_error" and last["level"] == "error"
     assert last["fields"] == {"component": "usv_0", "call": "fmi2ExitInitializationMode"}
+
+
+# --- reading a finished run's trace ---------------------------------------------------------------
+
+
+def test_a_mission_trace_reads_directly_as_mcaps_reader_reads_it(tmp_path):
+    from seaair import runs as run_path
+
+    scenario = load_scenario("rendezvous-eddy", {"duration": 1800.0})  # the demo's run, shorter
+    path = tmp_path / "mission.mcap"
+    assert run_path.run(scenario, "planner", path).status == "ok"
+    direct, through_mcap = read_trace(path), read_trace(path)
+    raw = direct._read_chunks()
+    through_mcap._read_messages()
+    assert raw is not None and raw == through_mcap._raw and list(raw) == list(through_mcap._raw)
+    assert {t for t in raw if t.startswith("/agents/")} and len(raw["/scene"]) > 100
+    direct._raw = raw
+    for topic in [t for t in raw if t.startswith("/fmu/")]:  # the columns of both, bit for bit
+        a, b = direct.table(topic), through_mcap.table(topic)
+        assert a.keys() == b.keys() and all(a[k].dtype == b[k].dtype for k in a), topic
+        assert all(np.array_equal(a[k].view(np.uint8), b[k].view(np.uint8)) for k in a), topic
+
+
+def test_a_plain_runs_trace_reads_directly_as_mcaps_reader_reads_it(runs):
+    for _, _, trace in runs.values():
+        through_mcap = read_trace(trace.path)
+        through_mcap._read_messages()
+        assert read_trace(trace.path)._read_chunks() == through_mcap._raw

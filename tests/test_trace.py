@@ -10,7 +10,9 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 
+from seaair.orchestrator import trace as trace_module
 from seaair.orchestrator.foxglove_schemas import FOXGLOVE_SCHEMAS, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
 from seaair.orchestrator.trace import (
     DEFAULT_START_TIME_NS,
@@ -18,6 +20,8 @@ from seaair.orchestrator.trace import (
     EVENTS_DETAIL_TOPIC,
     EVENTS_TOPIC,
     SCENE_TOPIC,
+    TableField,
+    Trace,
     TraceError,
     TraceWriter,
     canonical_json,
@@ -338,6 +342,32 @@ def test_a_damaged_chunk_in_a_finished_trace_is_skipped_and_reported(tmp_path: P
     assert 0 < count < 400
 
 
+def test_a_damaged_chunk_is_never_read_directly_and_ends_in_the_damaged_file_reading(tmp_path: Path) -> None:
+    path = _write_run(tmp_path / "t.mcap", steps=400, chunk_size=2048)
+    chunk = _chunk_indexes(path)[2]
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 0x55  # inside the compressed records
+    path.write_bytes(bytes(data))
+    assert read_trace(path)._read_chunks() is None
+    trace = read_trace(path)
+    assert not trace.complete and "damaged" in (trace.problem or "") and "read sequentially" in (trace.problem or "")
+    assert 0 < len(trace.raw_messages("/usv_0/state")) < 400
+
+
+def test_a_chunk_failing_only_its_crc_ends_in_the_damaged_file_reading(tmp_path: Path, monkeypatch) -> None:
+    # uncompressed, so a changed byte still decompresses and parses: only the CRC can tell
+    monkeypatch.setattr(trace_module, "_pick_compression", lambda: CompressionType.NONE)
+    path = _write_run(tmp_path / "t.mcap", steps=400, chunk_size=2048)
+    chunk = _chunk_indexes(path)[1]
+    data = bytearray(path.read_bytes())
+    where = data.index(b'"x":', chunk.chunk_start_offset, chunk.chunk_start_offset + chunk.chunk_length)
+    data[where + 4] ^= 0x01  # a digit of a message's x: valid JSON, valid records, wrong CRC
+    path.write_bytes(bytes(data))
+    assert read_trace(path)._read_chunks() is None
+    trace = read_trace(path)
+    assert not trace.complete and "CRCValidationError" in (trace.problem or "")
+
+
 def test_a_trace_cut_inside_its_header_is_empty_and_incomplete(tmp_path: Path) -> None:
     data = _write_run(tmp_path / "full.mcap").read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -379,6 +409,114 @@ def test_the_file_is_chunked_and_indexed(tmp_path: Path) -> None:
         assert summary.chunk_indexes and summary.statistics is not None
         assert summary.statistics.message_count == 20 + 2  # one event = /events + /events/detail
         assert {m.name for m in reader.iter_metadata()} >= {"seaair.trace", "seaair.run"}
+
+
+def _chunk_indexes(path: Path) -> list[Any]:
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    return summary.chunk_indexes
+
+
+# --- the direct chunk read ------------------------------------------------------------------------
+
+
+def direct_and_through_mcap(path: Path) -> tuple[Any, Any]:
+    """The messages of a trace as the direct chunk read buckets them, and as mcap's reader does."""
+    direct = read_trace(path)._read_chunks()
+    through_mcap = read_trace(path)
+    through_mcap._read_messages()
+    assert through_mcap.complete
+    return direct, through_mcap._raw
+
+
+def _write_mixed(path: Path, chunk_size: int) -> None:
+    """JSON and table channels, blocks and single rows, log times out of order and repeated, events."""
+    rng = np.random.default_rng(1)
+    fields = [TableField("x"), TableField("n", "sfixed32"), TableField("ok", "bool")]
+    with TraceWriter(path, chunk_size=chunk_size) as trace:
+        trace.add_table_channel("/fmu/t", "seaair.fmu.T", fields)
+        trace.add_channel("/usv_0/state", "seaair.UsvState", STATE_SCHEMA)
+        for k in range(60):
+            ticks = (np.arange(5) + 5 * k) * 100_000_000
+            rows = np.column_stack([rng.normal(size=5), rng.integers(-9, 9, 5), rng.integers(0, 2, 5)])
+            trace.write_rows("/fmu/t", ticks, rows)
+            trace.write_row("/fmu/t", int(ticks[0]), [math.nan, 1, True])  # a repeated time
+            trace.write_ns("/usv_0/state", int(ticks[-1]) - k % 3 * 10**9, _state(k))  # back in time
+            if k % 20 == 0:
+                trace.event(k * 0.5, "tick", f"step {k}", n=k)
+
+
+@pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE])
+def test_the_direct_chunk_read_gives_what_mcaps_reader_gives(tmp_path: Path, monkeypatch, compression) -> None:
+    monkeypatch.setattr(trace_module, "_pick_compression", lambda: compression)
+    path = tmp_path / "t.mcap"
+    _write_mixed(path, chunk_size=4096)
+    assert len(_chunk_indexes(path)) > 3
+    assert {c.compression for c in _chunk_indexes(path)} == {{CompressionType.NONE: ""}.get(
+        compression, compression.name.lower())}
+    direct, through_mcap = direct_and_through_mcap(path)
+    assert direct is not None and direct == through_mcap and list(direct) == list(through_mcap)
+    assert [t for t, _ in direct["/usv_0/state"]] == sorted(t for t, _ in direct["/usv_0/state"])
+    monkeypatch.setattr(Trace, "_read_messages", _not_called)  # a finished trace is read directly
+    trace = read_trace(path)
+    assert trace.complete and trace.raw_messages("/fmu/t") == through_mcap["/fmu/t"]
+
+
+def _not_called(self: Trace) -> None:
+    raise AssertionError("mcap's reader was used on a file the direct read takes")
+
+
+def test_an_old_json_only_trace_reads_directly_as_mcaps_reader_reads_it(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(trace_module, "_BULK", False)  # mcap's own Writer, zstd at its level, as traces were
+    path = _write_run(tmp_path / "old.mcap", steps=300, chunk_size=2048)
+    direct, through_mcap = direct_and_through_mcap(path)
+    assert direct is not None and direct == through_mcap and len(direct["/usv_0/state"]) == 300
+
+
+def test_another_writers_channels_read_directly_as_mcaps_reader_reads_them(tmp_path: Path) -> None:
+    # a topic on two channels (the reader keeps the later), a channel without a schema, equal log times
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f, chunk_size=300)
+        writer.start()
+        schema = writer.register_schema("S", "jsonschema", b"{}")
+        ids = [writer.register_channel("/a", "json", schema), writer.register_channel("/a", "json", schema),
+               writer.register_channel("/b", "json", 0)]
+        for k in range(200):
+            writer.add_message(ids[k % 3], log_time=(k * 7) % 50, data=b"%d" % k, publish_time=k)
+        writer.finish()
+    direct, through_mcap = direct_and_through_mcap(path)
+    assert direct is not None and direct == through_mcap
+    assert direct["/a"] and all(int(d) % 3 == 1 for _, d in direct["/a"])
+
+
+def test_a_message_on_a_channel_the_summary_lacks_ends_in_the_damaged_file_reading(tmp_path: Path) -> None:
+    path = tmp_path / "stray.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        channel = writer.register_channel("/a", "json", writer.register_schema("S", "jsonschema", b"{}"))
+        writer.add_message(channel, log_time=1, data=b"1", publish_time=1)
+        writer.add_message(channel + 7, log_time=2, data=b"2", publish_time=2)  # never registered
+        writer.finish()
+    assert read_trace(path)._read_chunks() is None
+    trace = read_trace(path)
+    assert not trace.complete and "damaged" in (trace.problem or "")
+
+
+def test_a_trace_without_chunk_indexes_is_read_by_mcaps_reader(tmp_path: Path) -> None:
+    path = tmp_path / "unchunked.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f, use_chunking=False)
+        writer.start()
+        channel = writer.register_channel("/a", "json", writer.register_schema("S", "jsonschema", b"{}"))
+        for k in range(5):
+            writer.add_message(channel, log_time=5 - k, data=b"%d" % k, publish_time=0)
+        writer.finish()
+    trace = read_trace(path)
+    assert trace._read_chunks() is None
+    assert trace.complete and trace.raw_messages("/a") == [(5 - k, b"%d" % k) for k in reversed(range(5))]
 
 
 # --- Foxglove schemas and payloads ----------------------------------------------------------------

@@ -14,6 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from seaair.orchestrator import recording
 from seaair.orchestrator import trace as trace_module
 from seaair.orchestrator.recording import OutputRecorder
 from seaair.orchestrator.scenario import load_scenario
@@ -22,6 +23,7 @@ from seaair.orchestrator.trace import (
     TraceError,
     TraceWriter,
     Vehicle,
+    VehicleScene,
     canonical_json,
     read_trace,
     scene_update_payload,
@@ -193,6 +195,27 @@ def test_messages_without_the_fixed_layout_decode_generically():
     assert columns["ok"].tolist() == [True, True, False]
     with pytest.raises(ValueError):
         schema.columns([b"\x09\x00"])  # a double cut short
+
+
+def test_the_columnar_decode_gives_what_decoding_each_message_gives():
+    layout = TableLayout(FIELDS)  # runs of doubles broken by an sfixed32, a bool and an sfixed64
+    assert len(layout.runs) > 3
+    schema = decode_descriptor(layout.descriptor("a.B"), "a.B")
+    rows = _rows(40)
+    messages = [TableChannel(1, layout).record(i, i, row)[31:] for i, row in enumerate(rows.tolist())]
+    odd = bytearray(messages[3])
+    odd[0] = 6 << 3 | 1  # the layout's size, not its tags: x is read as field 6, the last double
+    for batch in (messages, [*messages[:3], bytes(odd), *messages[4:]], [*messages, b""], []):
+        columns = schema.columns(batch)
+        assert list(columns) == [f.name for f in FIELDS]
+        for name, dtype in zip(columns, [np.float64, np.float64, np.int64, bool, np.int64, np.float64]):
+            expected = np.array([schema.decode(m)[name] for m in batch], dtype)
+            assert columns[name].dtype == dtype, name
+            np.testing.assert_array_equal(columns[name], expected, err_msg=name)
+    fixed = schema.columns(messages)
+    for i in (0, 1, 5):  # the fixed layout's doubles, every bit
+        np.testing.assert_array_equal(_bits(fixed[FIELDS[i].name]), _bits(rows[:, i]))
+    assert fixed["x"][3] == rows[3, 0] and schema.columns([bytes(odd)])["x"][0] == 0.0  # absent: the default
 
 
 # --- writing ---------------------------------------------------------------------------------------------
@@ -435,6 +458,53 @@ def test_a_scene_from_a_row_is_the_scene_of_its_values(tmp_path, master):
     assert [e["id"] for e in first["entities"]] == ["usv_0", "usv_1", "usv_2", "uav_0"]
 
 
+def test_a_scene_from_a_row_converts_units_and_points_a_vehicle_without_heading_along_x(tmp_path, master,
+                                                                                        monkeypatch):
+    scenario, m = master
+    real, seen = recording._pose_outputs, []
+
+    def converted(comp):  # km and degrees, as a partner FMU's; every other vehicle without a heading output
+        (x, _, _), (y, _, _), (psi, _, _) = real(comp)
+        seen.append(comp.name)
+        return (x, 1000.0, 0.0), (y, 1000.0, -50.0), (None if len(seen) % 2 else psi, math.pi / 180, 0.0)
+
+    monkeypatch.setattr(recording, "_pose_outputs", converted)
+    with TraceWriter(tmp_path / "values.mcap") as a, TraceWriter(tmp_path / "row.mcap") as b:
+        by_values, by_row = OutputRecorder(a, m, scenario.roles), OutputRecorder(b, m, scenario.roles)
+        assert not by_row._plain_poses and by_row._no_heading
+        for _ in range(5):
+            row = by_values.row_reader.read().copy()
+            by_values.scene(m.time, by_values.values_from_row(row))
+            by_row.scene_from_row(m.time, row)
+            m.step(7)
+    scenes = read_trace(tmp_path / "row.mcap").raw_messages("/scene")
+    assert len(scenes) == 5 and scenes == read_trace(tmp_path / "values.mcap").raw_messages("/scene")
+
+
+class _Forwarding:
+    """A writer that is not a TraceWriter (as a supervised run's pipe is not), forwarding every call to one."""
+
+    def __init__(self, trace: TraceWriter) -> None:
+        self._trace = trace
+
+    def __getattr__(self, name: str):
+        return getattr(self._trace, name)
+
+
+def test_a_scene_from_a_row_through_another_writer_is_the_same_message(tmp_path, master):
+    scenario, m = master
+    with TraceWriter(tmp_path / "direct.mcap") as a, TraceWriter(tmp_path / "forwarded.mcap") as b:
+        direct, forwarded = OutputRecorder(a, m, scenario.roles), OutputRecorder(_Forwarding(b), m, scenario.roles)
+        assert direct._scene is not None and forwarded._scene is None  # posed_scene, vehicle_scene
+        for _ in range(5):
+            row = direct.row_reader.read().copy()
+            direct.scene_from_row(m.time, row)
+            forwarded.scene_from_row(m.time, row)
+            m.step(7)
+    scenes = read_trace(tmp_path / "direct.mcap").raw_messages("/scene")
+    assert len(scenes) == 5 and scenes == read_trace(tmp_path / "forwarded.mcap").raw_messages("/scene")
+
+
 def test_record_rows_refuses_rows_of_the_wrong_shape(tmp_path, master):
     scenario, m = master
     with TraceWriter(tmp_path / "t.mcap") as trace:
@@ -468,6 +538,42 @@ def test_a_vehicle_scene_is_the_bytes_scene_update_of_vehicle_entities_writes(tm
     a, b = read_trace(tmp_path / "fast.mcap"), read_trace(tmp_path / "slow.mcap")
     assert a.raw_messages("/scene") == b.raw_messages("/scene") and a.message_count("/scene") == 200
     assert a.schemas["/scene"] == "foxglove.SceneUpdate"
+
+
+def test_a_posed_scene_is_the_bytes_vehicle_scene_of_the_same_vehicles_writes(tmp_path):
+    rng = np.random.default_rng(11)
+    colors = [(0.1, 0.45, 0.85, 1.0), "#ff8800", {"r": 0.2, "g": 0.3, "b": 0.4}, [0.5, 0.5, 0.5]]
+    fleet = [Vehicle(f"v{i}", 0.0, 0.0, 0.0, colors[i], z=[0.0, -0.0, 2.5, math.nan][i],
+                     size=(40.0, 16.0, float(i) + 0.5), shape=("cube", "sphere")[i % 2],
+                     label=None if i else 'a "label" 100%') for i in range(4)]
+    scene = VehicleScene(fleet)
+    # poses that repeat (a waiting vehicle's texts are kept), and the numbers that compare equal but are
+    # written apart (0.0 and -0.0), or are never equal (NaN)
+    fixed = [[0.0, 0.0, 0.0], [-0.0, 0.0, -0.0], [-0.0, -0.0, -0.0], [math.nan] * 3, [math.nan] * 3,
+             [math.inf, -math.inf, 1.0], [math.inf, -math.inf, 1.0], [1.5, 2.5, 0.5], [1.5, 2.5, 0.5]]
+    poses = [list(fleet[0][1:4]) for _ in fleet]
+    with TraceWriter(tmp_path / "posed.mcap") as fast, TraceWriter(tmp_path / "vehicles.mcap") as slow:
+        for k in range(300):
+            for i in range(len(fleet)):
+                if k < len(fixed):
+                    poses[i] = fixed[(k + i) % len(fixed)] if i % 2 else fixed[k]
+                elif rng.random() < 0.6 and not (k == 101 and i == 3):  # else it waits where it was
+                    poses[i] = [float(rng.choice(SPECIALS)) if rng.random() < 0.1 else float(rng.normal() * 1e4)
+                                for _ in range(2)] + [math.nan if rng.random() < 0.05 else float(rng.normal() * 4)]
+            t = k * 0.1
+            flat = [n for pose in poses for n in pose]
+            fast.posed_scene(t, scene, flat)
+            slow.vehicle_scene(t, [v._replace(x=x, y=y, heading=h) for v, (x, y, h) in zip(fleet, poses)])
+            if k == 100:  # an infinite heading is refused by both (sin), and leaves no stale text behind
+                x, y, _ = poses[3]
+                with pytest.raises(ValueError):
+                    fast.posed_scene(t, scene, [*flat[:-3], x + 1.0, y + 1.0, math.inf])
+                with pytest.raises(ValueError):
+                    slow.vehicle_scene(t, [*fleet[:3], fleet[3]._replace(x=x + 1.0, y=y + 1.0, heading=math.inf)])
+    a, b = read_trace(tmp_path / "posed.mcap"), read_trace(tmp_path / "vehicles.mcap")
+    assert a.raw_messages("/scene") == b.raw_messages("/scene") and a.message_count("/scene") == 300
+    with pytest.raises(ValueError, match="takes 12 numbers"):
+        scene.render([0.0] * 9, 0)
 
 
 def test_canonical_json_of_numpy_enums_and_bad_values():
