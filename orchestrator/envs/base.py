@@ -24,7 +24,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from ..sampling import Sampler, crash_safe_block
+from ..sampling import Block, Sampler, crash_safe_block
 from ..scenario import Scenario, ScenarioError
 from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
@@ -330,7 +330,7 @@ class MissionEnv(ParallelEnv, Generic[V]):
                 self.emit("terminated", stop.message(), component=stop.component, time=stop.time)
                 break
 
-    def _to_watchers(self, block: Any) -> None:
+    def _to_watchers(self, block: Block) -> None:
         for _, idx, callback in self._watchers:
             callback(block.ticks, block.times, block.rows[:, idx])
 
@@ -378,7 +378,7 @@ class MissionEnv(ParallelEnv, Generic[V]):
 
         return take
 
-    def _feed_filters(self, block: Any) -> None:
+    def _feed_filters(self, block: Block) -> None:
         rows = block.rows[block.ticks % self.sample_every == 0]
         if not rows.shape[0]:
             return
@@ -392,7 +392,7 @@ class MissionEnv(ParallelEnv, Generic[V]):
         """How many steps the next block may take (at most n) and its stop rules: every step may be quiet."""
         return n, ()
 
-    def _quiet_rows(self, block: Any) -> None:
+    def _quiet_rows(self, block: Block) -> None:
         """The mission's bookkeeping of a block's steps before its last (no event falls on them)."""
 
     def _step_logic(self) -> None:

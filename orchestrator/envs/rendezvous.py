@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from ..sampling import Beyond, Differs, Within
+from ..sampling import Beyond, Block, Differs, Within
 from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
@@ -378,7 +378,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self._cols_cache = (self._sampler, out)
         return out
 
-    def _quiet_rows(self, block: Any) -> None:
+    def _quiet_rows(self, block: Block) -> None:
         """The steps before a block's last: the UAV's track, each USV's closest approach, the data an active
         link moves, derived yaw rates."""
         rows = block.rows[:-1]
