@@ -443,17 +443,24 @@ def test_a_trace_in_the_json_format_before_tables_still_reads_to_the_same_values
         len(d) for t in old.topics for _, d in old.raw_messages(t))
 
 
-def test_a_scene_from_a_row_is_the_scene_of_its_values(tmp_path, master):
-    scenario, m = master
+def scenes_both_ways(tmp_path, scenario, m, check=lambda recorder: None) -> tuple[list, list]:
+    """Five scenes 7 steps apart, by `scene(values_from_row(row))` and by `scene_from_row(row)`: their raw
+    messages. `check` sees the row-fed recorder first."""
     with TraceWriter(tmp_path / "values.mcap") as a, TraceWriter(tmp_path / "row.mcap") as b:
         by_values, by_row = OutputRecorder(a, m, scenario.roles), OutputRecorder(b, m, scenario.roles)
+        check(by_row)
         for _ in range(5):
             row = by_values.row_reader.read().copy()
             by_values.scene(m.time, by_values.values_from_row(row))
             by_row.scene_from_row(m.time, row)
             m.step(7)
-    scenes = read_trace(tmp_path / "values.mcap").raw_messages("/scene")
-    assert len(scenes) == 5 and scenes == read_trace(tmp_path / "row.mcap").raw_messages("/scene")
+    return tuple(read_trace(tmp_path / f"{name}.mcap").raw_messages("/scene") for name in ("values", "row"))
+
+
+def test_a_scene_from_a_row_is_the_scene_of_its_values(tmp_path, master):
+    scenario, m = master
+    by_values, by_row = scenes_both_ways(tmp_path, scenario, m)
+    assert len(by_values) == 5 and by_values == by_row
     _, first = next(read_trace(tmp_path / "row.mcap").messages("/scene"))
     assert [e["id"] for e in first["entities"]] == ["usv_0", "usv_1", "usv_2", "uav_0"]
 
@@ -469,16 +476,12 @@ def test_a_scene_from_a_row_converts_units_and_points_a_vehicle_without_heading_
         return (x, 1000.0, 0.0), (y, 1000.0, -50.0), (None if len(seen) % 2 else psi, math.pi / 180, 0.0)
 
     monkeypatch.setattr(recording, "_pose_outputs", converted)
-    with TraceWriter(tmp_path / "values.mcap") as a, TraceWriter(tmp_path / "row.mcap") as b:
-        by_values, by_row = OutputRecorder(a, m, scenario.roles), OutputRecorder(b, m, scenario.roles)
-        assert not by_row._plain_poses and by_row._no_heading
-        for _ in range(5):
-            row = by_values.row_reader.read().copy()
-            by_values.scene(m.time, by_values.values_from_row(row))
-            by_row.scene_from_row(m.time, row)
-            m.step(7)
-    scenes = read_trace(tmp_path / "row.mcap").raw_messages("/scene")
-    assert len(scenes) == 5 and scenes == read_trace(tmp_path / "values.mcap").raw_messages("/scene")
+
+    def converting(recorder):
+        assert not recorder._plain_poses and recorder._no_heading
+
+    by_values, by_row = scenes_both_ways(tmp_path, scenario, m, converting)
+    assert len(by_values) == 5 and by_values == by_row
 
 
 class _Forwarding:
