@@ -20,7 +20,7 @@ from tqdm import tqdm
 from .fmu import FmuError
 from .master import MasterError
 from .recording import OutputRecorder, open_run_trace
-from .sampling import Block, Sampler, crash_safe_block
+from .sampling import Block, Sampler
 from .scenario import Scenario
 from .trace import TraceWriter
 
@@ -75,8 +75,7 @@ def run_plain(scenario: Scenario, trace_path: str | Path, *, progress: bool = Fa
             bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=scenario.name)
             sampler = Sampler(master, recorder.names if recorder.takes_rows else [])
             while steps_done < scenario.steps:
-                n = crash_safe_block(master, min(BLOCK_STEPS if recorder.takes_rows else 1,
-                                                 scenario.steps - steps_done))
+                n = sampler.crash_safe(min(BLOCK_STEPS if recorder.takes_rows else 1, scenario.steps - steps_done))
                 try:
                     block = sampler.run(n)
                 except BaseException:

@@ -90,16 +90,6 @@ class Block:
     stopped: bool
 
 
-def crash_safe_block(master: Master, n: int) -> int:
-    """At most n steps, or 1 in a supervised run (a crash marker set) with an FMU that is not one of ours: a
-    crash in foreign native code then loses no step a block had taken but not yet handed to the trace."""
-    if master.marker is None or n <= 1:
-        return n
-    ours = library_path().parent.resolve()
-    foreign = any(Path(c.info.path).resolve().parent != ours for c in master.components.values())
-    return 1 if foreign else n
-
-
 class Sampler:
     """Samples `names` ("component.variable": scalar Real, Integer or Boolean outputs, as float64) after each
     step ending on a multiple of `every` ticks."""
@@ -112,6 +102,13 @@ class Sampler:
         self._reader = master.reader(self.names) if self.names else None
         self._native: tuple[NativeLoop, object] | None = None
         self.partial: Block | None = None  # after run() raised: the rows sampled before the failure
+        ours = library_path().parent.resolve()  # the components are the master's for its life: looked up once
+        self._foreign = any(Path(c.info.path).resolve().parent != ours for c in master.components.values())
+
+    def crash_safe(self, n: int) -> int:
+        """At most n steps, or 1 in a supervised run (a crash marker set) with an FMU that is not one of ours: a
+        crash in foreign native code then loses no step a block had taken but not yet handed to the trace."""
+        return 1 if self._foreign and self.master.marker is not None else n
 
     def _native_set(self) -> tuple[NativeLoop, object] | None:
         loop = self.master.native_loop()

@@ -24,7 +24,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from ..sampling import Block, Sampler, crash_safe_block
+from ..sampling import Block, Sampler
 from ..scenario import Scenario, ScenarioError
 from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
@@ -308,7 +308,7 @@ class MissionEnv(ParallelEnv, Generic[V]):
         left = self.steps_per_decision
         while left > 0 and not self.truncated_now:
             n = min(left, self.max_ticks - self.master.tick)
-            n, stops = (1, ()) if self.observers or crash_safe_block(self.master, n) < n else self._block_plan(n)
+            n, stops = (1, ()) if self.observers or sampler.crash_safe(n) < n else self._block_plan(n)
             try:
                 block = sampler.run(n, stops)
             except BaseException:
@@ -355,7 +355,11 @@ class MissionEnv(ParallelEnv, Generic[V]):
         self._own = dict(zip(own, [index[n] for n in fmu_own]))
         self._watchers = [(w[0], np.array([index[n] for n in w[0]], dtype=np.intp), w[2]) for w in self._watchers]
         self._filter_cols = self.columns(self.sample_reader.names)
+        self._bind_columns()
         return self._sampler
+
+    def _bind_columns(self) -> None:
+        """What a mission derives from a new sampler's columns (`columns`), once."""
 
     def _qualified(self, name: str) -> str:
         """Our "component.variable" as the FMU names it (the component's aliases applied)."""
