@@ -61,12 +61,17 @@ def run_master(source: Path, stop_time: float, step_size: float | None = None) -
     """seaair simulate's run of an .ssd/.ssp (no --set): every output at every communication point."""
     master, qualified = build_master(source, step_size=step_size, stop_time=stop_time)
     names, _ = output_names(master, qualified)
+    return names, simulated(master, names)
+
+
+def simulated(master: Any, names: list[str]) -> np.ndarray:
+    """The master's run (seaair simulate's loop) closed at the end: a row [t, *values] a communication point."""
     rows: list[list[float]] = []
     try:
         simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
     finally:
         master.close()
-    return names, np.array(rows)
+    return np.array(rows)
 
 
 def run_ecos(archive: Path, parameter_set: str, names: list[str], step_size: float, stop_time: float) -> np.ndarray:
@@ -170,12 +175,7 @@ def test_ecos_runs_the_archive_as_seaair_does(exported):
     master, qualified = build_master(SYSTEMS / "rendezvous.ssd", step_size=scenario.step_size, stop_time=HORIZON,
                                      sets=resolved_parameters(scenario))
     names, _ = output_names(master, qualified)
-    rows: list[list[float]] = []
-    try:
-        simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
-    finally:
-        master.close()
-    ours = np.array(rows)
+    ours = simulated(master, names)
     theirs = run_ecos(archive, scenario.name, names, scenario.step_size, HORIZON)
     assert_bit_for_bit(ours, theirs, names)
     assert len(set(ours[:, 1 + names.index("eddy.probe[4].T")])) > 100  # the noise too, at every step
@@ -222,12 +222,7 @@ def test_a_partner_fmu_is_exported_with_its_own_names(partner_usv_fmu, tmp_path)
     # seaair simulate of the archive = the scenario's own master, bit for bit; and ecos agrees
     master = scenario.master()
     names, _ = output_names(master, True)
-    rows: list[list[float]] = []
-    try:
-        simulate(master, names, lambda t, v: rows.append([t, *v.tolist()]))
-    finally:
-        master.close()
-    ours = np.array(rows)
+    ours = simulated(master, names)
     archive_names, again = run_master(done.path, scenario.duration)
     assert archive_names == names
     assert_bit_for_bit(ours, again, names)
