@@ -33,6 +33,7 @@ its isotherm meets the UAV's path and it is read when the UAV comes by.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
@@ -135,8 +136,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.uav_launch: RoleWriter | None = None
         self.uav_turn: RoleWriter | None = None
         self._read_now: list[str] = []  # the USVs read in the decision being stepped
-        self._cols_cache: tuple[Any, dict[str, Any] | None] | None = None  # (sampler, _block_cols)
-        self._quiet_take: tuple[Any, Any] | None = None  # (sampler, its columns for _quiet_rows)
+        self._stop_cols: dict[str, Any] | None = None  # the raw columns of the stop rules (_bind_columns)
+        self._quiet_cols: Callable[[np.ndarray], np.ndarray] | None = None  # what _quiet_rows reads
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
@@ -327,7 +328,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         the UAV comes within radio range of an unread USV other than the one it reads, where that one leaves
         the range, and at the step its data is all read."""
         s, air, m, link = self.settings, self.aircraft, self.master, self.link
-        cols = self._block_cols
+        cols = self._stop_cols
         if cols is None or self._last_msg_time < 0:
             return 1, []
         flying = air.phase in (OUTBOUND, INBOUND)
@@ -357,14 +358,13 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             n = link.steps_to_empty(self.scenario.step_size, n)
         return n, stops
 
-    @property
-    def _block_cols(self) -> dict[str, Any] | None:
-        """The raw columns of the UAV's and USVs' positions and the UAV's phase, when their units let the C
-        loop's stop rules work on raw values: the same factor and no offset for every position, the phase
-        unconverted. Otherwise None: every step is taken alone."""
-        cache = self._cols_cache
-        if cache is not None and cache[0] is self._sampler:
-            return cache[1]
+    def _bind_columns(self) -> None:
+        """`_quiet_rows`' columns in the roles' units, and the raw columns of the UAV's and USVs' positions and
+        the UAV's phase for the stop rules when their units let the C loop work on raw values: the same factor
+        and no offset for every position, the phase unconverted. Otherwise None: every step is taken alone."""
+        self._quiet_cols = self.columns([f"{self.uav}.{v}" for v in ("x", "y")]
+                                        + [f"{u}.{v}" for u in self.usvs for v in ("x", "y")]
+                                        + [f"{u}.psi" for u in self.derived_r])
         conv = self.scenario.unit_conversion
         pos = [(c, n) for c in (self.uav, *self.usvs) for n in ("x", "y")]
         convs = {conv(c, n) for c, n in pos}
@@ -375,8 +375,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             if o == 0.0 and f != 0.0 and all(f"{c}.{n}" in own for c, n in pos):
                 out = {"phase": own[f"{self.uav}.phase"], "x": own[f"{self.uav}.x"], "y": own[f"{self.uav}.y"],
                        "scale": 1.0 / abs(f), **{u: (own[f"{u}.x"], own[f"{u}.y"]) for u in self.usvs}}
-        self._cols_cache = (self._sampler, out)
-        return out
+        self._stop_cols = out
 
     def _quiet_rows(self, block: Block) -> None:
         """The steps before a block's last: the UAV's track, each USV's closest approach, the data an active
@@ -384,12 +383,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         rows = block.rows[:-1]
         if self.link.active is not None:
             self.link.drain(self.scenario.step_size, rows.shape[0])
-        take = self._quiet_take
-        if take is None or take[0] is not self._sampler:
-            names = ([f"{self.uav}.{v}" for v in ("x", "y")] + [f"{u}.{v}" for u in self.usvs for v in ("x", "y")]
-                     + [f"{u}.psi" for u in self.derived_r])
-            take = self._quiet_take = (self._sampler, self.columns(names))
-        vals = take[1](rows)
+        vals = self._quiet_cols(rows)
         xs, ys = vals[:, 0].tolist(), vals[:, 1].tolist()
         self.aircraft.path.extend(zip(xs, ys))
         for i, v in enumerate(self.vehicles.values()):
