@@ -53,7 +53,7 @@ class EnvContender:
 
         def logged(writer, values):  # a Writer of the env's master: remember what it sets, and when
             if writer._master is env.master:
-                log.append(("set", env.master.tick, tuple(writer.names), np.array(values, dtype=float)))
+                log.append(("set", env.master.tick, writer, np.array(values, dtype=float)))
             plain_write(writer, values)
 
         Writer.write = logged
@@ -96,7 +96,8 @@ class MasterContender:
             if entry[0] == "reset":
                 m.reset(entry[1])
             elif entry[0] == "set":
-                _, tick, names, values = entry
+                _, tick, writer, values = entry
+                names = tuple(writer.names)
                 cpu += self._step_to(tick)
                 if names not in self.writers:
                     self.writers[names] = m.writer(list(names))

@@ -102,3 +102,43 @@ def test_quiet_steps_are_one_block():
     # the next BeiDou report at most
     assert sum(calls) == env.steps_per_decision and len(calls) <= 3, calls
     env.close()
+
+
+def test_a_decisions_sample_statistics_are_numpys_bits():
+    from seaair.orchestrator.envs.sensing import _mean_std
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 8, 9, 60, 129, 300, 1000):
+        for _ in range(20):
+            x = rng.normal(12.0, 10 ** rng.uniform(-3, 1), n)
+            assert _mean_std(x.tolist(), 0.0) == (float(x.mean()), float(x.std()), n)
+    assert _mean_std([], 4.5) == (4.5, 0.0, 1)
+
+
+def test_the_closest_approach_of_a_block_is_the_least_hypot_of_its_rows():
+    import math
+
+    from seaair.orchestrator.envs.rendezvous import _closest
+
+    rng = np.random.default_rng(4)
+    for k in range(300):
+        dx, dy = rng.normal(0, 10 ** rng.uniform(-2, 5), (2, 50, 3))
+        if k % 3 == 0:
+            dx[:] = dx[0]  # ties
+        if k % 5 == 0:
+            dy[rng.integers(50), 1] = np.nan  # a broken FMU: min's order over the rows decides
+        current = [math.inf, 100.0, 1e-3]
+        want = [min(c, *map(math.hypot, dx[:, j].tolist(), dy[:, j].tolist())) for j, c in enumerate(current)]
+        assert pickle.dumps(_closest(current, dx, dy)) == pickle.dumps(want)
+
+
+def test_beidou_reports_looked_up_per_episode_are_the_ones_computed_per_block():
+    from seaair.orchestrator.envs.comms import BeidouSchedule
+
+    schedule = BeidouSchedule(4, 600.0)
+    start, h, ticks = 0.0, 1.0, 7200
+    for tick in (0, 1, 149, 150, 151, 3000, 7000):
+        n = min(300, ticks - tick)
+        times = start + np.arange(tick + 1, tick + n + 1, dtype=np.int64) * h
+        expected = schedule.due_between(start + tick * h, times)
+        assert np.array_equal(schedule.due_after_tick(start, h, ticks, tick, n), expected)

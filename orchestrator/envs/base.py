@@ -8,6 +8,11 @@ Each USV's mission state is one record (UsvState, extended per mission) in `env.
 `reset` starts its episode, so an env has every attribute from `__init__` on. What the FMUs define (speed
 limits, start speed, ...) is read from the scenario or the FMU's start value (`start_value`), never assumed.
 
+A scenario family (orchestrator.families) draws parameters and mission settings anew for each episode, from its
+seed: `_begin_episode` sets `settings` to the episode's, passes the drawn parameters to the FMUs,
+answers `start_value` with them, and re-derives what the env took from them (`_redraw`); `episode_parameters`
+(also in each agent's infos at reset) says what was drawn. The spaces never change between episodes.
+
 Every value read from or written to a component, and every parameter, is in its role's unit
 (orchestrator.roles): `reader` and `writer` convert from and to each FMU's unit (orchestrator.units), at no
 cost where they are the same. Optional USV outputs an FMU lacks read as NaN; the env then derives the yaw
@@ -24,12 +29,13 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from ..families import HELDOUT_SEED_MIN, Distribution, draw_all
 from ..sampling import Block, Sampler
 from ..scenario import Scenario, ScenarioError
 from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
 from .sensing import CompassFilter, TemperatureFilter
-from .settings import per_agent
+from .settings import episode_settings, mission_family, per_agent
 
 USV_OUTPUTS = ("x", "y", "psi", "r", "U", "energy_used", "soc")
 PROBE_OUTPUTS = ("T", "T_true", "dTdx", "dTdy")
@@ -72,6 +78,14 @@ class MissionEnv(ParallelEnv, Generic[V]):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.scenario, self.settings, self.render_mode = scenario, settings, render_mode
         self.where = str(scenario.path) if scenario.path else "<scenario>"
+        # a family's draws: the settings without them, the FMU parameters and the mission settings drawn per
+        # episode (orchestrator.envs.make leaves out the settings its overrides fix), and this episode's values
+        self.base_settings = settings
+        self.parameter_family: dict[str, Distribution] = {k: d for k, d in scenario.family.items()
+                                                          if not k.startswith("mission.")}
+        self.mission_family: dict[str, Distribution] = mission_family(scenario)
+        self._drawn: dict[str, Any] = {}  # "component.variable" -> this episode's value, in the role's unit
+        self.episode_parameters: dict[str, Any] = {}
         roles = scenario.roles
         eddy = next((n for n, r in roles.items() if r == "eddy"), None)
         if eddy is None:
@@ -132,7 +146,8 @@ class MissionEnv(ParallelEnv, Generic[V]):
     def start_value(self, component: str, name: str, purpose: str) -> Any:
         """A parameter as the run sees it: the scenario's value, else the FMU's start value (through the
         component's aliases). A partner FMU may have neither; then the mission cannot run, and says why."""
-        value = self.scenario.parameter(component, name)
+        drawn = self._drawn.get(f"{component}.{name}")
+        value = drawn if drawn is not None else self.scenario.parameter(component, name)
         if value is None:
             spec = self.scenario.component(component)
             fmu_name = spec.aliases.get(name, name)
@@ -204,9 +219,14 @@ class MissionEnv(ParallelEnv, Generic[V]):
     # ---- episodes ----
 
     def _episode_parameters(self, seed: int) -> dict[str, Any]:
+        """The FMU parameters an episode changes (in the FMUs' units): the eddy's noise seed, a family's draws,
+        the starts `start_jitter_m` moves (also noted in `episode_parameters`, in metres)."""
         params: dict[str, Any] = {}
         if self._eddy_seed_var:
             params[f"{self.eddy}.seed"] = int(seed)
+        for qn, value in self._drawn.items():
+            component, var = qn.split(".", 1)
+            params[qn] = self.scenario.fmu_value(component, var, value)
         jitter = self.settings.start_jitter_m
         if jitter > 0:
             rng = np.random.default_rng(seed)
@@ -214,17 +234,24 @@ class MissionEnv(ParallelEnv, Generic[V]):
                 x0 = float(self.start_value(u, "x0", "start_jitter_m moves its start"))
                 y0 = float(self.start_value(u, "y0", "start_jitter_m moves its start"))
                 r, a = jitter * math.sqrt(rng.random()), 2 * math.pi * rng.random()
-                params[f"{u}.x0"] = self.scenario.fmu_value(u, "x0", x0 + r * math.cos(a))
-                params[f"{u}.y0"] = self.scenario.fmu_value(u, "y0", y0 + r * math.sin(a))
+                x, y = x0 + r * math.cos(a), y0 + r * math.sin(a)
+                params[f"{u}.x0"] = self.scenario.fmu_value(u, "x0", x)
+                params[f"{u}.y0"] = self.scenario.fmu_value(u, "y0", y)
+                if self.parameter_family or self.mission_family:
+                    self.episode_parameters.update({f"{u}.x0": x, f"{u}.y0": y})
         return params
 
     def _begin_episode(self, seed: int | None) -> None:
         if seed is None:
-            seed = self._next_seed if self._next_seed is not None else int(self._seed_rng.integers(0, 2**31 - 1))
+            # an unseeded episode's seed stays below the evaluation suites' held-out seeds
+            seed = (self._next_seed if self._next_seed is not None
+                    else int(self._seed_rng.integers(0, HELDOUT_SEED_MIN)))
         else:
             self._seed_rng = np.random.default_rng(seed)
         self._next_seed = None
         self.episode_seed = int(seed)
+        if self.parameter_family or self.mission_family:
+            self._draw_episode(self.episode_seed)
         params = self._episode_parameters(self.episode_seed)
         if not self._started:
             self.master.start()
@@ -233,6 +260,38 @@ class MissionEnv(ParallelEnv, Generic[V]):
         self.master.reset(params)
         self._events = []
         self._yaw.clear()
+
+    def _draw_episode(self, seed: int) -> None:
+        """A family's episode: its parameters and settings drawn for `seed`, and what depends on them re-derived."""
+        self._drawn = draw_all(self.parameter_family, seed)
+        mission = draw_all(self.mission_family, seed)
+        self.settings = episode_settings(self.base_settings, mission, self.where, seed)
+        self.episode_parameters = {**self._drawn, **{f"mission.{k}": v for k, v in mission.items()}}
+        self._redraw()
+
+    def _redraw(self) -> None:
+        """Re-derive what `__init__` took from settings and parameters a family may draw: each USV's direction,
+        target isotherm, yaw-rate scale, start speed and filter, the eddy's polarity (and fixed centre). A
+        mission extends it with its own."""
+        s, n = self.settings, len(self.usvs)
+        directions = per_agent(s.direction, n, self.where, "direction")
+        targets = per_agent(s.T_target, n, self.where, "T_target")
+        self.pol = 1 if s.polarity == "warm" else -1
+        for (u, v), d, t in zip(self.vehicles.items(), directions, targets):
+            v.direction, v.target_setting = (1 if d == "ccw" else -1), t
+            v.r_max = float(self.start_value(u, "r_max", "the scale of its observed yaw rate"))
+            v.U0 = float(self.start_value(u, "U0", "its speed command"))
+            v.filter = self._new_filter()
+        if self._fixed_centre is not None:
+            self._fixed_centre = (float(self.start_value(self.eddy, "x0", "the eddy's centre")),
+                                  float(self.start_value(self.eddy, "y0", "the eddy's centre")))
+
+    def note_episode(self, infos: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        """A family's draws for this episode in every agent's infos (`episode_parameters`), at reset."""
+        if self.episode_parameters:
+            for info in infos.values():
+                info["episode_parameters"] = dict(self.episode_parameters)
+        return infos
 
     def _bind(self) -> None:
         e, probes = self.eddy, [v.probe for v in self.vehicles.values()]
@@ -256,9 +315,9 @@ class MissionEnv(ParallelEnv, Generic[V]):
         """Readers and writers a mission needs beyond the USVs'."""
 
     def usv_state(self) -> dict[str, dict[str, float]]:
-        vals = self.usv_reader.read()
+        vals = self.usv_reader.read().tolist()
         k = len(USV_OUTPUTS)
-        out = {u: dict(zip(USV_OUTPUTS, vals[i * k:(i + 1) * k].tolist())) for i, u in enumerate(self.usvs)}
+        out = {u: dict(zip(USV_OUTPUTS, vals[i * k:(i + 1) * k])) for i, u in enumerate(self.usvs)}
         for u in self.derived_r:
             out[u]["r"] = self._yaw_rate(u, out[u]["psi"])
         return out
@@ -279,9 +338,9 @@ class MissionEnv(ParallelEnv, Generic[V]):
         return r
 
     def probe_state(self) -> dict[str, dict[str, float]]:
-        vals = self.probe_reader.read()
+        vals = self.probe_reader.read().tolist()
         k = len(PROBE_OUTPUTS)
-        return {u: dict(zip(PROBE_OUTPUTS, vals[i * k:(i + 1) * k].tolist())) for i, u in enumerate(self.usvs)}
+        return {u: dict(zip(PROBE_OUTPUTS, vals[i * k:(i + 1) * k])) for i, u in enumerate(self.usvs)}
 
     def centre(self) -> tuple[float, float]:
         if self._fixed_centre is not None:
@@ -380,7 +439,10 @@ class MissionEnv(ParallelEnv, Generic[V]):
             out[:, dst] = linear.apply(rows[:, src])
             return out
 
-        return take
+        def take_all(rows: np.ndarray) -> np.ndarray:  # every name present: no NaN columns to fill
+            return linear.apply(rows[:, src])  # (a new array: fancy indexing copies)
+
+        return take_all if len(present) == len(names) else take
 
     def _feed_filters(self, block: Block) -> None:
         rows = block.rows[block.ticks % self.sample_every == 0]

@@ -50,6 +50,8 @@ class BeidouSchedule:
 
     def __init__(self, n: int, period: float):
         self.n, self.period = n, period
+        self._episode_key: tuple | None = None
+        self._episode_due = np.zeros(0, dtype=bool)
 
     def due(self, k: int, t_prev: float, t: float) -> bool:
         """Whether agent k sends a report in (t_prev, t], or at t = 0."""
@@ -59,6 +61,16 @@ class BeidouSchedule:
         i_prev = math.floor((t_prev - offset) / self.period)
         i_now = math.floor((t - offset) / self.period)
         return i_now > i_prev and t >= offset
+
+    def due_after_tick(self, start: float, step: float, ticks: int, tick: int, n: int) -> np.ndarray:
+        """`due_between(t(tick), t(tick + 1 .. tick + n))` for the times t(k) = start + k step of an
+        episode of `ticks` steps: looked up in the whole episode's, computed once (elementwise, so the
+        same bits)."""
+        key = (start, step, ticks)
+        if self._episode_key != key:
+            times = start + np.arange(ticks + 1, dtype=np.int64) * step
+            self._episode_due, self._episode_key = self.due_between(times[0], times[1:]), key
+        return self._episode_due[tick:tick + n]
 
     def due_between(self, t_prev: float, times: np.ndarray) -> np.ndarray:
         """For successive times after t_prev (>= 0): whether any agent's report is due at each, with the

@@ -10,6 +10,11 @@ from __future__ import annotations
 import math
 
 
+def clamp(x: float, lo: float, hi: float) -> float:
+    """`float(np.clip(x, lo, hi))` for a scalar, NaN kept, at a fraction of numpy's per-call cost."""
+    return lo if x < lo else hi if x > hi else x
+
+
 def wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 

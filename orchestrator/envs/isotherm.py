@@ -37,7 +37,7 @@ from gymnasium import spaces
 
 from ..scenario import Scenario
 from .base import MissionEnv, UsvState
-from .geometry import cross_track, los_heading, tangent_heading, wrap
+from .geometry import clamp, cross_track, los_heading, tangent_heading, wrap
 from .metrics import TrackingMetrics, mean_over
 from .sensing import COMPASS_EXTRA, ONBOARD_DIM, SensorSummary, onboard_observation, sensor_info
 from .settings import IsothermSettings
@@ -140,7 +140,7 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
         usv = self.usv_state()
         for u in self.agents:
             v = self.vehicles[u]
-            a = float(np.clip(np.asarray(actions[u], dtype=float).reshape(-1)[0], -1.0, 1.0))
+            a = clamp(float(np.asarray(actions[u], dtype=float).reshape(-1)[0]), -1.0, 1.0)
             v.last_action = a
             if v.backing and v.back_target is not None:
                 tx, ty = v.back_target
@@ -206,12 +206,12 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
         return m
 
     def _K(self, v: IsothermUsv, T: float) -> float:
-        return float(np.clip((T - v.T_lo) / (v.T_hi - v.T_lo), 0.0, 1.0))
+        return clamp((T - v.T_lo) / (v.T_hi - v.T_lo), 0.0, 1.0)
 
     def _truth(self, v: IsothermUsv, state: dict, probe: dict) -> dict[str, float]:
         d = v.direction
         e = cross_track(probe["T_true"], v.T_target, probe["dTdx"], probe["dTdy"], self.pol)
-        e = float(np.clip(e, -1e9, 1e9))
+        e = clamp(e, -1e9, 1e9)
         psi_d = los_heading(e, probe["dTdx"], probe["dTdy"], self.pol, d, self.lookahead)
         return {"e": e, "theta": wrap(psi_d - state["psi"]) / math.pi,
                 "tangent": tangent_heading(probe["dTdx"], probe["dTdy"], self.pol, d)}

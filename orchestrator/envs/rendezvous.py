@@ -47,6 +47,7 @@ from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv, UsvState
 from .comms import BeidouSchedule, DataLink, Report, decode, encode
+from .geometry import clamp
 from .sensing import SensorSummary, onboard_observation, sensor_info
 from .settings import RendezvousSettings
 
@@ -100,6 +101,20 @@ class UavState:
         self.cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
         self.energy_account = energy_account
         self.knowledge = {}
+
+
+def _closest(current: list[float], dx: np.ndarray, dy: np.ndarray) -> list[float]:
+    """Per column j: min(current[j], *map(math.hypot, dx[:, j], dy[:, j])), the same bits: math.hypot only on
+    the rows whose squared sum is within a relative 1e-9 of the column's least (any other row's hypot is
+    larger by far more than its rounding); on every row of a column with a value that is not finite (a
+    broken FMU's NaN: min's order then matters)."""
+    d2 = dx * dx + dy * dy
+    least = d2.min(axis=0)
+    out = []
+    for j, low in enumerate(least.tolist()):
+        rows = np.flatnonzero(d2[:, j] <= low * (1.0 + 1e-9)) if math.isfinite(low) else slice(None)
+        out.append(min(current[j], *map(math.hypot, dx[rows, j].tolist(), dy[rows, j].tolist())))
+    return out
 
 
 class RendezvousEnv(MissionEnv[RendezvousUsv]):
@@ -266,14 +281,14 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         s, air = self.settings, self.aircraft
         usv = self.usv_state()
         for a in self.agents:
-            act = np.clip(np.asarray(actions[a], dtype=float).reshape(-1), -1.0, 1.0)
+            act = [clamp(x, -1.0, 1.0) for x in np.asarray(actions[a], dtype=float).reshape(-1).tolist()]
             if a == self.uav:
                 air.V_cmd = action_speed(act[0], *self.V_limits)
                 air.action_change = abs(act[0] - air.last_action)
-                air.last_action = float(act[0])
+                air.last_action = act[0]
             else:
                 v = self.vehicles[a]
-                v.last_action = float(act[0])
+                v.last_action = act[0]
                 v.psi_cmd = usv[a]["psi"] + v.direction * act[0] * math.radians(s.heading_range_deg)
                 v.U_cmd = action_speed(act[1], *v.U_limits)
         if self.uav not in self.agents:
@@ -339,7 +354,10 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         if not air.launched:
             due |= times >= s.launch_time
         if s.comms != "ideal":
-            due |= self.schedule.due_between(self._last_msg_time, times)
+            if self._last_msg_time == m.start_time + m.tick * m.step_size:  # (always: messages every block)
+                due |= self.schedule.due_after_tick(m.start_time, m.step_size, self.max_ticks, m.tick, n)
+            else:
+                due |= self.schedule.due_between(self._last_msg_time, times)
         hit = np.flatnonzero(due)
         if hit.size:
             n = int(hit[0]) + 1
@@ -384,12 +402,12 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         if self.link.active is not None:
             self.link.drain(self.scenario.step_size, rows.shape[0])
         vals = self._quiet_cols(rows)
-        xs, ys = vals[:, 0].tolist(), vals[:, 1].tolist()
-        self.aircraft.path.extend(zip(xs, ys))
-        for i, v in enumerate(self.vehicles.values()):
-            ux, uy = vals[:, 2 + 2 * i].tolist(), vals[:, 3 + 2 * i].tolist()
-            v.min_distance = min(v.min_distance, *map(math.hypot, [a - b for a, b in zip(ux, xs)],
-                                                      [a - b for a, b in zip(uy, ys)]))
+        self.aircraft.path.extend(zip(vals[:, 0].tolist(), vals[:, 1].tolist()))
+        k = len(self.usvs)
+        closest = _closest([v.min_distance for v in self.vehicles.values()],
+                           vals[:, 2:2 + 2 * k:2] - vals[:, :1], vals[:, 3:3 + 2 * k:2] - vals[:, 1:2])
+        for v, d in zip(self.vehicles.values(), closest):
+            v.min_distance = d
         base = 2 + 2 * len(self.usvs)
         for j, u in enumerate(self.derived_r):
             for t, psi in zip(block.times[:-1].tolist(), vals[:, base + j].tolist()):
@@ -521,8 +539,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             vec = [*dists, a_ / scale, c_ / scale, uav_along, usv[agent]["U"] / self.vehicles[agent].U_limits[1],
                    self.master.time / self.scenario.duration, uav_rep.phase / 5.0, uav_rep.soc,
                    self.link.fraction_left(agent), min(uav_age, 1e6) / s.beidou_period]
-        arr = np.nan_to_num(np.asarray(vec, dtype=np.float64), nan=OBS_LIMIT, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
-        return np.clip(arr, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+        # NaN (nothing known) and infinities to the limits, everything clipped to them
+        return np.array([OBS_LIMIT if x != x else clamp(x, -OBS_LIMIT, OBS_LIMIT) for x in vec], dtype=np.float32)
 
     def _info(self, agent: str, usv: dict, uav: dict, summary: dict[str, SensorSummary]) -> dict[str, Any]:
         info: dict[str, Any] = {"knowledge": {o: self._known(agent, o, usv, uav)[0] for o in self.possible_agents}}

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import clamp
+
 
 @dataclass
 class SensorSummary:
@@ -40,6 +42,16 @@ class SensorSummary:
     # the compass filter's extras (None from the alpha-beta filter)
     sensitivity: float | None = None  # S = dV/dpsi [degC/s/rad]
     omega: float | None = None        # turn rate of the gradient's direction under the vehicle [rad/s]
+
+
+def _mean_std(samples: list[float], empty: float) -> tuple[float, float, int]:
+    """Mean, standard deviation and count of a decision's samples (`empty` alone if there are none), with
+    the reductions `ndarray.mean` and `ndarray.std` make, so the same bits, without their per-call cost."""
+    s = np.array(samples if samples else [empty])
+    n = s.size
+    mean = float(np.add.reduce(s)) / n
+    d = s - np.add.reduce(s) / n
+    return mean, math.sqrt(float(np.add.reduce(d * d)) / n), n
 
 
 class TemperatureFilter:
@@ -82,9 +94,9 @@ class TemperatureFilter:
 
     def summary(self) -> SensorSummary:
         """Close the decision: its filter state and its raw samples' mean and spread."""
-        s = np.asarray(self._samples) if self._samples else np.array([self.level])
+        mean, spread, n = _mean_std(self._samples, self.level)
         self._samples = []
-        return SensorSummary(self.level, self.trend, float(s.mean()), float(s.std()), len(s))
+        return SensorSummary(self.level, self.trend, mean, spread, n)
 
 
 class CompassFilter:
@@ -138,15 +150,14 @@ class CompassFilter:
         self._samples.append(float(z))
 
     def summary(self) -> SensorSummary:
-        s = np.asarray(self._samples) if self._samples else np.array([self.x[0]])
+        mean, spread, n = _mean_std(self._samples, float(self.x[0]))
         self._samples = []
-        spread = float(s.std())
-        if s.size > 1:  # measurement noise from the raw samples' spread, averaged over decisions
+        if n > 1:  # measurement noise from the raw samples' spread, averaged over decisions
             target = max(spread**2, self.R_floor)
             self.R = target if not self._started else 0.9 * self.R + 0.1 * target
             self._started = True
         T, V, S, w = self.x
-        return SensorSummary(float(T), float(V), float(s.mean()), spread, len(s), float(S), float(w))
+        return SensorSummary(float(T), float(V), mean, spread, n, float(S), float(w))
 
 
 ONBOARD_DIM = 8
@@ -189,7 +200,7 @@ def onboard_observation(summary: SensorSummary, T_target: float, polarity: int, 
     trend = polarity * summary.trend * horizon / T_scale
     rc = direction * r
     obs = [math.tanh(err), math.tanh(err / fine), math.tanh(trend), math.tanh(trend / fine),
-           math.tanh(summary.spread / T_scale), float(np.clip(rc / r_max, -1.0, 1.0)), math.tanh(rc * horizon),
+           math.tanh(summary.spread / T_scale), clamp(rc / r_max, -1.0, 1.0), math.tanh(rc * horizon),
            last_action]
     geo = compass_estimates(summary, T_target, polarity, direction, U) if e_scale > 0 else None
     if geo is not None:
