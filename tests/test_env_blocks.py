@@ -78,7 +78,8 @@ def test_a_shipped_policy_sees_the_episode_of_single_steps(scenario, policy):
 
 @pytest.mark.parametrize("settings", [{"launch_time": 1234.0, "d_max": 8000.0}, {"comms": "ideal"},
                                       {"beidou_period": 97.0, "launch_time": 0.0},
-                                      {"control_period": 60.0, "d_max": 1500.0}])
+                                      {"control_period": 60.0, "d_max": 1500.0},
+                                      {"beidou_loss": 0.4, "beidou_delay": 75.0, "beidou_period": 150.0}])
 def test_scenario_variants_with_random_actions(settings):
     compare(lambda: make("rendezvous-eddy", **settings), lambda env: random_actions(5), decisions=60)
 

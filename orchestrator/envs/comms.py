@@ -84,6 +84,46 @@ class BeidouSchedule:
         return out
 
 
+def _unit(*key: int) -> float:
+    """A uniform draw in [0, 1) fixed by integers (splitmix64 over the key): the same for the same key on
+    any machine, independent of the order in which draws are made."""
+    h = 0x9E3779B97F4A7C15
+    for k in key:
+        h = (h ^ (k & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
+        h = (h ^ (h >> 31)) * 0x94D049BB133111EB & 0xFFFFFFFFFFFFFFFF
+        h ^= h >> 29
+    return (h >> 11) / float(1 << 53)
+
+
+class BeidouNetwork:
+    """BeiDou short messages between the agents, sent point to point: each message to one receiver is lost
+    with probability `loss` and arrives `delay` seconds after it was sent. Which messages are lost is fixed
+    by the episode's seed, the sender, the receiver and the second it was sent, so it does not depend on
+    the other agents' messages or on how the steps were grouped."""
+
+    def __init__(self, loss: float = 0.0, delay: float = 0.0, seed: int = 0):
+        self.loss, self.delay, self.seed = loss, delay, seed
+        self._in_flight: list[tuple[float, int, int, Report]] = []  # arrival, receiver, sender, in sending order
+        self.messages = 0  # sent to one receiver, this episode
+        self.lost = 0
+
+    def send(self, t: float, sender: int, receiver: int, report: Report) -> None:
+        self.messages += 1
+        if self.loss > 0.0 and _unit(self.seed, sender, receiver, int(round(t * 1000.0))) < self.loss:
+            self.lost += 1
+            return
+        self._in_flight.append((t + self.delay, receiver, sender, report))
+
+    def arrivals(self, t: float) -> list[tuple[int, int, Report]]:
+        """The messages that have arrived by time t, not handed out before, in the order they were sent:
+        (receiver, sender, report)."""
+        due = [m for m in self._in_flight if m[0] <= t]
+        if not due:
+            return []
+        self._in_flight = [m for m in self._in_flight if m[0] > t]
+        return [(r, s, rep) for _, r, s, rep in due]
+
+
 class DataLink:
     """Short-range radio: while the UAV is within d_max of a USV with data left, data flows at `rate`.
 

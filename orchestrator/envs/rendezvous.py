@@ -46,7 +46,7 @@ from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv, UsvState
-from .comms import BeidouSchedule, DataLink, Report, decode, encode
+from .comms import BeidouNetwork, BeidouSchedule, DataLink, Report, decode, encode
 from .geometry import clamp
 from .sensing import SensorSummary, onboard_observation, sensor_info
 from .settings import RendezvousSettings
@@ -129,6 +129,23 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.possible_agents = [*self.usvs, self.uav]
         self.agents: list[str] = []
         self.horizon = 10.0 * settings.control_period
+        self._read_uav()
+        self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
+        self.aircraft = UavState()
+        self.link = DataLink(self.usvs, settings.d_max, settings.link_rate, settings.data_volume)
+        self._last_msg_time = -1.0
+        self.network = BeidouNetwork()
+        self.lower_bound_m = math.nan
+        self.uav_reader: RoleReader | None = None  # bound with the others (MissionEnv._bind), in the role's units
+        self.uav_speed: RoleWriter | None = None
+        self.uav_launch: RoleWriter | None = None
+        self.uav_turn: RoleWriter | None = None
+        self._read_now: list[str] = []  # the USVs read in the decision being stepped
+        self._stop_cols: dict[str, Any] | None = None  # the raw columns of the stop rules (_bind_columns)
+        self._quiet_cols: Callable[[np.ndarray], np.ndarray] | None = None  # what _quiet_rows reads
+
+    def _read_uav(self) -> None:
+        """The UAV's speed range, course, battery and cruise power, as the parameters (this episode's) give them."""
         par, uav = self.start_value, self.uav
         self.V_limits = (float(par(uav, "V_min", "its speed range")), float(par(uav, "V_max", "its speed range")))
         self.course_origin = (float(par(uav, "x0", "its course")), float(par(uav, "y0", "its course")))
@@ -141,18 +158,14 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         c1, c2 = float(par(uav, "c1", "its cruise power")), float(par(uav, "c2", "its cruise power"))
         V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
         self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
-        self.schedule = BeidouSchedule(len(self.possible_agents), settings.beidou_period)
-        self.aircraft = UavState()
-        self.link = DataLink(self.usvs, settings.d_max, settings.link_rate, settings.data_volume)
-        self._last_msg_time = -1.0
-        self.lower_bound_m = math.nan
-        self.uav_reader: RoleReader | None = None  # bound with the others (MissionEnv._bind), in the role's units
-        self.uav_speed: RoleWriter | None = None
-        self.uav_launch: RoleWriter | None = None
-        self.uav_turn: RoleWriter | None = None
-        self._read_now: list[str] = []  # the USVs read in the decision being stepped
-        self._stop_cols: dict[str, Any] | None = None  # the raw columns of the stop rules (_bind_columns)
-        self._quiet_cols: Callable[[np.ndarray], np.ndarray] | None = None  # what _quiet_rows reads
+
+    def _redraw(self) -> None:  # MissionEnv: a scenario family drew this episode's parameters and settings
+        super()._redraw()
+        self._read_uav()
+        self.schedule = BeidouSchedule(len(self.possible_agents), self.settings.beidou_period)
+        for u, v in self.vehicles.items():
+            v.U_limits = (float(self.start_value(u, "U_min", "the range of its speed action")),
+                          float(self.start_value(u, "U_max", "the range of its speed action")))
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
@@ -211,6 +224,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
         self.aircraft.reset(uav, float(np.clip(20.0, *self.V_limits)), self._energy_account(uav))
         self._last_msg_time = -1.0
+        self.network = BeidouNetwork(s.beidou_loss, s.beidou_delay, self.episode_seed)
         self._exchange_messages(usv, uav)
         self.lower_bound_m = self._distance_lower_bound()
         obs, infos = {}, {}
@@ -220,7 +234,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             infos[a] = self._info(a, usv, uav, summary)
         for u, v in self.vehicles.items():
             v.path.append((usv[u]["x"], usv[u]["y"]))
-        return obs, infos
+        return obs, self.note_episode(infos)
 
     def _distance_lower_bound(self, spacing: float = 100.0) -> float:
         """The paper's objective, as a bound: twice the along-course distance of the nearest point from
@@ -257,15 +271,22 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
 
     def _exchange_messages(self, usv: dict, uav: dict) -> None:
         """Who knows what about whom: ideal comms, or the BeiDou reports sent since the last call."""
-        t = self.master.time
-        for k, sender in enumerate(self.possible_agents):
-            if self.settings.comms == "ideal" or self.schedule.due(k, self._last_msg_time, t):
+        t, agents = self.master.time, self.possible_agents
+        ideal = self.settings.comms == "ideal"
+        for k, sender in enumerate(agents):
+            if ideal or self.schedule.due(k, self._last_msg_time, t):
                 report = self._report(sender, usv, uav)
-                if self.settings.comms == "beidou":
-                    report = decode(encode(report, self.settings.beidou_bytes))
-                for receiver in self.possible_agents:
+                if ideal:
+                    for receiver in agents:
+                        if receiver != sender:
+                            self._knowledge(receiver)[sender] = report
+                    continue
+                report = decode(encode(report, self.settings.beidou_bytes))
+                for j, receiver in enumerate(agents):
                     if receiver != sender:
-                        self._knowledge(receiver)[sender] = report
+                        self.network.send(t, k, j, report)
+        for j, k, report in self.network.arrivals(t):
+            self._knowledge(agents[j])[agents[k]] = report
         self._last_msg_time = t
 
     def _known(self, agent: str, other: str, usv: dict, uav: dict) -> tuple[Report, float]:

@@ -2,16 +2,26 @@
 
 Each setting has a default, a check and a sentence saying what it expects, so a malformed mission block
 gets an error naming the file, the key and what was expected (like the rest of the scenario).
+
+A scenario family may give a setting as a distribution (orchestrator.families), drawn anew for every
+episode (`episode_settings`), except the settings that shape the spaces and the decisions (FIXED): an env's
+observation and action spaces stay the same from episode to episode.
 """
 from __future__ import annotations
 
 import difflib
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from ..families import Distribution, is_distribution, parse_distribution
 from ..scenario import Scenario, ScenarioError
+
+# settings a family cannot draw per episode, and why
+FIXED = {"kind": "it is the mission", "observation": "it shapes the observation space",
+         "estimator": "it shapes the observation space", "control_period": "it is the decision period",
+         "sample_rate": "it sets the sensor sampling"}
 
 
 def _num(v: Any) -> bool:
@@ -107,6 +117,9 @@ class RendezvousSettings(CommonSettings):
     lambda2: float = setting(0.5, _num, "the paper's speed-change coefficient (Table 4)")
     comms: str = setting("beidou", _choice("ideal", "beidou"), '"ideal" or "beidou"')
     beidou_period: float = setting(600.0, _pos, "seconds between one agent's BeiDou short messages")
+    beidou_loss: float = setting(0.0, lambda v: _num(v) and 0 <= v < 1,
+                                 "probability that a BeiDou message to one receiver is lost, in [0, 1)")
+    beidou_delay: float = setting(0.0, _nonneg, "seconds from sending a BeiDou message to its arrival")
     beidou_bytes: int = setting(70, lambda v: isinstance(v, int) and 20 <= v <= 70,
                                 "bytes a BeiDou short message may carry (20 to 70)")
     d_max: float = setting(5000.0, _pos, "radio range between the UAV and a USV in metres")
@@ -128,15 +141,39 @@ class RendezvousSettings(CommonSettings):
                                      "progress towards the UAV's course per d_scale (a potential; 0: none)")
 
 
+def _where(scenario: Scenario, key: str | None = None) -> str:
+    """The file that wrote `mission.KEY` (a scenario it extends, perhaps), else the scenario's."""
+    if key is not None and f"mission.{key}" in scenario.origins:
+        return scenario.origins[f"mission.{key}"]
+    return str(scenario.path) if scenario.path else "<scenario>"
+
+
+def mission_family(scenario: Scenario, overrides: Mapping[str, Any] | None = None) -> dict[str, Distribution]:
+    """The mission settings drawn per episode, by setting name: the scenario's distributions that `overrides`
+    do not replace, and the distribution tables among `overrides`."""
+    overrides = overrides or {}
+    out = {k.removeprefix("mission."): d for k, d in scenario.family.items()
+           if k.startswith("mission.") and k.removeprefix("mission.") not in overrides}
+    for key, value in overrides.items():
+        if is_distribution(value):
+            out[key] = parse_distribution(value, f"mission.{key}", f"{_where(scenario)} (override {key}=...)")
+    return out
+
+
 def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = None):
-    """The scenario's mission block (plus overrides) as validated settings of the mission's kind."""
-    raw = {**scenario.mission, **(overrides or {})}
+    """The scenario's mission block (plus overrides) as validated settings of the mission's kind; a setting
+    drawn per episode (`mission_family`) holds its draw for the scenario's seed, and every value it can draw
+    is checked here."""
+    family = mission_family(scenario, overrides)
+    raw = {**scenario.mission, **(overrides or {}), **{k: d.sample(scenario.seed) for k, d in family.items()}}
     kind = raw.get("kind", "isotherm")
     cls = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings}.get(kind) if isinstance(kind, str) else None
-    where = str(scenario.path) if scenario.path else "<scenario>"
+    where = _where(scenario)
     if cls is None:
         raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\" or \"rendezvous\", got {kind!r}")
     known = {f.name: f for f in fields(cls)}
+    for key, dist in family.items():
+        _check_family(known, key, dist, _where(scenario, key))
     values = {}
     for key, value in raw.items():
         if key not in known:
@@ -156,6 +193,34 @@ def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = Non
         raise ScenarioError(f"{where}: key 'mission.sample_rate': expected at most 1 / step_size = "
                             f"{1 / scenario.step_size:g} Hz, got {settings.sample_rate}")
     return settings
+
+
+def _check_family(known: Mapping[str, Any], key: str, dist: Distribution, where: str) -> None:
+    """A setting drawn per episode: one that may vary, with every value it can draw passing the setting's check."""
+    if key not in known:
+        return  # the unknown key is refused with the others
+    if key in FIXED:
+        raise ScenarioError(f"{where}: key 'mission.{key}': expected one value, not a distribution: {FIXED[key]}, "
+                            f"which stays the same for every episode of an env, got {dist.table()!r}")
+    f = known[key]
+    if dist.real and f.type in ("int", "bool", "str"):
+        raise ScenarioError(f"{where}: key 'mission.{key}': expected {{ choice = [...] }} of {f.metadata['expected']} "
+                            f"(uniform and normal draw real numbers), got {dist.table()!r}")
+    for value in dist.support():
+        if not f.metadata["check"](value):
+            raise ScenarioError(f"{where}: key 'mission.{key}': expected {f.metadata['expected']}, got {value!r}, "
+                                f"which {dist.table()!r} can draw")
+
+
+def episode_settings(base: Any, draws: Mapping[str, Any], where: str, seed: int) -> Any:
+    """`base` settings with one episode's draws of its family (setting name -> value), each checked."""
+    known = {f.name: f for f in fields(base)}
+    for key, value in draws.items():
+        f = known[key]
+        if not f.metadata["check"](value):
+            raise ScenarioError(f"{where}: key 'mission.{key}': expected {f.metadata['expected']}, got {value!r} "
+                                f"(drawn for episode seed {seed})")
+    return replace(base, **draws) if draws else base
 
 
 def per_agent(value: Any, n: int, where: str, key: str) -> list[Any]:
