@@ -6,7 +6,8 @@ STAMP  := $(VENV)/.installed-stamp
 # The model FMUs go where the shipped systems refer to them (SSP layout: resources/ beside the .ssd files);
 # a wheel installs them at the same place inside the package.
 FMU_DIR := scenarios/systems/resources
-FMUS   := $(FMU_DIR)/Eddy.fmu $(FMU_DIR)/USV.fmu $(FMU_DIR)/UAV.fmu $(FMU_DIR)/libseaair_loop.so
+FMUS   := $(FMU_DIR)/Eddy.fmu $(FMU_DIR)/Eddy128.fmu $(FMU_DIR)/USV.fmu $(FMU_DIR)/UAV.fmu \
+          $(FMU_DIR)/libseaair_loop.so
 # Test fixtures (fmus/testing), not models: `make SEAAIR_TEST_FMUS=OFF fmus` leaves them out.
 SEAAIR_TEST_FMUS ?= ON
 TEST_FMUS := $(if $(filter ON,$(SEAAIR_TEST_FMUS)),build/fmus/testing/PartnerUSV.fmu build/fmus/testing/Counter3.fmu build/fmus/testing/AllTypes3.fmu)

@@ -293,7 +293,7 @@ def _probe_of(vehicle: str, vehicle_aliases: dict[str, str], eddy: str, eddy_ali
 def _our_eddy(fmu: dict[str, Any], spec: Any) -> bool:
     # Only our own model is known to be a pure function of time and position (fmus/eddy/eddy.c), which
     # is what lets its FMU be evaluated at any time without replaying the run.
-    return (fmu.get("model") == "Eddy" and str(fmu.get("generation_tool", "")).startswith("seaair")
+    return (fmu.get("model") in ("Eddy", "Eddy128") and str(fmu.get("generation_tool", "")).startswith("seaair")
             and not _aliases(spec))
 
 

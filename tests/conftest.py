@@ -46,6 +46,11 @@ def eddy_fmu() -> Path:
 
 
 @pytest.fixture(scope="session")
+def eddy128_fmu() -> Path:
+    return built_fmu("Eddy128")
+
+
+@pytest.fixture(scope="session")
 def usv_fmu() -> Path:
     return built_fmu("USV")
 

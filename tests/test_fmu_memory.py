@@ -22,8 +22,11 @@ STARTS = {
              "drift_u": -0.05, "probe[1].x": 120.0, "probe[1].y": 250.0,
              "probe[2].x": 300.0, "probe[2].y": 200.0},
     "UAV": {"launch": True, "V_cmd": 22.0, "range_out": 20e3},  # out, back and landed within 3000 s
+    # 128 probes declared, 3 in use, one placed beyond them (evaluated when set)
+    "Eddy128": {"profile": 2, "v_max": 0.3, "noise_std": 0.7, "seed": 5, "n_probes": 3, "probe[1].x": 120.0,
+                "probe[3].y": 250.0, "probe[100].x": 300.0, "probe[128].y": 200.0},
 }
-STEP_SIZE = {"USV": 0.5, "Eddy": 1.0, "UAV": 1.0}
+STEP_SIZE = {"USV": 0.5, "Eddy": 1.0, "UAV": 1.0, "Eddy128": 1.0}
 
 
 def _tool(name: str) -> str:
@@ -56,7 +59,7 @@ def _driver_args(fmu: Path) -> list[str]:
     return args
 
 
-@pytest.mark.parametrize("name", ["Eddy", "USV", "UAV"])
+@pytest.mark.parametrize("name", ["Eddy", "Eddy128", "USV", "UAV"])
 def test_thousands_of_steps_state_round_trips_and_reset_leak_nothing_under_valgrind(request, driver, name):
     valgrind = _tool("valgrind")
     fmu = request.getfixturevalue(f"{name.lower()}_fmu")

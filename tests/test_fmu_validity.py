@@ -1,4 +1,5 @@
-"""The three FMUs are valid FMI 2.0 co-simulation FMUs, self-describing and rebuildable from their sources."""
+"""The FMUs (Eddy, its 128-probe build Eddy128, USV, UAV) are valid FMI 2.0 co-simulation FMUs, self-describing
+and rebuildable from their sources."""
 from __future__ import annotations
 
 import math
@@ -15,11 +16,12 @@ from fmpy.util import fmu_info
 from fmpy.validation import validate_fmu
 from fmu_helpers import fmu_instance
 
-NAMES = ["Eddy", "USV", "UAV"]
+NAMES = ["Eddy", "Eddy128", "USV", "UAV"]
 
 # Real variables without a physical dimension: they carry the unit "1".
 DIMENSIONLESS = {
     "Eddy": {"wiggle_amp"},
+    "Eddy128": {"wiggle_amp"},
     "USV": {"soc"},
     "UAV": {"soc", "eta"},
 }

@@ -359,6 +359,11 @@ static int check_set(Instance *c, const char *fn, fmi2ValueReference vr, double 
     return 1;
 }
 
+/* After a set wrote variable vr: an input tells the model's input_set hook, if it has one. */
+static void input_written(Instance *c, fmi2ValueReference vr) {
+    if (MODEL.input_set && MODEL.vars[vr].causality == CAUS_INPUT) MODEL.input_set(c->model, MODEL.vars[vr].offset);
+}
+
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
     Instance *c = comp;
     if (!allowed(c, "fmi2GetReal", GET_STATES) || !refresh_outputs(c, "fmi2GetReal")) return fmi2Error;
@@ -404,6 +409,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         if (!check_vr(c, "fmi2SetReal", vr[i], VT_REAL) || !check_set(c, "fmi2SetReal", vr[i], value[i]))
             return fmi2Error;
         *real_at(c, vr[i]) = value[i];
+        input_written(c, vr[i]);
     }
     c->dyn.dirty = 1;
     return fmi2OK;
@@ -416,6 +422,7 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
         if (!check_vr(c, "fmi2SetInteger", vr[i], VT_INTEGER) || !check_set(c, "fmi2SetInteger", vr[i], value[i]))
             return fmi2Error;
         *int_at(c, vr[i]) = value[i];
+        input_written(c, vr[i]);
     }
     c->dyn.dirty = 1;
     return fmi2OK;
@@ -428,6 +435,7 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
         if (!check_vr(c, "fmi2SetBoolean", vr[i], VT_BOOLEAN) || !check_set(c, "fmi2SetBoolean", vr[i], value[i] != 0))
             return fmi2Error;
         *int_at(c, vr[i]) = value[i] ? 1 : 0;
+        input_written(c, vr[i]);
     }
     c->dyn.dirty = 1;
     return fmi2OK;

@@ -66,6 +66,10 @@ typedef struct {
     int (*step)(void *m, double t, double h, ModelMsg *msg);
     /* Outputs at time t from states and inputs (pure: same call, same result). */
     void (*outputs)(void *m, double t);
+    /* Optional (NULL: none): told after fmi2Set* wrote an input, by the offset of its field in the model
+     * struct (as VarInfo.offset), so that outputs() can evaluate what depends on it once, when asked, rather
+     * than everything at every step (the Eddy's probes beyond n_probes). */
+    void (*input_set)(void *m, size_t offset);
 } ModelInfo;
 
 extern const ModelInfo MODEL;

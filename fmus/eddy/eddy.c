@@ -1,4 +1,4 @@
-/* Eddy: an analytic ocean mesoscale eddy sampled at up to 8 probes (the vehicles' sensors).
+/* Eddy: an analytic ocean mesoscale eddy sampled at probes (the vehicles' sensors).
  *
  * Eddy frame: centre (x0 + drift_u t, y0 + drift_v t), rotated by theta; elliptic radius
  *   q = sqrt((x'/a)^2 + (y'/b)^2),  optionally wiggled:  rho = q (1 + wiggle_amp sin(m phi + omega t)).
@@ -14,6 +14,16 @@
  * measurement is a pure function of when and where it is taken: reproducible by seed and unaffected by
  * how often outputs are read or by FMU-state restores.
  * The field is analytic in time, so doStep integrates nothing: outputs are evaluated at the new time.
+ *
+ * Probes: an FMI 2.0 model description is static, so the build fixes how many probes are declared
+ * (EDDY_PROBES: 8 for Eddy.fmu, 128 for Eddy128.fmu, built from eddy128.c), and the fixed parameter
+ * n_probes (1 .. EDDY_PROBES, default all) says how many of them follow the FMU's time. Probes 1..n_probes
+ * are evaluated at every communication point (a probe whose time and position are unchanged is not
+ * evaluated again). A probe beyond n_probes costs nothing per step: it is evaluated when its position is
+ * set (fmi2SetReal on probe[i].x or .y, to any value), at the FMU's time then, and its outputs hold that
+ * sample until its position is set again; at initialization every probe is evaluated once, at its start
+ * position. So a system pays for the probes it connects, and a free probe still reads the true field
+ * wherever and whenever it is placed.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -23,7 +33,15 @@
 #include "model_guid.h"
 #include "ode.h"
 
-#define NPROBE 8
+#ifndef EDDY_PROBES
+#define EDDY_PROBES 8  /* probes declared (eddy128.c: 128); the variable table below lists 8 or 128 */
+#endif
+#ifndef EDDY_NAME
+#define EDDY_NAME "Eddy"  /* modelName and modelIdentifier: the library's name */
+#endif
+#define NPROBE EDDY_PROBES
+#define STR_(x) #x
+#define STR(x) STR_(x)
 
 typedef struct {
     /* parameters */
@@ -33,6 +51,7 @@ typedef struct {
     int wiggle_mode;
     double wiggle_omega, noise_std;
     int seed;
+    int n_probes;  /* probes 1..n_probes follow time; the others are evaluated when their position is set */
     /* inputs */
     double px[NPROBE], py[NPROBE];
     /* outputs */
@@ -42,6 +61,9 @@ typedef struct {
      * same is not evaluated again (the parameters are fixed after initialization; init() clears this) */
     double at_t[NPROBE], at_x[NPROBE], at_y[NPROBE];
     int at_valid[NPROBE];
+    /* probes beyond n_probes whose position was set since they were last evaluated (and how many) */
+    int pending[NPROBE];
+    int n_pending;
 } Eddy;
 
 /* Positions (centre, probes) within +-XY_MAX: the squared distances in the eddy frame, divided by the
@@ -65,6 +87,22 @@ typedef struct {
     OUT("probe[" #i "].u", u[i - 1], "m/s", "Surface current, x, at probe " #i), \
     OUT("probe[" #i "].v", v[i - 1], "m/s", "Surface current, y, at probe " #i)
 
+#define PROBE_IN_(i) PROBE_IN(i)
+#define PROBE_OUT_(i) PROBE_OUT(i)
+/* X(1), X(2), ... X(NPROBE), comma-separated: the table lists the declared probes one by one */
+#define EDDY_TENS_(X, t) X(t##0), X(t##1), X(t##2), X(t##3), X(t##4), X(t##5), X(t##6), X(t##7), X(t##8), X(t##9)
+#define EDDY_LIST_8_(X) X(1), X(2), X(3), X(4), X(5), X(6), X(7), X(8)
+#if NPROBE == 8
+#define EDDY_PROBE_LIST(X) EDDY_LIST_8_(X)
+#elif NPROBE == 128
+#define EDDY_PROBE_LIST(X)                                                                                     \
+    EDDY_LIST_8_(X), X(9), EDDY_TENS_(X, 1), EDDY_TENS_(X, 2), EDDY_TENS_(X, 3), EDDY_TENS_(X, 4),             \
+        EDDY_TENS_(X, 5), EDDY_TENS_(X, 6), EDDY_TENS_(X, 7), EDDY_TENS_(X, 8), EDDY_TENS_(X, 9),              \
+        EDDY_TENS_(X, 10), EDDY_TENS_(X, 11), X(120), X(121), X(122), X(123), X(124), X(125), X(126), X(127), X(128)
+#else
+#error "EDDY_PROBES must be 8 or 128 (the probe lists of the variable table)"
+#endif
+
 static const VarInfo VARS[] = {
     P(x0, 300, -XY_MAX, XY_MAX, "m", "Eddy centre x at t = 0"),
     P(y0, 200, -XY_MAX, XY_MAX, "m", "Eddy centre y at t = 0"),
@@ -85,10 +123,13 @@ static const VarInfo VARS[] = {
     P(wiggle_omega, 0, -10, 10, "rad/s", "Angular frequency of the isotherm deformation"),  /* a period under 0.6 s is no eddy's */
     P(noise_std, 0, 0, 100, "K", "Standard deviation of the temperature sensor noise"),
     PI_(seed, 1, 0, 2147483647, "Seed of the sensor noise"),
-    PROBE_IN(1), PROBE_IN(2), PROBE_IN(3), PROBE_IN(4), PROBE_IN(5), PROBE_IN(6), PROBE_IN(7), PROBE_IN(8),
-    PROBE_OUT(1), PROBE_OUT(2), PROBE_OUT(3), PROBE_OUT(4), PROBE_OUT(5), PROBE_OUT(6), PROBE_OUT(7), PROBE_OUT(8),
+    EDDY_PROBE_LIST(PROBE_IN_),
+    EDDY_PROBE_LIST(PROBE_OUT_),
     OUT("centre_x", centre_x, "m", "Eddy centre x"),
     OUT("centre_y", centre_y, "m", "Eddy centre y"),
+    /* last, so that the value references of the 8-probe FMU's other variables are what they were before it */
+    PI_(n_probes, NPROBE, 1, NPROBE, "Probes evaluated at every step (1.." STR(NPROBE) "); a probe beyond "
+        "them is evaluated only when its position is set, and holds that sample"),
 };
 
 /* The glue has checked each parameter's range (a, b >= A_LEAST); this is what relates them. The positivity
@@ -106,6 +147,26 @@ static void init(void *mv, double t0) {
     Eddy *m = mv;
     (void)t0;
     memset(m->at_valid, 0, sizeof m->at_valid);
+    /* every probe beyond n_probes once, at its start position: none holds a value it was never given */
+    m->n_pending = 0;
+    for (int i = 0; i < NPROBE; i++) {
+        m->pending[i] = i >= m->n_probes;
+        m->n_pending += m->pending[i];
+    }
+}
+
+/* A position written: a probe beyond n_probes is evaluated at the next output computation. */
+static void input_set(void *mv, size_t offset) {
+    Eddy *m = mv;
+    size_t i = NPROBE;
+    if (offset >= offsetof(Eddy, px) && offset < offsetof(Eddy, px) + sizeof m->px)
+        i = (offset - offsetof(Eddy, px)) / sizeof(double);
+    else if (offset >= offsetof(Eddy, py) && offset < offsetof(Eddy, py) + sizeof m->py)
+        i = (offset - offsetof(Eddy, py)) / sizeof(double);
+    if (i < NPROBE && (int)i >= m->n_probes && !m->pending[i]) {
+        m->pending[i] = 1;
+        m->n_pending++;
+    }
 }
 
 static int step(void *mv, double t, double h, ModelMsg *msg) {
@@ -179,32 +240,44 @@ static Sample field(const Eddy *m, double t, double x, double y) {
 /* bit for bit (-0.0 is not 0.0 to atan2; a NaN position is never the same) */
 static int same_bits(double a, double b) { return a == a && memcmp(&a, &b, sizeof a) == 0; }
 
+/* Probe i's outputs at time t, and the (t, x, y) they are for. */
+static void evaluate(Eddy *m, int i, double t) {
+    m->at_valid[i] = 1;
+    m->at_t[i] = t;
+    m->at_x[i] = m->px[i];
+    m->at_y[i] = m->py[i];
+    Sample s = field(m, t, m->px[i], m->py[i]);
+    m->T_true[i] = s.T;
+    m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(m->seed, t, i) : 0.0);
+    m->dTdx[i] = s.dTdx;
+    m->dTdy[i] = s.dTdy;
+    m->u[i] = s.u;
+    m->v[i] = s.v;
+}
+
 static void outputs(void *mv, double t) {
     Eddy *m = mv;
     m->centre_x = m->x0 + m->drift_u * t;
     m->centre_y = m->y0 + m->drift_v * t;
-    for (int i = 0; i < NPROBE; i++) {
+    for (int i = 0; i < m->n_probes; i++) {
         /* an input set between steps makes the next read evaluate again: only the probes that moved */
         if (m->at_valid[i] && same_bits(m->at_t[i], t) && same_bits(m->at_x[i], m->px[i]) &&
             same_bits(m->at_y[i], m->py[i]))
             continue;
-        m->at_valid[i] = 1;
-        m->at_t[i] = t;
-        m->at_x[i] = m->px[i];
-        m->at_y[i] = m->py[i];
-        Sample s = field(m, t, m->px[i], m->py[i]);
-        m->T_true[i] = s.T;
-        m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(m->seed, t, i) : 0.0);
-        m->dTdx[i] = s.dTdx;
-        m->dTdy[i] = s.dTdy;
-        m->u[i] = s.u;
-        m->v[i] = s.v;
+        evaluate(m, i, t);
     }
+    if (m->n_pending == 0) return;  /* the usual case: nothing beyond n_probes to look at */
+    for (int i = m->n_probes; i < NPROBE; i++)
+        if (m->pending[i]) {
+            m->pending[i] = 0;
+            evaluate(m, i, t);
+        }
+    m->n_pending = 0;
 }
 
 const ModelInfo MODEL = {
-    .name = "Eddy",
-    .description = "Ocean mesoscale eddy: temperature, gradient and geostrophic current at 8 probes",
+    .name = EDDY_NAME,
+    .description = "Ocean mesoscale eddy: temperature, gradient and geostrophic current at " STR(NPROBE) " probes",
     .guid = MODEL_GUID,
     .size = sizeof(Eddy),
     .vars = VARS,
@@ -215,4 +288,5 @@ const ModelInfo MODEL = {
     .init = init,
     .step = step,
     .outputs = outputs,
+    .input_set = input_set,
 };

@@ -18,7 +18,7 @@
 
 #include "fmi2Functions.h"
 
-#define MAX_ARGS 64
+#define MAX_ARGS 1024  /* Eddy128 has 770 Real outputs */
 
 typedef struct {
     fmi2InstantiateTYPE *instantiate;
