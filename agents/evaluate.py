@@ -7,6 +7,7 @@ The keys are an interface (`seaair eval --json`): `episodes` and, for mission 1,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,30 @@ def evaluate(env: Any, policy: Any, episodes: int = 5, seed: int = 10_000,
              step_rewards: list[float] | None = None) -> dict[str, Any]:
     """Mean metrics over `episodes` from `seed`; `step_rewards` gets the first episode's reward per decision."""
     runs = [run_episode(env, policy, seed + k, step_rewards if k == 0 else None) for k in range(episodes)]
+    return aggregate(runs)
+
+
+def evaluate_seeds(env: Any, policy: Any, seeds: list[int],
+                   on_episode: Callable[[int, dict[str, Any]], None] | None = None,
+                   ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """`evaluate` on the given episode seeds: the aggregate and each episode's metrics, with its `seed` and,
+    for a scenario family, what it drew (`episode_parameters`). `on_episode(seed, run)` after each episode."""
+    runs = []
+    for seed in seeds:
+        run = {"seed": int(seed), **run_episode(env, policy, int(seed))}
+        drawn = getattr(env, "episode_parameters", None)
+        if drawn:
+            run["episode_parameters"] = dict(drawn)
+        runs.append(run)
+        if on_episode is not None:
+            on_episode(int(seed), run)
+    return aggregate(runs), runs
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The evaluation's metrics over episodes' metrics (run_episode's): means, the largest cross-track error,
+    fractions; NaN where no episode has a value."""
+    episodes = len(runs)
     out: dict[str, Any] = {"episodes": episodes}
     if runs and "cross_track_mean_m" in runs[0]:
         for key in ("cross_track_mean_m", "cross_track_rms_m", "acquire_time_s", "laps", "within_tolerance_frac",

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from seaair.orchestrator.families import HELDOUT_SEED_MIN
 from seaair.orchestrator.trace import TraceWriter
 
 from .checkpoint import CheckpointError, load_tensors, save_policy, write_atomic
@@ -52,12 +53,23 @@ def _mean(stats: list[dict[str, float]], key: str) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
+def check_training_seeds(seed: int, episodes: int, eval_seed: int, eval_episodes: int) -> None:
+    """Training episodes (seed ... seed + episodes - 1) and its evaluations (eval_seed ...) stay below the
+    evaluation suites' held-out seeds (HELDOUT_SEED_MIN up): a policy is never trained on what it is judged by."""
+    for what, first, n in (("training", seed, episodes), ("evaluation during training", eval_seed, eval_episodes)):
+        if first < 0 or first + n > HELDOUT_SEED_MIN:
+            raise ValueError(f"{what} would use episode seeds {first} to {first + n - 1}: seeds from "
+                             f"{HELDOUT_SEED_MIN} up are held out for evaluation suites (seaair eval --suite); "
+                             f"choose a seed below {HELDOUT_SEED_MIN - n + 1}")
+
+
 def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path, seed: int, eval_every: int,
           eval_episodes: int, config: dict[str, Any], resume: bool = False, progress: bool = True,
           eval_seed: int = 10_000, on_episode: Callable[[int, Any], None] | None = None) -> TrainResult:
     """Train `learner` for `episodes` on envs from `make_env`; writes out/policy.pt, config.json,
     training_state.pt (for --resume), eval.json and out/training.mcap. `on_episode(episodes_done, learner)`,
     if given, is called after each episode (benchmarks evaluate there at chosen episodes)."""
+    check_training_seeds(seed, episodes, eval_seed, eval_episodes)
     torch.set_num_threads(1)  # small networks: threads cost more than they give, and results stay reproducible
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

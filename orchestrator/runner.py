@@ -169,8 +169,9 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
 
                 env.observers.append(record)
             recorder.scene(env.master.time, recorder.record(env.master.time))
+            drawn = getattr(env, "episode_parameters", None)  # a scenario family's draws for this episode
             trace.event(env.master.time, "start", f"{scenario.name} with policy {policy_spec}, seed {seed}",
-                        policy=policy_spec, seed=seed)
+                        policy=policy_spec, seed=seed, **({"episode_parameters": dict(drawn)} if drawn else {}))
             bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=f"{scenario.name} {policy_spec}")
             while env.agents:
                 actions = policy.act({a: obs[a] for a in env.agents}, infos)

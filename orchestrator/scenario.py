@@ -20,6 +20,9 @@ duration, seed and a mission block, validated and resolved into what the master 
     [mission]                             # read by orchestrator.envs
     kind = "isotherm"
 
+A `[fleet]` table (usvs, uavs, ships and a placement pattern) may take the place of `system`: the system of N
+USVs and M UAVs is generated and the vehicles placed round the eddy (orchestrator.fleet_scenario).
+
 A file may extend another (`extends = "rendezvous-paper"`, a shipped name or a path relative to the file):
 it is that scenario with this file's keys merged in, table by table and key by key (this file wins; its
 `name` is its own). Relative paths stay relative to the file that wrote them.
@@ -51,6 +54,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from .families import Distribution, draw_all, is_distribution, parse_distribution
 from .fmu import FmuInfo, describe, file_sha256
 from .master import ComponentSpec, Master
 from .roles import check_role, contract, role_of, role_unit
@@ -102,10 +106,18 @@ class Scenario:
     dropped: list[str] = field(default_factory=list)
     pins: dict[str, str] = field(default_factory=dict)  # component -> the sha256 its [components.X] table pins
     origins: dict[str, str] = field(default_factory=dict, repr=False)  # dotted key -> the file that wrote it
+    # a scenario family's distributions (orchestrator.families) by --set name: "eddy.a", "mission.launch_time";
+    # the parameters and mission above hold their draws for `seed`, and each episode draws anew
+    family: dict[str, Distribution] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
         return int(round(self.duration / self.step_size))
+
+    def draw(self, seed: int) -> dict[str, Any]:
+        """A family's values for episode `seed`, by --set name (parameters in their role's units); {} for a
+        scenario without distributions."""
+        return draw_all(self.family, seed)
 
     def component(self, name: str) -> ComponentSpec:
         for c in self.components:
@@ -180,6 +192,8 @@ class Scenario:
             ],
             "mission": self.mission,
             "trace": self.trace,
+            # only for a family, so that every other scenario's run ids stay as they were
+            **({"family": {k: d.table() for k, d in sorted(self.family.items())}} if self.family else {}),
         }
 
 
@@ -332,12 +346,17 @@ def _relative_to(raw: dict[str, Any], folder: Path) -> dict[str, Any]:
     return raw
 
 
-def _merged(base: Mapping[str, Any], child: Mapping[str, Any]) -> dict[str, Any]:
-    """`child` over `base`: where both have a table, the two merged key by key; otherwise the child's value."""
+VALUE_TABLES = ("parameters", "mission")  # tables whose values are values: a distribution table is one, not merged
+
+
+def _merged(base: Mapping[str, Any], child: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:
+    """`child` over `base`: where both have a table, the two merged key by key; otherwise the child's value.
+    A value of [parameters] or [mission] replaces the base's whole, be it a distribution table."""
     out = copy.deepcopy(dict(base))
     for key, value in child.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
+        leaf = depth == 1
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and not leaf:
+            out[key] = _merged(out[key], value, 1 if depth == 0 and key in VALUE_TABLES else 2)
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -347,11 +366,12 @@ def _note(origins: dict[str, str], raw: Mapping[str, Any], where: str, prefix: s
     """Record `where` as the file of each dotted key in `raw` (applied base first, so the last writer wins)."""
     for key, value in raw.items():
         dotted = f"{prefix}{key}"
-        if not isinstance(value, dict):  # a value replaces what a base had under it; tables merge
+        table = isinstance(value, dict) and prefix.rstrip(".") not in VALUE_TABLES  # a distribution is a value
+        if not table:  # a value replaces what a base had under it; tables merge
             for stale in [k for k in origins if k.startswith(dotted + ".")]:
                 del origins[stale]
         origins[dotted] = where
-        if isinstance(value, dict):
+        if table:
             _note(origins, value, where, dotted + ".")
 
 
@@ -409,7 +429,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Pat
             if name not in settable:
                 raise unknown_key_error(_where(path), "--set ", name, settable)
             raw[name] = value
-        elif head in ("mission", "trace"):
+        elif head in ("mission", "trace", "fleet"):
             _table(raw, head)[rest] = value
         elif head == "components":
             component, _, key = rest.partition(".")
@@ -452,6 +472,8 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     where = _Where(path, origins)
     hint = (f" (neither {where()} nor the scenarios it extends set it: {', '.join(map(str, bases))})"
             if bases else "")
+    if isinstance(raw.get("fleet"), dict):
+        raw = _with_fleet(raw, path, origins, bases, where, hint)
     spec = validate(raw, where(), origin=where, missing_hint=hint)
     base = path.parent if path else Path.cwd()
     system_path, system = _read_system(spec.system, base, where)
@@ -462,7 +484,10 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     probes = _probes_used(connections)
     _check_aliases(comps, infos, system, spec.parameters, probes, where, problems)
     _check_units(comps, infos, where, problems)
-    given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, where, problems)
+    family: dict[str, Distribution] = {}
+    given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, where, problems,
+                                family)
+    mission = _mission(spec.mission, spec.seed, where, family)
     connections, dropped = _check_roles(comps, infos, connections, probes, problems)
     problems.raise_any()
     for line in problems.assumed:
@@ -475,12 +500,46 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
                                       units=comps[n].units, given=given[n])
                     for n in infos],
         roles={n: comps[n].role for n in infos if comps[n].role}, duration=spec.duration,
-        start_time=spec.start_time, algorithm=spec.algorithm, mission=dict(spec.mission),
+        start_time=spec.start_time, algorithm=spec.algorithm, mission=mission,
         trace=spec.trace.model_dump(exclude_unset=True),  # as written: absent keys stay out of run hashes
         raw=raw, dropped=dropped,
         pins={n: t.sha256.lower() for n, t in spec.components.items() if t.sha256 is not None},
-        origins=dict(origins),
+        origins=dict(origins), family=family,
     )
+
+
+def _with_fleet(raw: dict[str, Any], path: Path | None, origins: Mapping[str, str], bases: list[Path], where: _Where,
+                hint: str) -> dict[str, Any]:
+    """A scenario with a [fleet] table: its system generated and its vehicles placed (orchestrator.fleet_scenario).
+    Of a [fleet] table and a system the one the more derived file wrote wins; one file may not write both."""
+    from .fleet_scenario import expand_fleet
+
+    if "system" in raw:
+        files = [_where(path), *map(str, bases)]
+
+        def rank(key: str) -> int:
+            return files.index(origins[key]) if origins.get(key) in files else 0
+
+        if rank("system") == rank("fleet"):
+            raise _err(where, "fleet", "either a [fleet] table or a system, not both in one file (the table generates "
+                                       "the system)", show_got=False)
+        if rank("system") < rank("fleet"):
+            return {k: v for k, v in raw.items() if k != "fleet"}
+    spec = validate({**raw, "system": "<fleet>"}, where(), origin=where, missing_hint=hint)
+    return expand_fleet({k: v for k, v in raw.items() if k != "system"}, spec.fleet, spec.seed, where)
+
+
+def _mission(table: Mapping[str, Any], seed: int, where: _Where, family: dict[str, Distribution]) -> dict[str, Any]:
+    """The [mission] table with each distribution drawn for `seed` (and added to `family`); the settings check
+    what the values and distributions may be (orchestrator.envs.settings)."""
+    out = {}
+    for key, value in table.items():
+        if is_distribution(value):
+            dist = parse_distribution(value, f"mission.{key}", where(f"mission.{key}"))
+            family[dist.key] = dist
+            value = dist.sample(seed)
+        out[key] = value
+    return out
 
 
 def _read_system(system_rel: str, base: Path, where: _Where) -> tuple[Path, System]:
@@ -605,11 +664,13 @@ def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
 
 def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_path: Path,
                 comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], where: _Where,
-                problems: _Problems) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+                problems: _Problems, family: dict[str, Distribution] | None = None,
+                ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
     """Each enabled component's parameters: the system's defaults, the scenario seed for every integer `seed`
     parameter, then the scenario's [parameters], each checked against the FMU's variable (every problem
-    listed in `problems`). Returned twice: as given (a role's variables in the role's units) and as the FMU
-    gets them (in its units)."""
+    listed in `problems`); a distribution is checked over its whole range, drawn for `seed` and added to
+    `family`. Returned twice: as given (a role's variables in the role's units) and as the FMU gets them (in
+    its units)."""
     given: dict[str, dict[str, Any]] = {n: {} for n in infos}
     params: dict[str, dict[str, Any]] = {n: {} for n in infos}
     for qn, value in system.parameters.items():
@@ -631,15 +692,41 @@ def _parameters(overrides: Mapping[str, Any], seed: int, system: System, system_
             problems.add(_err(where, key, f"a component of {system_path.name} ({', '.join(comps)})", show_got=False))
         elif cname in infos:  # a disabled component's parameters go with it
             fmu_name = comps[cname].aliases.get(var, var)
+
+            def to_fmu(x: Any, c: str = cname, v: str = var) -> Any:
+                return _to_fmu(infos[c], comps[c], v, x)
+
             try:
+                if is_distribution(value):
+                    dist = parse_distribution(value, qn, where(key), key)
+                    _check_distribution(infos[cname], fmu_name, var, dist, key, where, to_fmu, comps[cname].role)
+                    value = dist.sample(seed)
+                    if family is not None:
+                        family[qn] = dist
                 given[cname][var], params[cname][var] = _checked_parameter(
-                    infos[cname], fmu_name, var, value, key, where,
-                    lambda x, c=cname, v=var: _to_fmu(infos[c], comps[c], v, x), comps[cname].role)
+                    infos[cname], fmu_name, var, value, key, where, to_fmu, comps[cname].role)
             except ScenarioError as exc:
                 problems.add(exc)
             except UnitError:  # a unit of another quantity than the role's: the role contract lists it
                 pass
     return given, params
+
+
+def _check_distribution(info: FmuInfo, fmu_name: str, var: str, dist: Distribution, key: str, where: _Where,
+                        to_fmu: Any, role: str | None) -> None:
+    """Every value a distribution can draw fits the FMU's variable: its type, and its range at the ends."""
+    fmu_var = info.variables.get(fmu_name)
+    if fmu_var is not None and fmu_var.kind != "real" and dist.real:
+        article = "an" if fmu_var.kind[0] in "aeiou" else "a"
+        raise _err(where, key, f"{{ choice = [...] }} for {article} {fmu_var.kind} parameter (uniform and normal "
+                               "draw real numbers)", dist.table())
+    for edge in dist.support():
+        try:
+            _checked_parameter(info, fmu_name, var, edge, key, where, to_fmu, role)
+        except ScenarioError as exc:
+            reach = " (the farthest a normal draw goes; clip = [lo, hi] bounds it)" if (
+                dist.kind == "normal" and dist.clip is None) else ""
+            raise ScenarioError(f"{exc}, which {dist.table()} can draw{reach}") from None
 
 
 def _to_fmu(info: FmuInfo, comp: _Component, var: str, value: Any) -> Any:

@@ -152,6 +152,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .orchestrator.scenario import load_scenario
     from .runs import build
 
+    if args.suite is not None:
+        return _eval_suite(args)
+    if args.scenario is None:
+        raise ValueError("seaair eval: give a SCENARIO, or --suite NAME")
+    if args.policy is None:
+        raise ValueError("seaair eval: --policy is required (with --suite, a suite's variants may name theirs)")
+    args.episodes = 5 if args.episodes is None else args.episodes
+    args.seed = 10_000 if args.seed is None else args.seed
     scenario = load_scenario(args.scenario, scenario_overrides(args))
     env, policy = build(scenario, args.policy)
     try:
@@ -163,6 +171,26 @@ def cmd_eval(args: argparse.Namespace) -> int:
     else:
         print(f"{scenario.name}, policy {args.policy}, {args.episodes} episodes from seed {args.seed}:")
         print(format_metrics(result))
+    return 0
+
+
+def _eval_suite(args: argparse.Namespace) -> int:
+    import json
+
+    from .suites import format_suite, load_suite, run_suite
+
+    if args.scenario is not None:
+        raise ValueError(f"seaair eval: --suite evaluates the suite's scenarios: give no SCENARIO ({args.scenario!r})")
+    if args.seed is not None:
+        raise ValueError("seaair eval: --suite evaluates on the suite's held-out seeds: --seed does not apply "
+                         "(--episodes N takes the first N of them)")
+    suite = load_suite(args.suite)
+    result = run_suite(suite, args.policy, episodes=args.episodes, sets=scenario_overrides(args),
+                       progress=not args.quiet)
+    if args.json:
+        print(json.dumps(result, allow_nan=False))
+    else:
+        print(format_suite(result))
     return 0
 
 
@@ -268,6 +296,15 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_system(args: argparse.Namespace) -> int:
+    from .orchestrator.fleet_system import describe_fleet, write_fleet_system
+
+    done = write_fleet_system(args.output, args.usvs, args.uavs, args.ships, name=args.name, radius=args.radius,
+                              centre=args.centre, step_size=args.step_size, stop_time=args.stop_time)
+    print(describe_fleet(done))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .arguments import Parser, count, seconds, seed
 
@@ -333,15 +370,26 @@ def build_parser() -> argparse.ArgumentParser:
     _sets(p)
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("eval", help="evaluate a policy on a scenario (metrics from ground truth)",
+    p = sub.add_parser("eval", help="evaluate a policy on a scenario or a held-out suite (metrics from ground truth)",
                        description="Run a policy for some episodes and print aggregated metrics; --json prints one "
-                                   "JSON object (episodes, cross_track_mean_m, ... / success_rate, ...).")
-    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
-    p.add_argument("--policy", required=True, metavar="DIR_OR_NAME",
-                   help="contour, planner, random, or a trained policy folder / name in agents/pretrained/")
-    p.add_argument("--episodes", type=count(1), default=5, help="episodes (default 5)")
-    p.add_argument("--seed", type=seed, default=10_000, help="seed of the first episode (default 10000)")
+                                   "JSON object (episodes, cross_track_mean_m, ... / success_rate, ...). With --suite "
+                                   "NAME (scenarios/suites/NAME.toml, or a suite file): the policy and the suite's "
+                                   "baseline on every variant of the suite, on its held-out seeds, one table per "
+                                   "variant (--json: one object with every episode).")
+    p.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
+                   help="scenario name or .toml file (not with --suite)")
+    p.add_argument("--suite", metavar="NAME", default=None,
+                   help="a held-out evaluation suite: a shipped one (mission1-heldout, mission2-heldout, ...) or a "
+                        "suite .toml file")
+    p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
+                   help="contour, planner, random, or a trained policy folder / name in agents/pretrained/ "
+                        "(required, except with a --suite whose variants name their policies)")
+    p.add_argument("--episodes", type=count(1), default=None,
+                   help="episodes (default 5; with --suite: the first N of the suite's seeds, default all)")
+    p.add_argument("--seed", type=seed, default=None,
+                   help="seed of the first episode (default 10000; not with --suite)")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar (--suite)")
     _sets(p)
     swap_options(p)
     p.set_defaults(func=cmd_eval)
@@ -387,6 +435,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="FILE.ssp", default=None, help="the archive (default: NAME.ssp)")
     _sets(p)
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("system", help="write an SSP system of N USVs, M UAVs from K ships and one eddy",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="""\
+Write an SSP 1.0 system (.ssd, or a self-contained .ssp archive holding the FMUs) wired as the shipped
+rendezvous system, for any fleet size:
+  eddy                 Eddy (up to 8 probes) or Eddy128 (up to 128), n_probes = N + M: one probe a vehicle,
+                       and a step evaluates only those
+  usv_0 .. usv_{N-1}   usv_k.x, .y -> eddy.probe[k+1].x, .y; eddy.probe[k+1].u, .v -> usv_k.u_c, .v_c
+  uav_0 .. uav_{M-1}   uav_j.x, .y -> eddy.probe[N+j+1].x, .y
+Ships are not components: a mother ship is a UAV's home (its x0, y0, where it returns); UAV j flies from
+ship j mod K. Start values, bound on each component in the parameter set NAME: the eddy's centre at
+--centre; USV k on the circle of --radius around it at bearing 360 k/N deg, heading clockwise; ship i on
+the circle of 2 x radius at bearing 45 + 360 i/K deg, its UAVs heading for the centre (several fanned over
++-45 deg). The eddy's shape keeps the FMU's defaults: a scenario sets it (and may move anything else).
+
+  seaair system --usvs 10 --uavs 2 -o fleet.ssd && seaair simulate fleet.ssd -o fleet.csv
+  seaair system --usvs 24 --uavs 3 --ships 1 -o fleet.ssp   (ecos simulate --path fleet.ssp --parameterSet fleet)""")
+    p.add_argument("--usvs", type=count(1), required=True, metavar="N",
+                   help="USVs, 1 to 128 (with the UAVs, at most 128 vehicles: one eddy probe each)")
+    p.add_argument("--uavs", type=count(0), default=0, metavar="M", help="UAVs (default 0)")
+    p.add_argument("--ships", type=count(1), default=None, metavar="K",
+                   help="mother ships the UAVs fly from, 1 to M (default 1; none without UAVs)")
+    p.add_argument("--radius", type=float, default=30_000.0, metavar="R",
+                   help="radius [m] of the USVs' start circle; ships at twice it (default 30000)")
+    p.add_argument("--centre", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
+                   help="the eddy's centre [m] and of the start circles (default 0 0)")
+    p.add_argument("--step-size", type=seconds, default=1.0, metavar="H",
+                   help="step size [s] of the system's DefaultExperiment (default 1)")
+    p.add_argument("--stop-time", type=seconds, default=600.0, metavar="T",
+                   help="stop time [s] of the system's DefaultExperiment (default 600)")
+    p.add_argument("--name", default=None, help="system and parameter-set name (default: the file's stem)")
+    p.add_argument("-o", "--output", metavar="FILE.ssd|FILE.ssp", default="fleet.ssd",
+                   help="where to write it (default fleet.ssd); .ssd refers to the built FMUs where they are, "
+                        ".ssp holds them")
+    p.set_defaults(func=cmd_system)
 
     from .report_cli import register as register_report
 

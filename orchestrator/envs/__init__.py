@@ -1,4 +1,5 @@
-"""PettingZoo environments for the two missions, and a Gymnasium one for single-USV mission 1.
+"""PettingZoo environments for the two missions (mission 2 also for fleets: kind = "fleet"), and a Gymnasium
+one for single-USV mission 1.
 
     env = orchestrator.envs.make("isotherm-paper", observation="paper")   # mission settings as overrides
     obs, infos = env.reset(seed=1)
@@ -9,7 +10,7 @@ from typing import Any
 
 from ..scenario import Scenario, load_scenario
 from .isotherm import IsothermEnv
-from .settings import parse_settings
+from .settings import mission_family, parse_settings
 
 
 def _scenario(scenario: str | Scenario) -> Scenario:
@@ -17,14 +18,22 @@ def _scenario(scenario: str | Scenario) -> Scenario:
 
 
 def make(scenario: str | Scenario, render_mode: str | None = None, **overrides: Any):
-    """The PettingZoo ParallelEnv of the scenario's mission; keyword arguments override [mission] keys."""
+    """The PettingZoo ParallelEnv of the scenario's mission; keyword arguments override [mission] keys (a
+    distribution table among them is drawn per episode, as in a scenario file)."""
     sc = _scenario(scenario)
     settings = parse_settings(sc, overrides)
     if settings.kind == "isotherm":
-        return IsothermEnv(sc, settings, render_mode=render_mode)
-    from .rendezvous import RendezvousEnv
+        env = IsothermEnv(sc, settings, render_mode=render_mode)
+    elif settings.kind == "fleet":
+        from .fleet import FleetEnv
 
-    return RendezvousEnv(sc, settings, render_mode=render_mode)
+        env = FleetEnv(sc, settings, render_mode=render_mode)
+    else:
+        from .rendezvous import RendezvousEnv
+
+        env = RendezvousEnv(sc, settings, render_mode=render_mode)
+    env.mission_family = mission_family(sc, overrides)  # a setting given here is not drawn (a table here is)
+    return env
 
 
 def make_gym(scenario: str | Scenario, render_mode: str | None = None, **overrides: Any):

@@ -91,6 +91,10 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
         self.lookahead = settings.lookahead_m or 5.0 * settings.tolerance_m
         self.horizon = 10.0 * settings.control_period
 
+    def _redraw(self) -> None:
+        super()._redraw()
+        self.lookahead = self.settings.lookahead_m or 5.0 * self.settings.tolerance_m
+
     def _new_vehicle(self, **shared: Any) -> IsothermUsv:
         return IsothermUsv(**shared, metrics=TrackingMetrics(self.settings.tolerance_m, shared["direction"]))
 
@@ -133,7 +137,7 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
             obs[u] = self._observe(v, summary[u], st, truth)
             infos[u] = self._info(v, summary[u], st, truth)
             v.path.append((st["x"], st["y"]))
-        return obs, infos
+        return obs, self.note_episode(infos)
 
     def step(self, actions: dict[str, np.ndarray]):
         s = self.settings

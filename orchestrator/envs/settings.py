@@ -21,7 +21,8 @@ from ..scenario import Scenario, ScenarioError
 # settings a family cannot draw per episode, and why
 FIXED = {"kind": "it is the mission", "observation": "it shapes the observation space",
          "estimator": "it shapes the observation space", "control_period": "it is the decision period",
-         "sample_rate": "it sets the sensor sampling"}
+         "sample_rate": "it sets the sensor sampling", "k_usvs": "it shapes the observation space",
+         "k_uavs": "it shapes the observation space"}
 
 
 def _num(v: Any) -> bool:
@@ -58,7 +59,7 @@ def setting(default: Any, check: Callable[[Any], bool], expected: str) -> Any:
 
 @dataclass
 class CommonSettings:
-    kind: str = setting("isotherm", _choice("isotherm", "rendezvous"), '"isotherm" or "rendezvous"')
+    kind: str = setting("isotherm", _choice("isotherm", "rendezvous", "fleet"), '"isotherm", "rendezvous" or "fleet"')
     control_period: float = setting(1.0, _pos, "the decision period in seconds, a multiple of step_size")
     sample_rate: float = setting(10.0, _pos, "sensor samples per second (at most 1 / step_size)")
     T_target: Any = setting("start", _per_agent(_target),
@@ -125,7 +126,15 @@ class RendezvousSettings(CommonSettings):
     d_max: float = setting(5000.0, _pos, "radio range between the UAV and a USV in metres")
     link_rate: float = setting(2.0e6, _pos, "radio link rate in bit/s")
     data_volume: float = setting(50.0e6, _pos, "data volume each USV holds, in bytes")
-    launch_time: float = setting(3600.0, _nonneg, "when the UAV takes off, in seconds")
+    launch_time: float = setting(3600.0, _nonneg, "when the UAV takes off, in seconds (the earliest, when its "
+                                 "flight plan holds it: launch_hold_max)")
+    launch_hold_max: float = setting(86400.0, _nonneg,
+                                     "how long past launch_time the UAV's flight plan may hold its take-off, in "
+                                     "seconds (RendezvousEnv.hold_launch; 0: it takes off at launch_time)")
+    battery_reserve: Any = setting(0.1, lambda v: v is False or _nonneg(v),
+                                   "the UAV's battery reserve as a margin: it turns home, at best-range speed, once "
+                                   "the energy left is no more than the way home at best-range speed times 1 + the "
+                                   "margin plus the landing (0.1: 10 %); false: no reserve rule")
     d_scale: float = setting(50000.0, _pos, "distance scale of the observations in metres")
     speed_penalty: float = setting(0.1, _nonneg, "shaped reward: penalty per unit change of the UAV speed action")
     home_energy: bool = setting(True, lambda v: isinstance(v, bool),
@@ -139,6 +148,22 @@ class RendezvousSettings(CommonSettings):
                                        "the same distance takes at best-range speed, per battery capacity (0: none)")
     approach_weight: float = setting(10.0, _nonneg, "shaped reward: weight of the approach term, each unread USV's "
                                      "progress towards the UAV's course per d_scale (a potential; 0: none)")
+
+
+@dataclass
+class FleetSettings(RendezvousSettings):
+    """Mission 2 for fleets (orchestrator.envs.fleet): N USVs, M UAVs, one eddy; what differs from one UAV's."""
+
+    observation: str = setting("fleet", _choice("fleet"), '"fleet" (own state, the k nearest USVs and UAVs known '
+                               "from messages, mean-field summaries: a size independent of N and M)")
+    reward: str = setting("shaped", _choice("shaped"), '"shaped" (shared by all agents)')
+    launch_time: Any = setting(3600.0, _per_agent(_nonneg),
+                               "when a UAV takes off, in seconds: one time for all UAVs or one per UAV")
+    k_usvs: int = setting(4, _int_pos, "the observation's nearest unread USVs (known from messages), a count >= 1")
+    k_uavs: int = setting(2, _int_pos, "the observation's nearest UAVs (known from messages), a count >= 1")
+    separation_m: float = setting(200.0, _pos, "horizontal separation of two airborne UAVs below which they count "
+                                  "as a near miss, in metres")
+    near_miss_penalty: float = setting(5.0, _nonneg, "shaped reward: penalty per near miss of two UAVs")
 
 
 def _where(scenario: Scenario, key: str | None = None) -> str:
@@ -167,10 +192,12 @@ def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = Non
     family = mission_family(scenario, overrides)
     raw = {**scenario.mission, **(overrides or {}), **{k: d.sample(scenario.seed) for k, d in family.items()}}
     kind = raw.get("kind", "isotherm")
-    cls = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings}.get(kind) if isinstance(kind, str) else None
+    cls = ({"isotherm": IsothermSettings, "rendezvous": RendezvousSettings, "fleet": FleetSettings}.get(kind)
+           if isinstance(kind, str) else None)
     where = _where(scenario)
     if cls is None:
-        raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\" or \"rendezvous\", got {kind!r}")
+        raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\", \"rendezvous\" or \"fleet\", "
+                            f"got {kind!r}")
     known = {f.name: f for f in fields(cls)}
     for key, dist in family.items():
         _check_family(known, key, dist, _where(scenario, key))
