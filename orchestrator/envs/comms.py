@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..families import unit_draw
+
 # agent index, time [s], x, y [m], speed [cm/s], phase, state of charge [%], data left [%]
 REPORT = struct.Struct("<BIffHBBB")
 SOC_UNKNOWN = 255  # the charge byte of a vehicle whose FMU reports no state of charge
@@ -84,17 +86,6 @@ class BeidouSchedule:
         return out
 
 
-def _unit(*key: int) -> float:
-    """A uniform draw in [0, 1) fixed by integers (splitmix64 over the key): the same for the same key on
-    any machine, independent of the order in which draws are made."""
-    h = 0x9E3779B97F4A7C15
-    for k in key:
-        h = (h ^ (k & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
-        h = (h ^ (h >> 31)) * 0x94D049BB133111EB & 0xFFFFFFFFFFFFFFFF
-        h ^= h >> 29
-    return (h >> 11) / float(1 << 53)
-
-
 class BeidouNetwork:
     """BeiDou short messages between the agents, sent point to point: each message to one receiver is lost
     with probability `loss` and arrives `delay` seconds after it was sent. Which messages are lost is fixed
@@ -109,7 +100,7 @@ class BeidouNetwork:
 
     def send(self, t: float, sender: int, receiver: int, report: Report) -> None:
         self.messages += 1
-        if self.loss > 0.0 and _unit(self.seed, sender, receiver, int(round(t * 1000.0))) < self.loss:
+        if self.loss > 0.0 and unit_draw(self.seed, f"beidou/{sender}/{receiver}/{t!r}") < self.loss:
             self.lost += 1
             return
         self._in_flight.append((t + self.delay, receiver, sender, report))
