@@ -2,7 +2,9 @@
 
 The keys are an interface (`seaair eval --json`): `episodes` and, for mission 1, `cross_track_mean_m`,
 `cross_track_rms_m`, `cross_track_max_m`, `acquire_time_s`, `laps`; for mission 2 `success_rate`,
-`usvs_read_mean`, `uav_energy_wh_mean`, `uav_distance_km_mean`. More keys may follow them.
+`usvs_read_mean`, `uav_energy_wh_mean`, `uav_distance_km_mean` (and for the fleet mission `fraction_read_mean`,
+`fraction_read_min`, `all_read_rate`, `usvs_read_per_wh_mean`, `time_to_read_all_s_mean`, `uav_near_misses_mean`,
+`uavs_battery_empty_mean`). More keys may follow them.
 """
 from __future__ import annotations
 
@@ -100,5 +102,18 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         out["uav_distance_km_mean"] = _agg([r["uav_distance_km"] for r in runs])
         out["uav_energy_left_wh_mean"] = _agg([r["uav_energy_left_wh"] for r in runs])
         out["mission_time_s_mean"] = _agg([r["mission_time_s"] for r in runs])
+        if "uav_distance_ratio" in runs[0]:  # against the link-aware lower bounds (orchestrator.envs.bounds)
+            out["uav_distance_ratio_mean"] = _agg([r["uav_distance_ratio"] for r in runs])
+            out["uav_energy_ratio_mean"] = _agg([r.get("uav_energy_ratio") for r in runs])
+            out["uav_battery_empty_rate"] = float(np.mean([bool(r.get("uav_battery_empty")) for r in runs]))
+            out["uav_reserve_return_rate"] = float(np.mean([bool(r.get("uav_reserve_return")) for r in runs]))
+        if "fraction_read" in runs[0]:  # the fleet mission (orchestrator.envs.fleet)
+            out["fraction_read_mean"] = _agg([r["fraction_read"] for r in runs])
+            out["fraction_read_min"] = -_agg([-r["fraction_read"] for r in runs], "max")
+            out["all_read_rate"] = float(np.mean([r["usvs_read"] == r["usvs"] for r in runs]))
+            out["usvs_read_per_wh_mean"] = _agg([r["usvs_read_per_wh"] for r in runs])
+            out["time_to_read_all_s_mean"] = _agg([r["time_to_read_all_s"] for r in runs])
+            out["uav_near_misses_mean"] = _agg([r["uav_near_misses"] for r in runs])
+            out["uavs_battery_empty_mean"] = _agg([r["uavs_battery_empty"] for r in runs])
     out["return_mean"] = _agg([r["return"] for r in runs])
     return out

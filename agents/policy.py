@@ -4,8 +4,13 @@ A policy sees what a PettingZoo env hands out - observations and infos per agent
 action per live agent. `reset(env)` is called at the start of each episode, so a policy may read what is
 known before the mission (e.g. the rendezvous plan); it never steps or changes the env.
 
-A policy spec is a built-in controller (`contour`, `planner`, `random`) or a trained policy: a folder or
-the name of a shipped one in agents/pretrained/.
+A policy spec is a built-in controller (`contour`, `planner`, `planner-offset`, `random`) or a trained policy: a
+folder or the name of a shipped one in agents/pretrained/. `planner-offset` is the planner plus the constant
+speed offsets that do best on training seeds (agents/baselines/offset.py); `planner-offset:USV,UAV` gives them.
+In the fleet mission (kind "fleet") `planner` and `fleet-planner` are the fleet planner
+(agents/baselines/fleet_planner.py) and `contour` its contour headings with nominal speeds.
+The schedule planner also holds the UAV's take-off (RendezvousEnv.hold_launch) when the USVs need the time:
+the one thing a policy sets beyond its actions, the UAV's own flight plan.
 """
 from __future__ import annotations
 
@@ -20,8 +25,10 @@ from seaair.orchestrator.envs.isotherm import IsothermEnv
 
 from .checkpoint import PRETRAINED, CheckpointError, load_policy_files, policy_folder, pretrained_names, read_config
 
-BUILTIN = ("contour", "planner", "random")
-MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous"}
+BUILTIN = ("contour", "planner", "planner-offset", "random", "fleet-planner")
+FLEET_BUILTIN = ("contour", "planner", "random", "fleet-planner")  # built-ins that act in the fleet mission
+MISSION2_ONLY = ("planner", "planner-offset")
+MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous", "shared": "rendezvous"}
 
 __all__ = ["BUILTIN", "PRETRAINED", "Policy", "PolicyInfo", "RandomPolicy", "load_policy", "policy_env_overrides",
            "policy_info"]
@@ -70,14 +77,24 @@ class PolicyInfo:
 
 def policy_info(spec: str) -> PolicyInfo:
     """Describe a policy spec; an unknown one is refused with the list of what exists."""
-    if spec in BUILTIN:
-        return PolicyInfo(spec, ("rendezvous",) if spec == "planner" else ("isotherm", "rendezvous"))
+    if spec in BUILTIN or spec.startswith("planner-offset:"):
+        if spec.startswith("planner-offset:"):
+            from .baselines.offset import parse_spec
+
+            parse_spec(spec)  # refused here if malformed
+        mission2 = spec in MISSION2_ONLY or spec.startswith("planner-offset:")
+        missions = ("rendezvous",) if mission2 else ("isotherm", "rendezvous")
+        if spec in FLEET_BUILTIN:  # (fleet-planner: the fleet mission's planner, also `planner` on a fleet)
+            missions = ("fleet",) if spec == "fleet-planner" else (*missions, "fleet")
+        return PolicyInfo(spec, missions)
     folder = policy_folder(spec)
     if folder is None:
         raise ValueError(f"unknown policy {spec!r}: not {', '.join(BUILTIN)}, not a folder, and not a "
                          f"pretrained policy ({', '.join(pretrained_names()) or 'none shipped'})")
     config = read_config(folder)
-    return PolicyInfo(spec, (MISSION_OF_ALGO[config["algo"]],), _trained_env(config), folder, config)
+    # a shared-actor policy acts in the mission kind it was trained in (rendezvous, fleet), whatever the fleet
+    mission = config.get("mission") if config["algo"] == "shared" else None
+    return PolicyInfo(spec, (mission or MISSION_OF_ALGO[config["algo"]],), _trained_env(config), folder, config)
 
 
 def _trained_env(config: dict[str, Any]) -> dict[str, Any]:
@@ -98,6 +115,13 @@ def load_policy(spec: str, env: Any) -> Policy:
     from .hybrid import HybridPolicy, NominalSpeed
 
     mission1 = isinstance(env, IsothermEnv)
+    if spec in FLEET_BUILTIN and spec != "random" and _fleet(env):
+        from .baselines.fleet_planner import fleet_policy
+
+        return fleet_policy(spec)
+    if spec == "fleet-planner":
+        raise ValueError("--policy fleet-planner is the fleet mission's planner (mission kind \"fleet\"); for "
+                         "mission 2 with one UAV use planner")
     if spec == "random":
         return RandomPolicy(env.scenario.seed)
     if spec == "contour":
@@ -108,8 +132,24 @@ def load_policy(spec: str, env: Any) -> Policy:
         from .baselines.planner import SchedulePlanner
 
         return HybridPolicy(ContourTracker(), SchedulePlanner())
+    if spec == "planner-offset" or spec.startswith("planner-offset:"):
+        if mission1:
+            raise ValueError(f"--policy {spec} is a mission-2 baseline (the schedule planner plus speed offsets)")
+        from .baselines.offset import OffsetSpeeds, fit_offsets, parse_spec
+
+        def policy_for(usv: float, uav: float) -> HybridPolicy:
+            return HybridPolicy(ContourTracker(), OffsetSpeeds(usv, uav))
+
+        offsets = parse_spec(spec) or fit_offsets(env, policy_for)
+        return policy_for(*offsets)
     info = policy_info(spec)
     return load_trained_policy(info.folder, env)
+
+
+def _fleet(env: Any) -> bool:
+    from seaair.orchestrator.envs.fleet import FleetEnv
+
+    return isinstance(env, FleetEnv)
 
 
 def load_trained_policy(folder: Path, env: Any) -> Policy:
@@ -120,6 +160,10 @@ def load_trained_policy(folder: Path, env: Any) -> Policy:
     state, config = load_policy_files(folder)
     if config["algo"] == "ddpg":
         return DDPGPolicy.from_checkpoint(state, config, folder)
+    if config["algo"] == "shared":
+        from .shared import SharedPolicy
+
+        return SharedPolicy.from_checkpoint(state, config, env, folder)  # any number of agents of each role
     if env is None:
         raise CheckpointError(f"{folder}: a MADDPG policy is loaded for the env it acts in")
     return MADDPGPolicy.from_checkpoint(state, config, env, folder)

@@ -47,7 +47,7 @@ MISSION1 = ("isotherm-paper", "isotherm-eddy")
 MISSION2 = ("rendezvous-paper", "rendezvous-eddy")
 M1_KEYS = ("cross_track_mean_m", "cross_track_rms_m", "cross_track_max_m", "acquire_time_s", "laps",
            "within_tolerance_frac", "energy_wh")
-M2_KEYS = ("uav_energy_wh", "uav_distance_km", "uav_distance_ratio", "mission_time_s")
+M2_KEYS = ("uav_energy_wh", "uav_distance_km", "uav_distance_ratio", "uav_energy_ratio", "mission_time_s")
 NOISE_OFF = {"eddy.noise_std": 0.0}
 CHUNK = 5  # seeds per task: one env per task, reset between seeds
 
@@ -169,8 +169,9 @@ def main() -> None:
             "deterministic": "noise-free episodes do not depend on the seed (start_jitter_m = 0)",
             "mission1": "per episode, each metric is the mean over the scenario's USVs (cross-track after "
                         "acquisition, from ground truth)",
-            "mission2": "success: every USV read and the UAV landed, in one round trip; uav_distance_ratio: "
-                        "distance flown over the scenario's lower bound",
+            "mission2": "success: every USV read and the UAV landed, in one round trip; uav_distance_ratio, "
+                        "uav_energy_ratio: distance flown and energy used over the episode's link-aware lower "
+                        "bounds (orchestrator.envs.bounds)",
         },
     }
     for key, c in by_key.items():

@@ -515,7 +515,7 @@ def uav_page(run: RunData, banner: str | None) -> Figure:
     colors = _colors(run)
     reads = run.read_times()
     for ax in axes:
-        labels = _event_lines(ax, run, ("launched", "turned_back", "landed", "battery_empty"), ts)
+        labels = _event_lines(ax, run, ("launched", "turned_back", "reserve_return", "landed", "battery_empty"), ts)
         for usv, t_read in reads.items():
             ax.axvline(t_read / ts, color=colors.get(usv, "0.3"), lw=1.2, ls="-", alpha=0.8)
     labels += [Label(t_read / ts, f"{usv} read", colors.get(usv, "0.3")) for usv, t_read in reads.items()]

@@ -113,6 +113,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.algo == "ddpg":
         from .agents.ddpg import DDPGLearner as Learner
         from .agents.ddpg import preset
+    elif args.algo == "shared":
+        from .agents.shared import SharedLearner as Learner
+        from .agents.shared import preset
     else:
         from .agents.maddpg import MADDPGLearner as Learner
         from .agents.maddpg import preset
@@ -120,8 +123,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.episodes is not None:
         changes["episodes"] = args.episodes
     if args.heading is not None:
-        if args.algo != "maddpg":
-            raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg")
+        if args.algo not in ("maddpg", "shared"):
+            raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg or shared")
         changes["heading"] = args.heading
     config = preset(args.preset, **changes)
     # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
@@ -340,7 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
                    help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
-                        "headings by contour), random, or a trained policy folder or name in agents/pretrained/; "
+                        "headings by contour), planner-offset (the planner plus its best constant speed offsets), "
+                        "random, or a trained policy folder or name in agents/pretrained/; "
                         "without it the FMUs run with inputs at their start values")
     p.add_argument("--in-process", action="store_true",
                    help="run the FMUs in this process (for a debugger); by default they run in a child process, so "
@@ -350,12 +354,14 @@ def build_parser() -> argparse.ArgumentParser:
     swap_options(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("train", help="train DDPG (mission 1) or MADDPG (mission 2) on a scenario",
+    p = sub.add_parser("train", help="train DDPG (mission 1), MADDPG or shared actors (mission 2) on a scenario",
                        description="Train a controller with a progress bar, periodic evaluation, checkpoints "
                                    "(OUT/policy.pt + config.json, loadable with weights_only=True), --resume, and a "
                                    "training trace (OUT/training.mcap: per-episode return, length, losses, Q values).")
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml file")
-    p.add_argument("--algo", choices=("ddpg", "maddpg"), required=True, help="ddpg for mission 1, maddpg for mission 2")
+    p.add_argument("--algo", choices=("ddpg", "maddpg", "shared"), required=True,
+                   help="ddpg for mission 1, maddpg for mission 2; shared for mission 2 at any fleet size (one actor "
+                        "per role, mean-field critics: agents/shared.py)")
     p.add_argument("--episodes", type=count(1), default=None, help="training episodes (default: the preset's)")
     p.add_argument("--seed", type=seed, default=0, help="seed of networks, exploration and episodes (default 0)")
     p.add_argument("--preset", choices=("default", "paper", "scratch"), default="default",
@@ -363,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
                         "scratch (maddpg) = the tuned settings with MADDPG alone setting the speeds")
     p.add_argument("--heading", default=None, metavar="POLICY",
-                   help="maddpg: each USV's heading controller (contour or a DDPG policy; default contour)")
+                   help="maddpg, shared: each USV's heading controller (contour or a DDPG policy; default contour; "
+                        "shared also takes none: the actor sets the whole action)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from OUT/training_state.pt")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -382,7 +389,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a held-out evaluation suite: a shipped one (mission1-heldout, mission2-heldout, ...) or a "
                         "suite .toml file")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
-                   help="contour, planner, random, or a trained policy folder / name in agents/pretrained/ "
+                   help="contour, planner, planner-offset (the planner plus the constant speed offsets best on "
+                        "training seeds 0-4; planner-offset:USV,UAV gives them), random, or a trained policy "
+                        "folder / name in agents/pretrained/ "
                         "(required, except with a --suite whose variants name their policies)")
     p.add_argument("--episodes", type=count(1), default=None,
                    help="episodes (default 5; with --suite: the first N of the suite's seeds, default all)")

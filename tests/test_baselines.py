@@ -5,7 +5,9 @@ forces it; and its isotherm model's geometry against hand computations.
 
 Bounds are measured ones with margin (bench/baselines.py over 16 seeds: mean cross-track 3.3 m with
 noise, worst seed 3.8 m, acquired within 36 s, >= 1.19 laps; 0.64 m noise-free; the planner's flights
-23.5-27.2 km over 50 seeds)."""
+23.5-27.2 km over 50 seeds). The planner also holds the UAV's take-off when the USVs need the time (an
+early launch) and reads every USV with a 2 km radio, within 15 % of the link-aware lower bound; the
+"planner + best constant offset" baseline adds speed-action offsets fitted on training seeds."""
 from __future__ import annotations
 
 import math
@@ -97,11 +99,92 @@ def test_planner_flies_at_best_range_speed_when_the_windows_allow():
 
 
 def test_planner_slows_the_uav_when_a_window_forces_it():
-    # usv_0 cannot cover its 28 km to the course by the best-range pass at 1.8 m/s: the UAV must pass later
-    env = make(load_scenario("rendezvous-paper", {"usv_0.U_max": 1.8}))
+    # usv_0 cannot cover its 28 km to the course by the best-range pass at 1.8 m/s: the UAV must pass later,
+    # and with its take-off fixed (no hold) it can only fly slower
+    env = make(load_scenario("rendezvous-paper", {"usv_0.U_max": 1.8}), launch_hold_max=0.0)
     planner, _ = _plan_speed(env)
     env.close()
-    assert planner.V_plan < 19.0
+    assert planner.V_plan < 19.0 and planner.t_launch == env.settings.launch_time
+
+
+def test_planner_holds_the_take_off_when_the_usvs_need_the_time():
+    # the same slow USV with the take-off free to wait: the UAV stays on deck and then flies at best range
+    env = make(load_scenario("rendezvous-paper", {"usv_0.U_max": 1.8}))
+    planner, _ = _plan_speed(env)
+    assert planner.V_plan == pytest.approx(planner.V_star)
+    assert env.aircraft.launch_at == planner.t_launch > env.settings.launch_time + 1800.0
+    assert env.aircraft.launch_at <= env.settings.launch_time + env.settings.launch_hold_max
+    env.close()
+
+
+@pytest.mark.parametrize("scenario,mission", [
+    ("rendezvous-paper", {"launch_time": 7200.0}),   # 2 h: every speed schedule of the UAV alone flies 200 km
+    ("rendezvous-paper", {"launch_time": 9000.0}),
+    ("rendezvous-paper", {"d_max": 2000.0}),         # a read takes 2.4 km even at V_min: 4.8 km of radio circle
+    ("rendezvous-eddy", {"launch_time": 0.0}),       # no report from anyone yet at take-off time
+    ("rendezvous-eddy", {"d_max": 2000.0}),
+])
+def test_planner_reads_every_usv_on_early_launches_and_short_radios(scenario, mission):
+    env = make(load_scenario(scenario), **mission)
+    policy = load_policy("planner", env)
+    for seed in (10_003, 10_004):  # (seeds where the planner of before missed a USV with the 2 km radio)
+        m = run_episode(env, policy, seed)
+        assert m["success"] and not m["uav_battery_empty"] and not m["uav_reserve_return"], m
+        assert m["uav_distance_lower_bound_km"] <= m["uav_distance_km"] <= 1.15 * m["uav_distance_lower_bound_km"], m
+        assert m["uav_energy_lower_bound_wh"] <= m["uav_energy_wh"] <= 1.2 * m["uav_energy_lower_bound_wh"], m
+    env.close()
+
+
+# ---- mission 2: planner + the best constant offset -----------------------------------------------------
+
+
+def test_planner_offset_adds_its_offsets_to_the_planners_speed_actions():
+    from seaair.agents.baselines.offset import OffsetSpeeds, parse_spec
+
+    assert parse_spec("planner-offset") is None
+    assert parse_spec("planner-offset:0.25,-0.1") == (0.25, -0.1)
+    for bad in ("planner-offset:0.25", "planner-offset:a,b", "planner-offset:2,0"):
+        with pytest.raises(ValueError, match="planner-offset"):
+            parse_spec(bad)
+    env = make(load_scenario("rendezvous-paper", {"duration": 1800.0}))
+    obs, infos = env.reset(seed=1)
+    base, shifted = SchedulePlanner(), OffsetSpeeds(0.25, -0.5, SchedulePlanner())
+    base.reset(env)
+    shifted.reset(env)
+    live = {a: obs[a] for a in env.agents}
+    a0, a1 = base.act(live, infos), shifted.act(live, infos)
+    for a in env.agents:
+        want = np.clip(a0[a] + (-0.5 if a == env.uav else 0.25), -1.0, 1.0)
+        assert a1[a] == pytest.approx(want) and a1[a].dtype == np.float32
+    policy = load_policy("planner-offset:0.25,-0.5", env)
+    assert (policy.speed.usv_offset, policy.speed.uav_offset) == (0.25, -0.5)
+    env.close()
+    with pytest.raises(ValueError, match="mission-2"):
+        load_policy("planner-offset:0,0", make(load_scenario("isotherm-paper")))
+
+
+def test_planner_offset_is_fitted_on_training_seeds():
+    from seaair.agents.baselines import offset
+    from seaair.agents.baselines.contour import ContourTracker
+    from seaair.agents.hybrid import HybridPolicy
+
+    env = make(load_scenario("rendezvous-paper"))
+    tried = []
+
+    def policy_for(usv, uav):
+        tried.append((usv, uav))
+        return HybridPolicy(ContourTracker(), offset.OffsetSpeeds(usv, uav))
+
+    best = offset.fit_offsets(env, policy_for, grid=(0.0, 0.25), seeds=(1,))
+    assert best in tried and set(tried) <= {(0.0, 0.0), (0.0, 0.25), (0.25, 0.0), (0.25, 0.25)}
+    # each pair tried scored once, on the training seed; the best of them is the one returned (and cached)
+    scores = {p: run_episode(env, HybridPolicy(ContourTracker(), offset.OffsetSpeeds(*p)), 1) for p in set(tried)}
+    score = {p: m["uav_energy_wh"] + 1000.0 * (not m["success"]) for p, m in scores.items()}
+    assert score[best] == min(score.values())
+    n = len(tried)
+    assert offset.fit_offsets(env, policy_for, grid=(0.0, 0.25), seeds=(1,)) == best and len(tried) == n
+    assert min(offset.FIT_SEEDS) >= 0 and max(offset.FIT_SEEDS) < 10_000  # far below the evaluation seeds
+    env.close()
 
 
 def test_planner_usv_speeds_stay_within_limits_and_return_only_live_agents():

@@ -84,6 +84,28 @@ def test_scenario_variants_with_random_actions(settings):
     compare(lambda: make("rendezvous-eddy", **settings), lambda env: random_actions(5), decisions=60)
 
 
+@pytest.mark.parametrize("policy,params,settings,event", [
+    ("planner", {}, {"launch_time": 7200.0}, "launch_held"),  # the planner holds the take-off
+    ("contour", {"uav_0.E_bat": 200.0}, {"launch_time": 600.0, "launch_hold_max": 0.0}, "reserve_return"),
+])
+def test_a_held_take_off_and_the_battery_reserve_see_the_episode_of_single_steps(policy, params, settings, event):
+    sc = load_scenario("rendezvous-paper", params)
+    policies = {}
+
+    def make_env():
+        env, policies["p"] = build(sc, policy, **settings)
+        return env
+
+    def act_for(env):
+        p = policies["p"]
+        p.reset(env)
+        return lambda env, obs, infos: p.act({a: obs[a] for a in env.agents}, infos)
+
+    out = compare(make_env, act_for, decisions=10_000, seed=2)
+    events = {e[1] for chunk in out[2::2] for e in pickle.loads(chunk)}
+    assert {event, "landed"} <= events
+
+
 def test_isotherm_paper_and_the_python_loop(monkeypatch):
     compare(lambda: make("isotherm-paper"), lambda env: random_actions(1), decisions=150)
     monkeypatch.setenv("SEAAIR_NATIVE_LOOP", "0")

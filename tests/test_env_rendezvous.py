@@ -346,3 +346,159 @@ def test_beidou_schedule_staggers_the_agents():
     sends = {k: [t for t in range(0, 1800) if s.due(k, t - 1 if t else -1.0, float(t))] for k in range(4)}
     assert sends == {0: [0, 600, 1200], 1: [150, 750, 1350], 2: [300, 900, 1500], 3: [450, 1050, 1650]}
     assert not s.due(3, 0.0, 449.0) and s.due(3, 0.0, 450.0) and not s.due(3, 450.0, 1049.0)
+
+
+# ---- link-aware lower bounds (orchestrator.envs.bounds) ---------------------------------------------
+
+
+def _still_usv_bounds(link_time: float, s0: float = 30_000.0, d_max: float = 5000.0, **kw):
+    """One USV still on the course at along-course s0, a UAV of the default model with home at the start."""
+    from seaair.orchestrator.envs.bounds import Aircraft, Course, Track, flight_bounds
+
+    ac = Aircraft(V_min=12.0, V_max=28.0, a_max=1.0, mass=15.0, eta=0.7, c1=0.01125, c2=1800.0, E_vtol=20.0,
+                  E_bat=kw.pop("E_bat", 600.0))
+    course = Course((0.0, 0.0), 0.0, 100_000.0, (0.0, 0.0))
+    t = np.arange(0.0, 20_000.0, 1.0)
+    track = Track(t, np.full(t.size, s0), np.zeros(t.size), 2.5 + 5.0)
+    return flight_bounds({"usv_0": track}, course=course, aircraft=ac, d_max=d_max, link_time=link_time,
+                         t_out_earliest=kw.pop("t_out", 60.0), t_out_latest=kw.pop("t_out_latest", 1e9),
+                         reserve=kw.pop("reserve", 0.1)), ac
+
+
+def test_the_bound_of_a_still_usv_is_reaching_its_radio_circle_and_reading_at_v_min():
+    b, ac = _still_usv_bounds(200.0)
+    # the UAV enters the radio circle 5 km short of the USV (widened by the USV's reach in half a step) and
+    # must fly 200 s at >= 12 m/s inside it: 2 (25 km - 3.75 m + 2.4 km) out and back
+    assert b.distance_m == pytest.approx(2 * (25_000.0 - 3.75 + 2400.0))
+    assert b.turn_m == pytest.approx(25_000.0 - 3.75 + 2400.0)
+    assert b.energy_wh == pytest.approx(40.0 + ac.wh_per_m * b.distance_m)
+    assert ac.wh_per_m == pytest.approx(2.5e-3)  # 2.5 Wh/km at best range
+
+
+def test_the_bounds_grow_with_the_link_time():
+    bounds = [_still_usv_bounds(L)[0] for L in (0.0, 100.0, 200.0, 400.0, 800.0)]
+    dist, energy = [b.distance_m for b in bounds], [b.energy_wh for b in bounds]
+    assert all(a < b for a, b in zip(dist, dist[1:])) and all(a < b for a, b in zip(energy, energy[1:]))
+    assert dist[3] - dist[2] == pytest.approx(2 * 12.0 * 200.0)
+
+
+def test_the_bound_counts_the_launch_when_the_take_off_cannot_wait():
+    # taken off at 60 s at the latest and never slower than V_min, the UAV is past the USV's circle before
+    # 2000 s; a USV that only arrives there then (its track starts at 2000 s) cannot be read on the way out
+    from seaair.orchestrator.envs.bounds import Aircraft, Course, Track, flight_bounds
+
+    ac = Aircraft(12.0, 28.0, 1.0, 15.0, 0.7, 0.01125, 1800.0, 20.0, 600.0)
+    course = Course((0.0, 0.0), 0.0, 100_000.0, (0.0, 0.0))
+    t = np.arange(2000.0, 9000.0, 1.0)
+    track = Track(t, np.full(t.size, 10_000.0), np.zeros(t.size), 7.5)
+    fixed = flight_bounds({"u": track}, course=course, aircraft=ac, d_max=5000.0, link_time=200.0,
+                          t_out_earliest=60.0, t_out_latest=60.0, reserve=0.1)
+    held = flight_bounds({"u": track}, course=course, aircraft=ac, d_max=5000.0, link_time=200.0,
+                         t_out_earliest=60.0, t_out_latest=1e9, reserve=0.1)
+    assert held.distance_m == pytest.approx(2 * (5000.0 - 3.75 + 2400.0))
+    assert fixed.releases_m["u"] is None and fixed.distance_m > 4 * held.distance_m  # on to the reserve's turn
+    assert flight_bounds({"u": track}, course=course, aircraft=ac, d_max=5000.0, link_time=200.0,
+                         t_out_earliest=60.0, t_out_latest=60.0, reserve=None).distance_m == pytest.approx(200_000.0)
+
+
+@pytest.mark.parametrize("scenario,mission", [("rendezvous-paper", {}), ("rendezvous-paper", {"d_max": 2000.0}),
+                                              ("rendezvous-paper", {"launch_time": 7200.0}),
+                                              ("rendezvous-eddy", {}), ("rendezvous-eddy", {"d_max": 3000.0})])
+def test_the_bounds_are_below_what_the_planner_flies(scenario, mission):
+    from seaair.agents.evaluate import run_episode
+    from seaair.agents.policy import load_policy
+
+    env = make(load_scenario(scenario), **mission)
+    policy = load_policy("planner", env)
+    for seed in (1, 2, 3):
+        m = run_episode(env, policy, seed)
+        assert m["success"], m
+        assert 0 < m["uav_distance_lower_bound_km"] <= m["uav_distance_km"], m
+        assert 0 < m["uav_energy_lower_bound_wh"] <= m["uav_energy_wh"], m
+        assert m["uav_distance_ratio"] == pytest.approx(m["uav_distance_km"] / m["uav_distance_lower_bound_km"])
+        assert m["uav_energy_ratio"] == pytest.approx(m["uav_energy_wh"] / m["uav_energy_lower_bound_wh"])
+        # the radio's link time and one link at a time: at least 2 x V_min x link_time more than the
+        # distance from where the last USV's radio circle begins (what the bound of before counted)
+        assert m["uav_distance_lower_bound_km"] > 2 * 12.0 * 200.0 / 1000.0
+    env.close()
+
+
+def test_metrics_without_a_value_are_none_not_nan():
+    env = rdv(3600.0)  # the UAV never takes off: nothing read, no ratio to speak of
+    env.reset(seed=0)
+    while env.agents:
+        _, _, _, _, infos = env.step(scripted(0, list(env.agents)))
+    m = infos[UAV]["episode_metrics"]
+
+    def floats(x):
+        if isinstance(x, dict):
+            return [v for y in x.values() for v in floats(y)]
+        return [x] if isinstance(x, float) else []
+
+    assert all(math.isfinite(v) for v in floats(m)), m
+    assert m["read_times_s"] == dict.fromkeys(USVS) and m["uav_launch_time_s"] is None
+    assert m["uav_distance_ratio"] == 0.0 or m["uav_distance_ratio"] is None
+    env.close()
+
+
+# ---- the UAV's flight plan and battery reserve ------------------------------------------------------
+
+
+def test_hold_launch_is_clamped_to_the_missions_window_and_ends_at_take_off():
+    env = rdv(7200.0, launch_time=600.0, launch_hold_max=1200.0)
+    env.reset(seed=0)
+    assert env.hold_launch(100.0) == 600.0  # not before launch_time
+    assert env.hold_launch(5000.0) == 1800.0  # not past launch_time + launch_hold_max
+    assert [e[1] for e in env.pop_events()] == ["launch_held"]
+    assert env.hold_launch(1500.0) == 1500.0
+    while env.uav_state()["phase"] == 0:
+        env.step(scripted(0, list(env.agents)))
+    events = env.pop_events()
+    launched = next(t for t, name, *_ in events if name == "launched")
+    assert 1500.0 < launched <= 1502.0  # the launch command at the step reaching 1500 s, the phase at the next
+    assert env.hold_launch(6000.0) == 1500.0  # once launched, its launch time stays
+    env.close()
+    fixed = rdv(3600.0, launch_time=600.0, launch_hold_max=0.0)
+    fixed.reset(seed=0)
+    assert fixed.hold_launch(5000.0) == 600.0
+    fixed.close()
+
+
+@pytest.mark.parametrize("policy", ["planner", "contour"])
+def test_the_battery_reserve_brings_the_uav_home(policy):
+    """300 Wh and an early take-off that cannot wait: both controllers would fly to range_out and on until the
+    battery is empty; the reserve turns the UAV home with a USV unread, and it lands."""
+    from seaair.agents.evaluate import run_episode
+    from seaair.agents.policy import load_policy
+
+    sc = load_scenario("rendezvous-paper", {"uav_0.E_bat": 300.0})
+    env = make(sc, launch_time=7200.0, launch_hold_max=0.0)
+    acting = load_policy(policy, env)
+    for seed in (1, 2, 3):
+        m = run_episode(env, acting, seed)
+        events = [e for e in env.pop_events() if e[1] == "reserve_return"]
+        assert m["uav_landed"] and not m["uav_battery_empty"] and m["uav_reserve_return"], m
+        assert len(events) == 1 and events[0][3]["unread"], events
+        assert 0.0 < m["uav_energy_left_wh"] < 0.15 * 300.0, m  # home with about the reserve's margin left
+    env.close()
+    off = make(sc, launch_time=7200.0, launch_hold_max=0.0, battery_reserve=False)
+    m = run_episode(off, load_policy(policy, off), 1)
+    assert m["uav_battery_empty"] and not m["uav_reserve_return"], m
+    off.close()
+
+
+def test_the_battery_reserve_flies_home_at_best_range_speed_whatever_the_action():
+    env = make(load_scenario("rendezvous-paper", {"uav_0.E_bat": 150.0}), launch_time=0.0, launch_hold_max=0.0)
+    env.reset(seed=0)
+    fast = {a: np.array([1.0], np.float32) if a == UAV else np.array([0.0, 0.0], np.float32) for a in env.agents}
+    Vs, fired = [], None
+    while env.agents:
+        _, _, _, _, infos = env.step({a: fast[a] for a in env.agents})
+        if fired is None and any(e[1] == "reserve_return" for e in env.pop_events()):
+            fired = env.master.time
+        if fired is not None and infos[UAV]["state"]["phase"] == 3:
+            Vs.append(infos[UAV]["state"]["V"])
+    m = infos[UAV]["episode_metrics"]
+    assert fired is not None and m["uav_landed"] and not m["uav_battery_empty"], m
+    assert Vs and Vs[-1] == pytest.approx(20.0, abs=0.05)  # not the 28 m/s its action asks for
+    env.close()

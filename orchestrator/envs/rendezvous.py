@@ -4,6 +4,12 @@ The UAV takes off from its mother ship at `launch_time`, flies its fixed course,
 every USV's data has been read (at range_out at the latest) and lands. A USV is read once the UAV has been
 within d_max long enough to move its data volume at the link rate; then it is done and leaves `agents`.
 When the UAV lands or its battery empties, the mission is over for everyone.
+The UAV's flight plan may hold its take-off (`hold_launch`, up to launch_hold_max after launch_time): it
+cannot loiter once wing-borne, so a planner spends on deck the time the USVs still need. The battery
+reserve (every controller gets it): once the energy left is no more than the way home at best-range speed
+times 1 + battery_reserve plus the landing, the UAV abandons the reads it has not done, turns home and flies
+there at best-range speed whatever its speed action says (event "reserve_return"; a block of steps ends
+no later than the step the rule fires). The metrics' lower bounds are link-aware (orchestrator.envs.bounds).
 
 Actions in [-1, 1]: a USV gives [heading change (x heading_range_deg), speed (U_min..U_max)], the UAV
 [speed (V_min..V_max)]. The paper's hybrid fills each USV's heading from a mission-1 controller and lets
@@ -46,6 +52,7 @@ from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv, UsvState
+from .bounds import CURRENT_MAX, Aircraft, Bounds, Course, Track, flight_bounds
 from .comms import BeidouNetwork, BeidouSchedule, DataLink, Report, decode, encode
 from .geometry import clamp
 from .sensing import SensorSummary, onboard_observation, sensor_info
@@ -85,7 +92,10 @@ class UavState:
     action_change: float = 0.0    # |change of the speed action| in the last decision
     prev_V: float = 0.0           # airspeed at the last decision [m/s]
     launched: bool = False        # the launch command was given
+    launch_at: float = 0.0        # when it takes off: launch_time, or later if its flight plan holds it [s]
     turned: bool = False          # the early turn-back command was given
+    reserve_return: bool = False  # the battery reserve sent it home (it flies home at best-range speed)
+    reserve_margin: float = math.inf  # energy left beyond the reserve's line at the last step [Wh]
     phase: int = ON_DECK          # the flight phase last seen, for the phase events
     path: list[tuple[float, float]] = field(default_factory=list)
     cruise_prev: tuple[int, float, float] = (ON_DECK, 0.0, 0.0)  # phase, energy used, distance at the last decision
@@ -95,7 +105,8 @@ class UavState:
     def reset(self, uav: dict[str, Any], V_cmd: float, energy_account: float) -> None:
         """Start an episode from the UAV's first readings."""
         self.V_cmd, self.last_action, self.action_change, self.prev_V = V_cmd, 0.0, 0.0, 0.0
-        self.launched = self.turned = False
+        self.launched = self.turned = self.reserve_return = False
+        self.reserve_margin = math.inf
         self.phase = uav["phase"]
         self.path = [(uav["x"], uav["y"])]
         self.cruise_prev = (uav["phase"], uav["energy_used"], uav["distance"])
@@ -135,7 +146,10 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.link = DataLink(self.usvs, settings.d_max, settings.link_rate, settings.data_volume)
         self._last_msg_time = -1.0
         self.network = BeidouNetwork()
-        self.lower_bound_m = math.nan
+        self.bounds: Bounds | None = None  # the link-aware lower bounds of the last episode (`metrics`)
+        self._tracks: list[tuple[np.ndarray, np.ndarray]] = []  # the USVs' positions after every step (times, xy)
+        self._track_conv = [self.scenario.unit_conversion(u, v) or (1.0, 0.0) for u in self.usvs for v in ("x", "y")]
+        self.watch([self._qualified(f"{u}.{v}") for u in self.usvs for v in ("x", "y")], self._record_tracks)
         self.uav_reader: RoleReader | None = None  # bound with the others (MissionEnv._bind), in the role's units
         self.uav_speed: RoleWriter | None = None
         self.uav_launch: RoleWriter | None = None
@@ -157,7 +171,30 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
                      else (float(par(uav, "return_x", home)), float(par(uav, "return_y", home))))
         c1, c2 = float(par(uav, "c1", "its cruise power")), float(par(uav, "c2", "its cruise power"))
         V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
+        self.V_best = V_best
         self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
+        a_max, mass, eta, E_vtol = self._energy_model()
+        self.aircraft_model = Aircraft(*self.V_limits, a_max, mass, eta, c1, c2, E_vtol, self.E_bat)
+        self._reserve_rate = self._reserve_drain()
+
+    def _energy_model(self) -> tuple[float, float, float, float]:
+        """a_max, m, eta and E_vtol for the battery reserve and the bounds; a partner UAV that lacks one gets the
+        values that keep both safe (no acceleration limit: any energy a metre may go to accelerating; no
+        landing energy counted)."""
+        try:
+            accel = tuple(float(self.start_value(self.uav, n, "")) for n in ("a_max", "m", "eta"))
+        except ScenarioError:
+            accel = (math.inf, 1.0, 1.0)
+        try:
+            E_vtol = float(self.start_value(self.uav, "E_vtol", ""))
+        except ScenarioError:
+            E_vtol = 0.0
+        try:
+            self.t_vtol = float(self.start_value(self.uav, "t_vtol", ""))
+        except ScenarioError:
+            self.t_vtol = 0.0  # (the bounds then let it be wing-borne at launch_time; the reserve's vertical
+            #                    power: E_vtol a step)
+        return (*accel, E_vtol)
 
     def _redraw(self) -> None:  # MissionEnv: a scenario family drew this episode's parameters and settings
         super()._redraw()
@@ -223,10 +260,14 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d[u], self._off_course(usv[u]))
         self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
         self.aircraft.reset(uav, float(np.clip(20.0, *self.V_limits)), self._energy_account(uav))
+        self.aircraft.launch_at = s.launch_time
+        self.aircraft.reserve_margin = self._reserve_left(uav)
+        self._tracks = [(np.array([self.master.time]),
+                         np.array([[usv[u][v] for u in self.usvs for v in ("x", "y")]]))]
+        self.bounds = None
         self._last_msg_time = -1.0
         self.network = BeidouNetwork(s.beidou_loss, s.beidou_delay, self.episode_seed)
         self._exchange_messages(usv, uav)
-        self.lower_bound_m = self._distance_lower_bound()
         obs, infos = {}, {}
         summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
         for a in self.agents:
@@ -235,25 +276,6 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         for u, v in self.vehicles.items():
             v.path.append((usv[u]["x"], usv[u]["y"]))
         return obs, self.note_episode(infos)
-
-    def _distance_lower_bound(self, spacing: float = 100.0) -> float:
-        """The paper's objective, as a bound: twice the along-course distance of the nearest point from
-        which every USV's (true, initial) isotherm is within radio range of the course. NaN when the eddy
-        FMU has no spare probe to read the field along the course, or an isotherm never nears it."""
-        s_along = np.arange(0.0, self.range_out + spacing, spacing)
-        x0, y0 = self.course_origin
-        xs, ys = x0 + s_along * math.cos(self.course), y0 + s_along * math.sin(self.course)
-        T = self.true_field(xs, ys)
-        if T is None:
-            return math.nan
-        needed = 0.0
-        for v in self.vehicles.values():
-            side = np.sign(T - v.T_target)
-            cross = np.nonzero(side[1:] != side[:-1])[0]
-            if cross.size == 0:
-                return math.nan
-            needed = max(needed, float(s_along[cross[0]]) - self.settings.d_max)
-        return 2.0 * max(needed, 0.0)
 
     def _distances(self, usv: dict, uav: dict) -> dict[str, float]:
         return {u: math.hypot(usv[u]["x"] - uav["x"], usv[u]["y"] - uav["y"]) for u in self.usvs}
@@ -314,6 +336,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
                 v.U_cmd = action_speed(act[1], *v.U_limits)
         if self.uav not in self.agents:
             air.action_change = 0.0
+        if air.reserve_return:
+            air.V_cmd = self.V_best  # the battery reserve flies it home at best-range speed, whatever it asks
         self.write_commands()
         self.uav_speed.write([air.V_cmd])
         self._read_now = read_now = []
@@ -373,7 +397,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         times = m.start_time + np.arange(m.tick + 1, m.tick + n + 1, dtype=np.int64) * m.step_size
         due = np.zeros(n, dtype=bool)
         if not air.launched:
-            due |= times >= s.launch_time
+            due |= times >= air.launch_at
         if s.comms != "ideal":
             if self._last_msg_time == m.start_time + m.tick * m.step_size:  # (always: messages every block)
                 due |= self.schedule.due_after_tick(m.start_time, m.step_size, self.max_ticks, m.tick, n)
@@ -385,6 +409,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         stops: list = [Differs(cols["phase"], float(air.phase))]
         if not flying:
             return n, stops
+        n = min(n, self._reserve_steps())
         # radii a hair past d_max either way (hypot against a squared sum may differ by an ulp): a block ends
         # a step early at worst, never late
         r = s.d_max * cols["scale"]
@@ -436,12 +461,12 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
 
     def _step_logic(self) -> None:
         """One step's mission logic on the FMUs' live state: flight events, launch, the data link, the
-        turn back, the short messages, the UAV's track."""
-        s, air, h = self.settings, self.aircraft, self.scenario.step_size
+        turn back, the battery reserve, the short messages, the UAV's track."""
+        air, h = self.aircraft, self.scenario.step_size
         t = self.master.time
         usv_s, uav_s = self.usv_state(), self.uav_state()
         self._flight_events(uav_s)
-        if not air.launched and t >= s.launch_time and uav_s["phase"] == ON_DECK:
+        if not air.launched and t >= air.launch_at and uav_s["phase"] == ON_DECK:
             self.uav_launch.write([1.0])
             air.launched = True
         d = self._distances(usv_s, uav_s)
@@ -460,6 +485,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
                 and self.uav_turn is not None):
             self.uav_turn.write([1.0])
             air.turned = True
+        self._battery_reserve(uav_s)
         self._exchange_messages(usv_s, uav_s)
         air.path.append((uav_s["x"], uav_s["y"]))
 
@@ -475,6 +501,98 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self.emit(name, f"{self.uav} {text}", level=level, agent=self.uav, x=uav["x"], y=uav["y"],
                   energy_wh=uav["energy_used"])
         self.aircraft.phase = phase
+
+    # ---- the UAV's flight plan and safety ----
+
+    def hold_launch(self, until: float) -> float:
+        """The UAV's flight plan holds its take-off until `until` [s]: no earlier than launch_time, no later than
+        launch_time + launch_hold_max; while it is on deck (a launched UAV keeps its launch time). A planner
+        calls it when the USVs cannot yet reach their meeting points (agents/baselines/planner.py), before
+        the step that would launch; the event "launch_held" records each change. Returns the launch time."""
+        s, air = self.settings, self.aircraft
+        if air.launched:
+            return air.launch_at
+        t = min(max(float(until), s.launch_time), s.launch_time + s.launch_hold_max)
+        if t != air.launch_at:
+            air.launch_at = t
+            self.emit("launch_held", f"{self.uav} takes off at t = {t:.0f} s", agent=self.uav, launch_time_s=t)
+        return t
+
+    def _reserve_drain(self) -> float:
+        """The most the reserve's margin (`_reserve_left`) can fall in a second [Wh/s]: the UAV's largest power
+        (cruise at a speed limit plus acceleration, or a vertical manoeuvre) and the way home growing at V_max."""
+        ac, margin = self.aircraft_model, self.settings.battery_reserve
+        if margin is False:
+            return 0.0
+        t_vtol = self.t_vtol if self.t_vtol > 0 else self.scenario.step_size
+        power = max(ac.power(ac.V_min), ac.power(ac.V_max)) + ac.mass * ac.V_max * ac.a_max / ac.eta
+        power = max(power, ac.E_vtol * 3600.0 / t_vtol)
+        return power / 3600.0 + (1.0 + margin) * self.wh_per_m * ac.V_max
+
+    def _reserve_left(self, uav: dict) -> float:
+        """The energy left beyond what the way home needs [Wh]: at best-range speed, times 1 + battery_reserve,
+        plus the landing. The reserve sends the UAV home when it is no more than 0."""
+        margin = self.settings.battery_reserve
+        if margin is False:
+            return math.inf
+        home = math.hypot(uav["x"] - self.home[0], uav["y"] - self.home[1])
+        need = (1.0 + margin) * self.wh_per_m * home + self.aircraft_model.E_vtol
+        return self.E_bat - uav["energy_used"] - need
+
+    def _reserve_steps(self) -> int:
+        """Steps a block of flight may take before the reserve could be due (at least 1): the margin falls by at
+        most `_reserve_drain` a second, so a block ends no later than the step the rule fires."""
+        air = self.aircraft
+        if air.reserve_return or self.settings.battery_reserve is False or self.uav_turn is None:
+            return self.steps_per_decision
+        fall = 1.01 * self._reserve_rate * self.scenario.step_size
+        steps = air.reserve_margin / fall if fall > 0 else math.inf
+        return int(max(1, min(steps, self.steps_per_decision)))
+
+    def _battery_reserve(self, uav: dict) -> None:
+        """The battery reserve (every controller gets it): flying, with no more energy left than the way home
+        needs, the UAV abandons the reads it has not done, turns home and flies at best-range speed."""
+        air = self.aircraft
+        if air.reserve_return or self.uav_turn is None or uav["phase"] not in (OUTBOUND, INBOUND):
+            air.reserve_margin = math.inf if air.reserve_return else self._reserve_left(uav)
+            return
+        air.reserve_margin = left = self._reserve_left(uav)
+        if left > 0:
+            return
+        if uav["phase"] == OUTBOUND and not air.turned:
+            self.uav_turn.write([1.0])
+            air.turned = True
+        air.reserve_return = True
+        air.V_cmd = self.V_best
+        self.uav_speed.write([self.V_best])
+        unread = self._unread()
+        self.emit("reserve_return", f"{self.uav}: battery reserve, home at best-range speed"
+                  + (f" ({len(unread)} USV{'s' if len(unread) != 1 else ''} not read)" if unread else ""),
+                  level="warning", agent=self.uav, x=uav["x"], y=uav["y"], energy_wh=uav["energy_used"],
+                  energy_left_wh=self.E_bat - uav["energy_used"], unread=unread)
+
+    def _record_tracks(self, ticks: np.ndarray, times: np.ndarray, values: np.ndarray) -> None:
+        """The USVs' positions after every step (a watcher: MissionEnv.watch), for the lower bounds."""
+        self._tracks.append((times, values))
+
+    def _flight_bounds(self) -> Bounds:
+        """The link-aware lower bounds of this episode's flight (orchestrator.envs.bounds), from the USVs' tracks."""
+        s = self.settings
+        times = np.concatenate([t for t, _ in self._tracks])
+        raw = np.concatenate([v for _, v in self._tracks])
+        xy = raw if len(self._tracks) == 1 else raw.copy()
+        if len(self._tracks) > 1:  # the watched rows are in the FMUs' units; the reset's row in the role's
+            f = np.array([c[0] for c in self._track_conv])
+            o = np.array([c[1] for c in self._track_conv])
+            xy[1:] = raw[1:] * f + o
+        tracks = {u: Track(times, xy[:, 2 * i], xy[:, 2 * i + 1], v.U_limits[1] + CURRENT_MAX)
+                  for i, (u, v) in enumerate(self.vehicles.items())}
+        t_vtol = self.t_vtol
+        return flight_bounds(tracks, course=Course(self.course_origin, self.course, self.range_out, self.home),
+                             aircraft=self.aircraft_model, d_max=s.d_max, link_time=s.data_volume * 8.0 / s.link_rate,
+                             t_out_earliest=s.launch_time + t_vtol,
+                             t_out_latest=min(s.launch_time + s.launch_hold_max, self.scenario.duration) + t_vtol,
+                             reserve=None if s.battery_reserve is False else float(s.battery_reserve))
 
     def _off_course(self, st: dict) -> float:
         """A USV's distance from the UAV's course line [m]."""
@@ -589,23 +707,34 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
                 "usv_limits": {u: v.U_limits for u, v in self.vehicles.items()}, "direction": self.direction,
                 "eddy_centre": (float(par(self.eddy, "x0", "the plan's eddy centre")),
                                 float(par(self.eddy, "y0", "the plan's eddy centre"))),
-                "control_period": self.settings.control_period, "usvs": list(self.usvs), "uav": self.uav}
+                "control_period": self.settings.control_period, "usvs": list(self.usvs), "uav": self.uav,
+                "launch_hold_max": self.settings.launch_hold_max, "E_bat": self.E_bat,
+                "E_vtol": self.aircraft_model.E_vtol, "battery_reserve": self.settings.battery_reserve,
+                "duration": self.scenario.duration}
 
     def metrics(self, uav: dict | None = None) -> dict[str, Any]:
+        """The episode's metrics. The lower bounds (orchestrator.envs.bounds) are link-aware: of any flight that
+        reads every USV, as they moved, and lands - each USV's link time, one link at a time, at V_min or faster,
+        the battery reserve and range_out as the only other turns; None where no flight could."""
         uav = uav or self.uav_state()
         n_read = sum(v.read_time is not None for v in self.vehicles.values())
         landed = uav["phase"] == LANDED
+        b = self.bounds = self._flight_bounds()
+        dist_lb, energy_lb = b.distance_m, b.energy_wh
         return {
             "usvs_read": n_read,
             "success": bool(n_read == len(self.usvs) and landed),
             "uav_distance_km": uav["distance"] / 1000.0,
-            "uav_distance_lower_bound_km": (self.lower_bound_m / 1000.0 if math.isfinite(self.lower_bound_m)
-                                            else None),
-            "uav_distance_ratio": (uav["distance"] / self.lower_bound_m if self.lower_bound_m > 0 else None),
+            "uav_distance_lower_bound_km": dist_lb / 1000.0 if dist_lb is not None else None,
+            "uav_distance_ratio": uav["distance"] / dist_lb if dist_lb else None,
             "uav_energy_wh": uav["energy_used"],
+            "uav_energy_lower_bound_wh": energy_lb,
+            "uav_energy_ratio": uav["energy_used"] / energy_lb if energy_lb else None,
             "uav_energy_left_wh": max(0.0, self.E_bat - uav["energy_used"]),
             "uav_landed": landed,
             "uav_battery_empty": uav["phase"] == EMPTY,
+            "uav_reserve_return": self.aircraft.reserve_return,
+            "uav_launch_time_s": self.aircraft.launch_at if self.aircraft.launched else None,
             "mission_time_s": self.master.time,
             "read_times_s": {u: v.read_time for u, v in self.vehicles.items()},
             "min_distance_m": {u: v.min_distance for u, v in self.vehicles.items()},

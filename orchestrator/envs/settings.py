@@ -158,7 +158,8 @@ class FleetSettings(RendezvousSettings):
                                "from messages, mean-field summaries: a size independent of N and M)")
     reward: str = setting("shaped", _choice("shaped"), '"shaped" (shared by all agents)')
     launch_time: Any = setting(3600.0, _per_agent(_nonneg),
-                               "when a UAV takes off, in seconds: one time for all UAVs or one per UAV")
+                               "the earliest a UAV takes off (when its action releases it), in seconds: one time for "
+                               "all UAVs or one per UAV")
     k_usvs: int = setting(4, _int_pos, "the observation's nearest unread USVs (known from messages), a count >= 1")
     k_uavs: int = setting(2, _int_pos, "the observation's nearest UAVs (known from messages), a count >= 1")
     separation_m: float = setting(200.0, _pos, "horizontal separation of two airborne UAVs below which they count "
