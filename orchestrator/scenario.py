@@ -472,6 +472,7 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     where = _Where(path, origins)
     hint = (f" (neither {where()} nor the scenarios it extends set it: {', '.join(map(str, bases))})"
             if bases else "")
+    merged = raw  # (a [fleet] table's system and placement are derived again from it: Scenario.raw resolves alike)
     if isinstance(raw.get("fleet"), dict):
         raw = _with_fleet(raw, path, origins, bases, where, hint)
     spec = validate(raw, where(), origin=where, missing_hint=hint)
@@ -502,7 +503,7 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
         roles={n: comps[n].role for n in infos if comps[n].role}, duration=spec.duration,
         start_time=spec.start_time, algorithm=spec.algorithm, mission=mission,
         trace=spec.trace.model_dump(exclude_unset=True),  # as written: absent keys stay out of run hashes
-        raw=raw, dropped=dropped,
+        raw=merged, dropped=dropped,
         pins={n: t.sha256.lower() for n, t in spec.components.items() if t.sha256 is not None},
         origins=dict(origins), family=family,
     )

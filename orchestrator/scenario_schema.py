@@ -105,8 +105,8 @@ class FleetTable(_Table):
                                           "mod their count")
     pattern: Literal["staggered", "aligned"] = Field(
         "staggered", description='"staggered" (each isotherm\'s USVs evenly over the sector of bearings, isotherm i '
-                                 'turned by i / (number of isotherms) of their spacing) or "aligned" (the same bearings '
-                                 'on every isotherm)')
+                                 'turned by i / (number of isotherms) of their spacing) or "aligned" (the same '
+                                 'bearings on every isotherm)')
     bearings_deg: Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2, max_length=2)] = (
         Field([-180.0, 180.0], description="[lo, hi] with lo < hi <= lo + 360: the sector of bearings round the eddy "
                                            "centre the USVs are spread over, in degrees from the first ship's bearing"))
@@ -120,6 +120,9 @@ class FleetTable(_Table):
     ship_bearing_deg: Annotated[float, Field(allow_inf_nan=False)] = Field(
         45.0, description="a number: the first ship's bearing from the eddy centre, in degrees counter-clockwise from "
                           "east (the other ships evenly round)")
+    direction: Literal["cw", "ccw", "nearest-course"] | None = Field(
+        None, description='"cw", "ccw" or "nearest-course" (each USV the way round its isotherm that meets a UAV\'s '
+                          'course sooner): the USVs\' mission.direction, which the file then leaves out')
     fan_deg: Annotated[float, Field(ge=0, le=90, allow_inf_nan=False)] = Field(
         20.0, description="a number from 0 to 90: a ship's UAVs head towards the eddy centre, their courses fanned "
                           "evenly over +-fan_deg degrees")
@@ -307,9 +310,9 @@ def _schema() -> dict[str, Any]:
     # A file that extends another may leave what the base sets: required only where nothing is extended.
     required = schema.pop("required", [])
     schema["if"] = {"not": {"required": ["extends"]}}
-    schema["then"] = {"required": [k for k in required if k != "system"]}
-    if "system" in required:  # a [fleet] table generates the system
-        schema["then"].update({"if": {"not": {"required": ["fleet"]}}, "then": {"required": ["system"]}})
+    # ... and a file with a [fleet] table may leave out the system, which the table generates
+    schema["then"] = {"if": {"not": {"required": ["fleet"]}}, "then": {"required": required},
+                      "else": {"required": [k for k in required if k != "system"]}}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
 
 
@@ -318,5 +321,5 @@ def json_schema() -> dict[str, Any]:
     return copy.deepcopy(_schema())
 
 
-__all__ = ["DEFAULT_START_TIME", "TABLES", "ComponentTable", "FleetTable", "ScenarioError", "ScenarioFile", "TraceTable",
-           "expected_error", "json_schema", "unknown_key_error", "validate"]
+__all__ = ["DEFAULT_START_TIME", "TABLES", "ComponentTable", "FleetTable", "ScenarioError", "ScenarioFile",
+           "TraceTable", "expected_error", "json_schema", "unknown_key_error", "validate"]

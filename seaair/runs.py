@@ -99,6 +99,13 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
                 raise PolicyMismatch(f"{where} observes {want} values per USV, but {agent} of scenario "
                                      f"{scenario.name!r} gives {got} with the policy's mission settings")
         return
+    if info.config["algo"] == "shared":  # one actor per role: any number of agents, the same spaces per role
+        from .agents.shared import shared_misfit
+
+        problem = shared_misfit(config, env)
+        if problem:
+            raise PolicyMismatch(f"{where}: {problem} of scenario {scenario.name!r}")
+        return
     agents = list(config.get("agents") or [])
     if agents != list(env.possible_agents):
         raise PolicyMismatch(f"{where} acts for agents {', '.join(agents)}, but scenario {scenario.name!r} has "
@@ -112,7 +119,8 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
                                  f"gives {got} with the policy's mission settings")
 
 
-MISSION_LABELS = {"isotherm": "1 (isotherm tracking)", "rendezvous": "2 (sea-air rendezvous)"}
+MISSION_LABELS = {"isotherm": "1 (isotherm tracking)", "rendezvous": "2 (sea-air rendezvous)",
+                  "fleet": "2 for fleets (sea-air rendezvous, several UAVs)"}
 
 
 def _mission_label(kind: Any) -> str:

@@ -85,9 +85,9 @@ def test_overrides_are_checked_like_the_file():
 
 
 @pytest.mark.parametrize("kind,key,value,expected", [
-    ("isotherm", "kind", "hover", 'expected "isotherm" or "rendezvous", got \'hover\''),
-    ("isotherm", "kind", ["isotherm"], 'expected "isotherm" or "rendezvous", got [\'isotherm\']'),
-    ("isotherm", "kind", 1, 'expected "isotherm" or "rendezvous", got 1'),
+    ("isotherm", "kind", "hover", 'expected "isotherm", "rendezvous" or "fleet", got \'hover\''),
+    ("isotherm", "kind", ["isotherm"], 'expected "isotherm", "rendezvous" or "fleet", got [\'isotherm\']'),
+    ("isotherm", "kind", 1, 'expected "isotherm", "rendezvous" or "fleet", got 1'),
     ("isotherm", "control_period", "fast", "expected the decision period in seconds, a multiple of step_size, "
                                            "got 'fast'"),
     ("isotherm", "control_period", 0.0, "expected the decision period in seconds"),

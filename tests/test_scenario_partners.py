@@ -127,9 +127,9 @@ def test_a_missing_system_after_merging_is_refused_saying_where_it_was_looked_fo
 
 
 @pytest.mark.parametrize("value, expected", [
-    ('"nowhere"', "key 'extends': expected a shipped scenario (isotherm-eddy, isotherm-eddy-random, isotherm-paper, "
-                  "isotherm-paper-random, rendezvous-eddy, rendezvous-eddy-random, rendezvous-paper, "
-                  "rendezvous-paper-random) or a scenario file (looked for "),
+    ('"nowhere"', "key 'extends': expected a shipped scenario (fleet-100, fleet-24, isotherm-eddy, "
+                  "isotherm-eddy-random, isotherm-paper, isotherm-paper-random, rendezvous-eddy, "
+                  "rendezvous-eddy-random, rendezvous-paper, rendezvous-paper-random) or a scenario file (looked for "),
     ("3", "key 'extends': expected a shipped scenario's name or a path to a scenario file, relative to this one"),
 ])
 def test_a_wrong_extends_is_refused(tmp_path, value, expected):

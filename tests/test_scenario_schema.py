@@ -77,7 +77,10 @@ def test_the_schema_is_draft_2020_12_with_a_title(schema):
     assert schema["title"] == "seaair scenario"
     # required unless the file extends another (the base then gives them)
     assert schema["if"] == {"not": {"required": ["extends"]}}
-    assert schema["then"]["required"] == ["system", "step_size", "duration"]
+    # the system too, unless a [fleet] table generates it
+    assert schema["then"]["if"] == {"not": {"required": ["fleet"]}}
+    assert schema["then"]["then"]["required"] == ["system", "step_size", "duration"]
+    assert schema["then"]["else"]["required"] == ["step_size", "duration"]
     assert "required" not in schema
     for prefix, table in tables(schema).items():
         assert table["additionalProperties"] is False, prefix
