@@ -4,8 +4,9 @@
   the planner) in this process. traced: `orchestrator.runner.run_mission` (every co-simulation step's FMU
   outputs, the agents' decisions, events, metrics, the scene) into a trace; untraced: the same episode (same
   scenario, policy and seed) as `env.reset` + `policy.act` / `env.step` until the agents are done. json: the
-  traced run with every component on a JSON channel, read after every step (`OutputRecorder(tables=False)`:
-  the format and path before table channels), for the "before" size and cost.
+  traced run with every component and the scene on a JSON channel, read after every step
+  (`OutputRecorder(tables=False)`, the scene's topic registered as JSON: the format and path before table
+  channels and the protobuf scene), for the "before" size and cost.
 - plain: `run_plain` (inputs at their start values) traced, against `Master.step` over the same steps.
 - encoder: the recorder's own cost per recorded step, outside any run: `OutputRecorder.record_rows` of blocks
   of one decision's rows (what the env hands over), and `record(t)` one step at a time (tables and JSON),
@@ -35,7 +36,6 @@ import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
-from functools import partial  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 from unittest import mock  # noqa: E402
@@ -47,9 +47,10 @@ from seaair import runs  # noqa: E402
 from seaair.agents.checkpoint import pretrained_names  # noqa: E402
 from seaair.orchestrator import runner  # noqa: E402
 from seaair.orchestrator import trace as trace_module  # noqa: E402
+from seaair.orchestrator.foxglove_schemas import SCENE_UPDATE_SCHEMA  # noqa: E402
 from seaair.orchestrator.recording import OutputRecorder  # noqa: E402
 from seaair.orchestrator.scenario import Scenario, load_scenario  # noqa: E402
-from seaair.orchestrator.trace import TraceWriter  # noqa: E402
+from seaair.orchestrator.trace import SCENE_TOPIC, TraceWriter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "bench" / "results" / "trace_cost.json"
@@ -82,13 +83,20 @@ def untraced_episode(scenario: Scenario, policy: str) -> float:
     return cpu_of(episode)
 
 
+def json_recorder(trace: Any, master: Any, roles: dict[str, str] | None = None) -> OutputRecorder:
+    """The recorder as traces were written before table channels: every component JSON, and the scene too (its
+    topic registered as JSON first, so that the scene is the JSON foxglove.SceneUpdate it was)."""
+    trace.add_channel(SCENE_TOPIC, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
+    return OutputRecorder(trace, master, roles, tables=False)
+
+
 def traced_episode(scenario: Scenario, policy: str, path: Path, *, tables: bool = True,
                    steps: list[int] | None = None) -> float:
-    """The traced run; without `tables` as traces were written before table channels: every component JSON,
-    read after every step, through mcap's own Writer (one add_message a message, zstd at its level 3).
+    """The traced run; without `tables` as traces were written before table channels: every component and the
+    scene JSON, read after every step, through mcap's own Writer (one add_message a message, zstd at its level 3).
     `steps` gets the steps the episode took (it ends when the mission does, perhaps before the duration)."""
     env, acting = runs.build(scenario, policy)
-    recorder = OutputRecorder if tables else partial(OutputRecorder, tables=False)
+    recorder = OutputRecorder if tables else json_recorder
     result: list[Any] = []
     with mock.patch.object(runner, "OutputRecorder", recorder), mock.patch.object(trace_module, "_BULK", tables):
         cpu = cpu_of(lambda: result.append(runner.run_mission(env, acting, path, seed=scenario.seed,

@@ -177,6 +177,7 @@ class OutputRecorder:
                         for (cname, vars_), (_, a, b, _) in zip(self.groups, self._spans)]
         variables = [master.components[n.partition(".")[0]].variable(n.partition(".")[2]) for n in self.names]
         self.takes_rows = all(table for *_, table in self._spans)
+        self._topics = [topic for topic, *_ in self._spans]
         # Integer and Boolean columns as Python int and bool, as an exact read gives them
         self._ints = [i for i, v in enumerate(variables) if v.kind == "integer"]
         self._bools = [i for i, v in enumerate(variables) if v.kind == "boolean"]
@@ -257,6 +258,10 @@ class OutputRecorder:
         if rows.shape != (len(ns), len(self.names)):
             raise ValueError(f"rows must have shape ({len(ns)}, {len(self.names)}) for {len(ns)} times, "
                              f"got {rows.shape}")
+        write_steps = getattr(self.trace, "write_table_rows", None)
+        if write_steps is not None:  # every component's message of a step in turn, as record(t) writes them
+            write_steps(self._topics, ns, rows)
+            return
         for topic, a, b, _ in self._spans:
             self.trace.write_rows(topic, ns, rows[:, a:b])
 
@@ -290,6 +295,23 @@ class OutputRecorder:
         each = iter(poses)
         self.trace.vehicle_scene(t, [Vehicle(v.entity_id, x, y, heading, *v[4:])
                                      for v, x, y, heading in zip(self._scene_vehicles, each, each, each)])
+
+    def scenes_from_rows(self, times_s: np.ndarray, rows: np.ndarray) -> None:
+        """`scene_from_row` of each of k rows (k, len(names)) at its time (k,) [s], the same messages, at once."""
+        if not self._scene_vehicles or not len(times_s):
+            return
+        writer = getattr(self.trace, "posed_scenes", None)
+        if self._scene is None or writer is None:
+            for t, row in zip(np.asarray(times_s, np.float64).tolist(), rows):
+                self.scene_from_row(t, row)
+            return
+        poses = np.asarray(rows, dtype=np.float64)[:, self._pose_take]
+        if not self._plain_poses:
+            for k, (factor, offset) in enumerate(self._pose_units):
+                if not (factor == 1.0 and offset == 0.0):  # as _in_role: identity untouched (-0.0 stays)
+                    poses[:, k] = factor * poses[:, k] + offset
+        poses[:, self._no_heading] = 0.0
+        writer(np.asarray(times_s, np.float64), self._scene, poses)
 
     def _pose_values(self, row: np.ndarray) -> list[float]:
         """x, y, heading of every vehicle, flat, in the role's units (m, rad), from one row of `record_rows`."""

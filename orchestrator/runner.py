@@ -124,10 +124,12 @@ def _record_plain(recorder: OutputRecorder, block: Block, decimation: int, scene
 
 def _record(recorder: OutputRecorder, times: np.ndarray, rows: np.ndarray, keep: np.ndarray,
             scene: np.ndarray) -> None:
-    if keep.any():
+    if keep.all():
+        recorder.record_rows(times, rows)
+    elif keep.any():
         recorder.record_rows(times[keep], rows[keep])
-    for i in np.flatnonzero(scene):
-        recorder.scene_from_row(float(times[i]), rows[i])
+    if scene.any():
+        recorder.scenes_from_rows(times[scene], rows[scene])
 
 
 def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | None = None,
@@ -184,8 +186,8 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
                 for agent, act in actions.items():
                     info = infos.get(agent, {})
                     trace.write(f"/agents/{agent}", env.master.time, {
-                        "observation": [float(x) for x in obs[agent]],
-                        "action": [float(x) for x in np.asarray(act).reshape(-1)],
+                        "observation": np.asarray(obs[agent], dtype=np.float64).reshape(-1).tolist(),
+                        "action": np.asarray(act, dtype=np.float64).reshape(-1).tolist(),
                         "reward": float(rewards.get(agent, 0.0)),
                         "terminated": bool(terms.get(agent, False)),
                         "truncated": bool(truncs.get(agent, False)),

@@ -3,17 +3,26 @@
 Layout of a trace (what a run records in it: README.md, "Scenarios and partner FMUs"):
 
 * Messages are JSON (message encoding ``json``, schema encoding ``jsonschema``), serialized
-  deterministically, so two runs with the same inputs give byte-identical message data.
+  deterministically, so two runs with the same inputs give byte-identical message data; the per-step FMU
+  channels and the scene are protobuf (below), just as deterministic.
 * Table channels (``add_table_channel``: a component's outputs when they are all scalar Real, Integer and
   Boolean, ``/fmu/<component>``) are protobuf instead (message and schema encoding ``protobuf``, which
   Foxglove reads): the schema is a FileDescriptorSet of message ``seaair.fmu.<Model>``, every field always
   written, so every message of a channel has one fixed byte layout and k rows are written at once
-  (``write_rows``; orchestrator/trace_tables.py). Field names are the FMU's names made identifiers
-  (``probe[1].T`` -> ``probe_1__T``) with the real name as the field's ``json_name``; the real names, types,
-  descriptions and units are also in the channel's metadata, ``seaair.jsonschema``: the JSON Schema the
-  channel would have as JSON, which :meth:`Trace.json_schema` returns. Readers give the same Python values
-  for both encodings (dicts by the FMU's names; Integer as int, Boolean as bool); NaN and inf, which JSON
-  writes as null, stay NaN and inf in protobuf. Traces written before table channels read as they always did.
+  (``write_rows``; orchestrator/trace_tables.py); a run's components are written together, step by step
+  (``write_table_rows``: step i's message of each in turn, what ``write_row`` of each writes, encoded for all
+  of them in one go and held back until about half a chunk of steps is there). Field names are the FMU's
+  names made identifiers (``probe[1].T`` -> ``probe_1__T``) with the real name as the field's ``json_name``;
+  the real names, types, descriptions and units are also in the channel's metadata, ``seaair.jsonschema``:
+  the JSON Schema the channel would have as JSON, which :meth:`Trace.json_schema` returns. Readers give the
+  same Python values for both encodings (dicts by the FMU's names; Integer as int, Boolean as bool); NaN and
+  inf, which JSON writes as null, stay NaN and inf in protobuf. Traces written before table channels read as
+  they always did.
+* The scene (``/scene``: ``scene_update``, ``vehicle_scene``, ``posed_scene``) is ``foxglove.SceneUpdate`` in
+  protobuf, Foxglove's own schema (orchestrator/foxglove_proto.py: its FileDescriptorSet, as
+  foxglove-sdk's .proto files define it); every field written, so a scene of the same vehicles has one
+  layout, and a run's scenes are encoded a few dozen at a time. Read back, its messages are the dicts the
+  JSON form has (timestamps ``{"sec", "nsec"}``); traces with JSON scenes (before) read as they always did.
 * Log time = publish time = ``start_time_ns`` + simulation time in ns. The start time is a fixed UTC
   default (2026-01-01), or the scenario's, so traces are reproducible and Foxglove shows a real date.
 * Anything non-deterministic (wall clock, status) goes into metadata only: the ``seaair.run`` record,
@@ -23,6 +32,9 @@ Layout of a trace (what a run records in it: README.md, "Scenarios and partner F
 * Chunked, indexed, with a summary section (the mcap Writer's defaults), so readers can seek. Chunks are
   compressed with zstd at ``ZSTD_LEVEL`` (mcap's own level 3 where this mcap's Writer internals are not the
   ones trace_tables.BulkWriter replaces: then messages go through ``Writer.add_message`` one by one).
+  Messages held back (steps, scenes) are written by :meth:`TraceWriter.flush` and on close, so a finished
+  trace, a supervised run's included, has all of them; a process killed hard loses them with the chunk
+  being filled (about a chunk and a half of steps at most, as against a chunk).
 
 A trace is written to a hidden sibling (``.NAME.mcap.partial-<pid>``) and renamed onto its path only
 when it is finished (with an error status too: a finished trace recording an FMU failure is a result), so
@@ -64,19 +76,24 @@ from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Message, Metada
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
+from .foxglove_proto import SCENE_UPDATE
+from .foxglove_proto import descriptor_set as proto_descriptor_set
+from .foxglove_proto import encode as encode_proto
+from .foxglove_proto import schema_of as proto_schema_of
 from .foxglove_schemas import (
     FOXGLOVE_SCHEMAS,
     LINE_LOOP,
     LINE_STRIP,
     LOG_LEVELS,
     LOG_SCHEMA,
-    SCENE_UPDATE_SCHEMA,
 )
 from .trace_tables import (
     RECORD_HEADER_SIZE,
     BulkWriter,
     TableChannel,
     TableField,
+    TableGroup,
+    _varint,
     bulk_supported,
     decode_descriptor,
     layout_of,
@@ -213,11 +230,11 @@ def sim_times_ns(sim_times_s: np.ndarray | Sequence[float]) -> np.ndarray:
         if times.size and (times.max() > _MAX_WHOLE_S or times.min() < -_MAX_WHOLE_S):
             raise ValueError("a simulation time is too large for integer ns")
         return times.astype(np.int64) * 1_000_000_000
-    times = times.astype(np.float64)
-    if not np.all(np.isfinite(times)):
-        raise ValueError(f"simulation times must be finite, got {times[~np.isfinite(times)][0].item()!r}")
+    times = times.astype(np.float64, copy=False)
     scaled = np.round(times * 1e9)
-    if np.any(np.abs(scaled) >= 2.0**63):
+    if not (np.abs(scaled) < 2.0**63).all():  # NaN and inf fail it too
+        if not np.all(np.isfinite(times)):
+            raise ValueError(f"simulation times must be finite, got {times[~np.isfinite(times)][0].item()!r}")
         raise ValueError("a simulation time is too large for integer ns")
     return scaled.astype(np.int64)
 
@@ -277,6 +294,8 @@ def _clean_mapping(obj: Mapping[Any, Any]) -> dict[str, Any]:
 
 
 def _clean_items(obj: Sequence[Any]) -> list[Any]:
+    if all(type(value) is float for value in obj) and math.isfinite(sum(obj)):
+        return list(obj)  # plain finite floats (an observation): as they are (a sum is NaN or inf where one is)
     out = []
     for i, value in enumerate(obj):
         try:
@@ -388,7 +407,8 @@ class TraceWriter:
     last simulation time written, the file is finished, and the exception propagates.
 
     ``decimate={"/topic": n}`` keeps every n-th message of that topic (the first one kept); events are
-    never decimated. ``chunk_size`` bounds what a crash can lose: only the chunk being filled.
+    never decimated. ``chunk_size`` bounds what a crash can lose: the chunk being filled, and the steps
+    (half a chunk at most) and scenes (_HELD_SCENES) held back to be encoded together.
 
     ``path`` is the final path; the file is written beside it (``partial_path``) and renamed onto it when
     finished. If a write or finishing fails (a full disk), the partial file is removed, whatever was at
@@ -426,6 +446,11 @@ class TraceWriter:
         self._mono_start = time.monotonic()
         self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (channel id, schema name, data)
         self._tables: dict[str, tuple[TableChannel, bytes]] = {}  # table topic -> (encoder, its JSON Schema)
+        self._groups: dict[tuple[str, ...], TableGroup] = {}  # topics written together -> their encoder
+        self._proto: dict[str, str] = {}  # protobuf topic of a Foxglove schema (the scene) -> its message
+        self._pending: _Pending | None = None  # steps write_table_rows holds back
+        self._held: dict[str, _HeldScenes] = {}  # scenes posed_scene holds back, by topic
+        self._chunk_size = chunk_size
         self._schema_ids: dict[tuple[str, str, bytes], int] = {}
         self._seen: dict[str, int] = {}  # messages offered per topic, for decimation
         self._written: dict[str, int] = {}
@@ -544,8 +569,13 @@ class TraceWriter:
             return self.write_row(topic, sim_ns, self._row_of(topic, payload))
         if not self._offer(topic, 1, sim_ns):
             return False
-        self._add(topic, sim_ns, canonical_json(payload))
+        self._add(topic, sim_ns, self._encoded(topic, payload))
         return True
+
+    def _encoded(self, topic: str, payload: Mapping[str, Any]) -> bytes:
+        """A message of a JSON topic (canonical JSON) or of a Foxglove protobuf one (the scene) from its dict."""
+        message = self._proto.get(topic)
+        return canonical_json(payload) if message is None else encode_proto(message, payload)
 
     def write_row(self, topic: str, sim_ns: int, values: Sequence[Any]) -> bool:
         """One message of a table topic at exact simulation time ``sim_ns`` [ns]: ``values`` in the order of
@@ -553,6 +583,8 @@ class TraceWriter:
         self._check_open()
         if type(sim_ns) is not int:
             sim_ns = _int_ns(sim_ns)
+        if self._pending is not None and topic in self._pending.topics:
+            self._write_pending()  # a topic's messages in the order they came
         entry = self._tables.get(topic)
         table = entry[0] if entry is not None else self._table(topic)  # _table raises the error that fits
         if not self._offer(topic, 1, sim_ns):
@@ -576,6 +608,8 @@ class TraceWriter:
         :meth:`write_row`, appended to the chunk in one go. Returns how many were written (after decimation)."""
         self._check_open()
         table = self._table(topic)
+        if self._pending is not None and topic in self._pending.topics:
+            self._write_pending()
         times = np.asarray(sim_ns)
         if times.ndim != 1 or (times.dtype.kind not in "iu" and times.size):
             raise TypeError(f"sim_ns must be a 1-D array of integer ns, got {times.dtype} of shape {times.shape}")
@@ -608,6 +642,116 @@ class TraceWriter:
             self._abort(exc)
             raise
         return len(block)
+
+    def write_table_rows(self, topics: Sequence[str], sim_ns: np.ndarray, rows: np.ndarray) -> int:
+        """k steps of several table topics at once: ``sim_ns`` (k,) integer ns, ``rows`` (k, the fields of every
+        topic in the order of ``topics``) float64. Writes what k rounds of :meth:`write_row` of each topic in turn
+        write (step by step: the same messages, bytes and decimation), encoded for all topics in one go. Steps
+        are held back until about half a chunk of them is there (or a message of one of these topics comes by
+        another call, or :meth:`flush` or :meth:`close`), so that blocks of a few steps cost what long ones do.
+        Returns the number of steps."""
+        self._check_open()
+        key = tuple(topics)
+        group = self._groups.get(key)
+        if group is None:
+            group = self._table_group(key)
+        times = np.asarray(sim_ns)
+        if times.ndim != 1 or (times.dtype.kind not in "iu" and times.size):
+            raise TypeError(f"sim_ns must be a 1-D array of integer ns, got {times.dtype} of shape {times.shape}")
+        rows = np.asarray(rows, dtype=np.float64)
+        k, columns = len(times), group.columns
+        if rows.shape != (k, columns[-1]):
+            raise ValueError(f"rows for {', '.join(key)} must have shape ({k}, {columns[-1]}), got {rows.shape}")
+        if not k:
+            return 0
+        pending = self._pending
+        if pending is not None and pending.group is not group:
+            self._write_pending()
+            pending = None
+        if k <= _ROW_BY_ROW or any(topic in self._decimate for topic in key):
+            # row by row (a step or two: numpy's cost per call is more than struct's; each topic decimated as
+            # write_row does), after any held steps
+            spans = list(zip(key, columns, columns[1:]))
+            for t, row in zip(times.tolist(), rows.tolist()):
+                for topic, a, b in spans:
+                    self.write_row(topic, t, row[a:b])
+            return k
+        lo, hi = int(times.min()), int(times.max())
+        self._log_time(lo)
+        self._log_time(hi)
+        group.check(rows)
+        for topic in key:
+            self._offer(topic, k, hi)
+        if not isinstance(self._writer, BulkWriter):  # mcap's own Writer: a message at a time, at once
+            self._write_group(group, key, times, rows)
+            return k
+        if pending is None:
+            pending = self._pending = _Pending(group, key, max(1, self._chunk_size // (2 * group.width)))
+        if k > pending.room:
+            self._write_pending()
+            if k >= pending.capacity:
+                self._write_group(group, key, times, rows)
+                return k
+        log_times = times.astype(np.uint64)  # exact: start + every time is in 0 .. 2**64 - 1, checked above
+        log_times += np.uint64(self.start_time_ns)
+        written = self._written
+        sequences = [written.get(topic, 0) for topic in key]
+        for topic, sequence in zip(key, sequences):
+            written[topic] = sequence + k
+        pending.add(sequences, log_times, rows, self.start_time_ns + lo, self.start_time_ns + hi)
+        if not pending.room:
+            self._write_pending()
+        return k
+
+    def _write_all_held(self) -> None:
+        """Write whatever write_table_rows and posed_scene hold back."""
+        self._write_pending()
+        for topic in list(self._held):
+            self._write_held(topic)
+
+    def _write_pending(self) -> None:
+        """Write the steps write_table_rows holds back (their records made as they came) into the chunk."""
+        pending = self._pending
+        if pending is not None and pending.count:
+            log_times, block, lo, hi = pending.take()
+            try:
+                self._writer.add_group_records(pending.group, log_times, block, lo, hi)
+            except OSError as exc:
+                self._abort(exc)
+                raise
+
+    def _write_group(self, group: TableGroup, key: tuple[str, ...], times: np.ndarray, rows: np.ndarray) -> None:
+        """k steps of a group's topics, checked and offered (write_table_rows), into the chunk."""
+        k = len(times)
+        lo, hi = int(times.min()), int(times.max())
+        log_times = times.astype(np.uint64)  # exact: start + every time is in 0 .. 2**64 - 1, checked
+        log_times += np.uint64(self.start_time_ns)
+        written = self._written
+        sequences = [written.get(topic, 0) for topic in key]
+        block = group.records(sequences, log_times, rows)
+        for topic, sequence in zip(key, sequences):
+            written[topic] = sequence + k
+        try:
+            if isinstance(self._writer, BulkWriter):
+                start = self.start_time_ns
+                self._writer.add_group_records(group, log_times, block, start + lo, start + hi)
+            else:
+                records = list(zip(group.channel_ids, group.starts, group.ends, sequences))
+                for i, log_time in enumerate(log_times.tolist()):
+                    for channel_id, start, end, sequence in records:
+                        self._writer.add_message(channel_id=channel_id, log_time=log_time, publish_time=log_time,
+                                                 data=block[i, start + RECORD_HEADER_SIZE:end].tobytes(),
+                                                 sequence=sequence + i)
+        except OSError as exc:
+            self._abort(exc)
+            raise
+
+    def _table_group(self, topics: tuple[str, ...]) -> TableGroup:
+        if len(set(topics)) != len(topics):
+            raise ValueError(f"a topic is named twice in {', '.join(topics)}")
+        group = TableGroup([self._table(topic) for topic in topics])
+        self._groups[topics] = group
+        return group
 
     def _offer(self, topic: str, k: int, max_sim_ns: int) -> bool:
         """Count k messages offered on ``topic`` (decimation counts them all); False if none of them is kept."""
@@ -661,6 +805,8 @@ class TraceWriter:
                                      data=block[i, RECORD_HEADER_SIZE:].tobytes(), sequence=sequence + i)
 
     def _add(self, topic: str, sim_ns: int, data: bytes) -> None:
+        if self._held and topic in self._held:
+            self._write_held(topic)  # a topic's messages in the order they came
         log_time = self._log_time(sim_ns)
         channel_id = self._channels[topic][0]
         sequence = self._written.get(topic, 0)
@@ -712,47 +858,153 @@ class TraceWriter:
         deletions: Iterable[Mapping[str, Any]] = (),
         topic: str = SCENE_TOPIC,
     ) -> bool:
-        """Write a ``foxglove.SceneUpdate`` (registering ``topic`` on first use), stamped at the sim time."""
-        if topic not in self._channels:
-            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
-        sim_ns = sim_time_ns(sim_time_s)
+        """Write a ``foxglove.SceneUpdate`` (registering ``topic`` on first use: protobuf, Foxglove's schema),
+        stamped at the sim time. On a topic registered as JSON (``add_channel``) it is written as JSON."""
+        sim_ns = self._scene_ns(sim_time_s, topic)
+        if sim_ns is None:
+            return False
         payload = scene_update_payload(
             entities, timestamp_ns=self.start_time_ns + sim_ns, deletions=deletions
         )
-        return self.write_ns(topic, sim_ns, payload)
+        self._add(topic, sim_ns, self._encoded(topic, payload))
+        return True
 
     def vehicle_scene(self, sim_time_s: float | int, vehicles: Iterable[Vehicle], *, topic: str = SCENE_TOPIC) -> bool:
         """What ``scene_update(sim_time_s, [vehicle_entity(...) for each vehicle])`` writes, byte for byte, from
         a template per vehicle: a run's scene every few seconds without building and walking its dicts."""
+        vehicles = list(vehicles)
+        if topic in self._channels and topic not in self._proto:  # a JSON scene topic: the dicts, as ever
+            return self.scene_update(sim_time_s, [_entity_of(v) for v in vehicles], topic=topic)
         sim_ns = self._scene_ns(sim_time_s, topic)
         if sim_ns is None:
             return False
-        vehicles = list(vehicles)
-        template = _scene_template(tuple(v.template_key for v in vehicles))
-        self._add(topic, sim_ns, template.render(vehicles, self.start_time_ns + sim_ns))
+        scene = _scene_format(tuple(v.template_key for v in vehicles))
+        numbers: list[float] = []
+        for template, v in zip(scene.vehicles, vehicles):
+            numbers += template.numbers(v)
+        self._add(topic, sim_ns, scene.render(numbers, self.start_time_ns + sim_ns))
         return True
 
     def posed_scene(self, sim_time_s: float | int, scene: VehicleScene, poses: Sequence[float], *,
                     topic: str = SCENE_TOPIC) -> bool:
         """What :meth:`vehicle_scene` writes of ``scene``'s vehicles at ``poses`` (x [m], y [m], heading [rad] of
         each, flat), byte for byte, from the scene's one format: a run's scenes without a Vehicle each."""
+        if topic in self._channels and topic not in self._proto:
+            each = iter(poses)
+            return self.vehicle_scene(sim_time_s, [v._replace(x=x, y=y, heading=h) for v, x, y, h in
+                                                   zip(scene.vehicles, each, each, each)], topic=topic)
+        values = [float(value) for value in poses]
+        if len(values) != 3 * scene.size:
+            raise ValueError(f"a scene of {scene.size} vehicles takes {3 * scene.size} numbers, got {len(values)}")
+        for heading in values[2::3]:
+            if math.isinf(heading):
+                raise ValueError("math domain error")  # what sin of half of it raises, before anything is kept
         sim_ns = self._scene_ns(sim_time_s, topic)
         if sim_ns is None:
             return False
-        self._add(topic, sim_ns, scene.render(poses, self.start_time_ns + sim_ns))
+        held = self._held.get(topic)
+        if held is None or held.scene is not scene:
+            self._write_held(topic)
+            held = self._held[topic] = _HeldScenes(scene)
+        held.times.append(sim_ns)
+        held.poses += values
+        if len(held.times) >= _HELD_SCENES:
+            self._write_held(topic)
         return True
+
+    def posed_scenes(self, sim_times_s: np.ndarray | Sequence[float], scene: VehicleScene, poses: np.ndarray, *,
+                     topic: str = SCENE_TOPIC) -> int:
+        """:meth:`posed_scene` of each of k scenes at once: ``sim_times_s`` (k,), ``poses`` (k, 3 per vehicle).
+        Returns how many were kept (after decimation)."""
+        poses = np.asarray(poses, dtype=np.float64)
+        times = np.asarray(sim_times_s)
+        if poses.ndim != 2 or poses.shape != (len(times), 3 * scene.size):
+            raise ValueError(f"poses of {len(times)} scenes of {scene.size} vehicles must have shape "
+                             f"({len(times)}, {3 * scene.size}), got {poses.shape}")
+        if topic in self._decimate or (topic in self._channels and topic not in self._proto) or len(times) <= 1:
+            return sum(self.posed_scene(t, scene, row, topic=topic) for t, row in zip(times.tolist(), poses.tolist()))
+        # a block's few scenes: plain Python beats numpy's cost per call
+        seconds = times.astype(np.float64, copy=False).tolist()
+        if not math.isfinite(sum(seconds)):
+            sim_ns = [sim_time_ns(t) for t in seconds]  # raises for the one that is not finite (or all fit)
+        else:
+            sim_ns = [round(t * 1e9) for t in seconds]  # sim_time_ns of each
+        values = poses.ravel().tolist()
+        if any(map(math.isinf, values[2::3])):
+            raise ValueError("math domain error")  # what sin of half of an infinite heading raises
+        self._check_open()
+        if topic not in self._channels:
+            self._add_proto_channel(topic, SCENE_UPDATE, proto_descriptor_set(SCENE_UPDATE))
+        elif topic in self._tables:
+            raise TraceError(f"topic {topic!r} is a table topic, not a scene's")
+        lo, hi = min(sim_ns), max(sim_ns)
+        self._log_time(lo)
+        self._log_time(hi)
+        self._offer(topic, len(sim_ns), hi)
+        held = self._held.get(topic)
+        if held is None or held.scene is not scene:
+            self._write_held(topic)
+            held = self._held[topic] = _HeldScenes(scene)
+        held.times += sim_ns
+        held.poses += values
+        if len(held.times) >= _HELD_SCENES:
+            self._write_held(topic)
+        return len(sim_ns)
+
+    def _write_held(self, topic: str) -> None:
+        """Write the scenes posed_scene holds back for ``topic``, all at once (_SceneFormat.records)."""
+        held = self._held.pop(topic, None)
+        if held is None or not held.times:
+            return
+        n, size = len(held.times), held.scene.size
+        poses = np.array(held.poses, np.float64).reshape(n, size, 3)
+        numbers = np.empty((n, size, len(_VEHICLE_SLOTS)))
+        numbers[..., 0:2] = poses[..., 0:2]
+        for i, (z, tz) in enumerate(held.scene._fixed):
+            numbers[:, i, 2], numbers[:, i, 5] = z, tz
+        halves = (0.5 * poses[..., 2]).ravel().tolist()  # as _yaw_pose; math's sin and cos, as vehicle_scene's
+        numbers[..., 3] = np.array(list(map(math.sin, halves))).reshape(n, size)
+        numbers[..., 4] = np.array(list(map(math.cos, halves))).reshape(n, size)
+        log_times = np.array(held.times, np.uint64) + np.uint64(self.start_time_ns)  # each checked by _scene_ns
+        channel_id = self._channels[topic][0]
+        sequence = self._written.get(topic, 0)
+        self._written[topic] = sequence + n
+        try:
+            for times, block in held.scene._format.records(channel_id, sequence, log_times, numbers.reshape(n, -1)):
+                if isinstance(self._writer, BulkWriter):
+                    self._writer.add_records(channel_id, times, block, int(times.min()), int(times.max()))
+                else:
+                    for log_time, record in zip(times.tolist(), block):
+                        self._writer.add_message(channel_id=channel_id, log_time=log_time, publish_time=log_time,
+                                                 data=record[RECORD_HEADER_SIZE:].tobytes(), sequence=sequence)
+                        sequence += 1
+        except OSError as exc:
+            self._abort(exc)
+            raise
 
     def _scene_ns(self, sim_time_s: float | int, topic: str) -> int | None:
         """A scene's simulation time [ns] (its topic registered on first use); None when decimation drops it."""
-        if topic not in self._channels:
-            self.add_channel(topic, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
-        sim_ns = sim_time_ns(sim_time_s)
         self._check_open()
+        if topic not in self._channels:
+            self._add_proto_channel(topic, SCENE_UPDATE, proto_descriptor_set(SCENE_UPDATE))
+        elif topic in self._tables:
+            raise TraceError(f"topic {topic!r} is a table topic, not a scene's")
+        sim_ns = sim_time_ns(sim_time_s)
+        self._log_time(sim_ns)
         return sim_ns if self._offer(topic, 1, sim_ns) else None
+
+    def _add_proto_channel(self, topic: str, schema_name: str, data: bytes) -> None:
+        """Register a protobuf topic of messages ``schema_name`` (a Foxglove schema: foxglove_proto)."""
+        schema_id = self._schema_id(schema_name, "protobuf", data)
+        channel_id = self._io(self._writer.register_channel, topic=topic, message_encoding="protobuf",
+                              schema_id=schema_id)
+        self._channels[topic] = (channel_id, schema_name, data)
+        self._proto[topic] = schema_name
 
     def flush(self) -> None:
         """Close the current chunk and push it to disk, so that a crash after this loses nothing before it."""
         self._check_open()
+        self._write_all_held()
         self._io(self._writer.flush)
 
     # -- finishing --------------------------------------------------------------------------------
@@ -782,6 +1034,7 @@ class TraceWriter:
             return
         self._finished = True  # first, so that a failure below is not retried on a half-written file
         try:
+            self._write_all_held()
             wall_end_ns = time.time_ns()
             run = {
                 "status": status,
@@ -817,6 +1070,8 @@ class TraceWriter:
         # The file cannot be finished (a failed write leaves the MCAP writer mid-record): drop the partial
         # file and keep whatever trace was at the path before. Later calls say the trace is closed.
         self._finished = True
+        self._pending = None
+        self._held = {}
         with contextlib.suppress(OSError):
             self._stream.close()
         self.partial_path.unlink(missing_ok=True)
@@ -855,6 +1110,47 @@ class TraceWriter:
             self._finish("interrupted" if interrupted else "error", text)
         except Exception as secondary:
             warnings.warn(f"could not finish trace {self.path}: {secondary}", stacklevel=2)
+
+
+_HELD_SCENES = 64  # scenes posed_scene holds back at most (about 100 kB of a run's)
+
+
+class _HeldScenes:
+    """Scenes of one VehicleScene written but not yet encoded (TraceWriter.posed_scene)."""
+
+    def __init__(self, scene: VehicleScene) -> None:
+        self.scene = scene
+        self.times: list[int] = []
+        self.poses: list[float] = []
+
+
+class _Pending:
+    """Steps of a group of table topics written but not yet in the chunk (TraceWriter.write_table_rows): their
+    records, made as they came, in one buffer kept for the whole file."""
+
+    def __init__(self, group: TableGroup, topics: tuple[str, ...], capacity: int) -> None:
+        self.group, self.topics, self.capacity = group, frozenset(topics), capacity
+        self.names = topics
+        self.buffer = group.buffer(capacity)
+        self.log_times = np.empty(capacity, np.uint64)
+        self.count = 0
+        self.lo = self.hi = 0
+
+    @property
+    def room(self) -> int:
+        return self.capacity - self.count
+
+    def add(self, sequences: Sequence[int], log_times: np.ndarray, rows: np.ndarray, lo: int, hi: int) -> None:
+        n, k = self.count, len(log_times)
+        self.group.fill(self.buffer, n, sequences, log_times, rows)
+        self.log_times[n:n + k] = log_times
+        self.lo, self.hi = (lo, hi) if not n else (min(self.lo, lo), max(self.hi, hi))
+        self.count = n + k
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """(log times, records, lowest and highest log time) of the held steps; the buffer is free again."""
+        n, self.count = self.count, 0
+        return self.log_times[:n], self.buffer.block[:n], self.lo, self.hi
 
 
 # --- Foxglove scene builders ----------------------------------------------------------------------
@@ -1025,12 +1321,45 @@ class Vehicle(NamedTuple):
         return (self.entity_id, color, tuple(self.size), self.shape, self.label, self.frame_id)
 
 
-_SLOT = re.compile(r'"\\u0000(\w+)\\u0000"')  # a placeholder string as canonical JSON writes it
+_SENTINELS = {name: struct.unpack("<d", struct.pack("<Q", 0x7FF8_5EA1_0000_0000 | i))[0]
+              for i, name in enumerate(("x", "y", "z", "qz", "qw", "tz"), start=1)}  # quiet NaNs, told apart
+_VEHICLE_SLOTS = tuple(_SENTINELS)  # what _VehicleEntity.numbers gives, in order
+_ENTITY_TAG = b"\x12"  # SceneUpdate.entities (field 2, length-delimited)
+_STAMP_TAG, _SECONDS_TAG, _NANOS_TAG = b"\x0a", b"\x08", b"\x10"  # SceneEntity.timestamp; its seconds and nanos
 
 
-class _VehicleTemplate:
-    """The canonical JSON of a vehicle_entity with its numbers left open: the entity is built once by
-    vehicle_entity itself, placeholders put at the leaves that vary, so the layout cannot drift from it."""
+def _stamp_field(timestamp_ns: int) -> bytes:
+    """SceneEntity.timestamp of ``timestamp_ns``, as foxglove_proto.encode writes {"sec", "nsec"}."""
+    sec, nsec = divmod(timestamp_ns, 1_000_000_000)
+    if 1 << 28 <= sec < 1 << 35:  # 1978 to 3058: five bytes, as _varint writes them
+        seconds = bytes((sec & 0x7F | 0x80, sec >> 7 & 0x7F | 0x80, sec >> 14 & 0x7F | 0x80, sec >> 21 & 0x7F | 0x80,
+                         sec >> 28))
+    else:
+        seconds = _varint(sec)
+    stamp = _SECONDS_TAG + seconds + _NANOS_TAG + _varint(nsec)
+    return _STAMP_TAG + _varint(len(stamp)) + stamp
+
+
+def _varint_lengths(values: np.ndarray) -> np.ndarray:
+    """How many bytes the varint of each (uint64) value takes."""
+    lengths = np.ones(values.shape, np.int64)
+    for bits in range(7, 64, 7):
+        lengths += values >= np.uint64(1 << bits)
+    return lengths
+
+
+def _varint_bytes(values: np.ndarray, out: np.ndarray) -> None:
+    """The varints of (uint64) values that all take out.shape[1] bytes, into out (k, that many) uint8."""
+    n = out.shape[1]
+    for j in range(n):
+        byte = (values >> np.uint64(7 * j)) & np.uint64(0x7F)
+        out[:, j] = byte | np.uint64(0x80) if j < n - 1 else byte
+
+
+class _VehicleEntity:
+    """The protobuf foxglove.SceneEntity of a vehicle_entity, without its timestamp, cut at the numbers a pose
+    changes: the entity is built by vehicle_entity and encoded by foxglove_proto.encode themselves, with
+    marker numbers at the leaves that vary, so the layout cannot drift from theirs."""
 
     def __init__(self, entity_id: str, color: Any, size: tuple[float, ...], shape: str, label: str | None,
                  frame_id: str) -> None:
@@ -1038,29 +1367,31 @@ class _VehicleTemplate:
             color = dict(color)
         entity = vehicle_entity(entity_id, 0.0, 0.0, 0.0, color, size=size, shape=shape, label=label,
                                 frame_id=frame_id)
+        del entity["timestamp"]  # field 1: the scene's, written before the rest
         body, text = entity[f"{shape}s"][0]["pose"], entity["texts"][0]["pose"]  # the arrow shares body's pose
-        _place(body["position"], x="x", y="y", z="z")
-        _place(body["orientation"], z="qz", w="qw")
-        _place(text["position"], x="x", y="y", z="tz")
-        _place(entity["timestamp"], sec="sec", nsec="nsec")
-        self._pieces = _SLOT.split(canonical_json(entity).decode())  # text, slot name, text, ...
-        texts, self.slots = self.fill({})
-        # a positional %-format (the fragments' own % doubled) and the names of its slots, in order
-        self.format = "%s".join(text.replace("%", "%%") for text in texts)
+        body["position"].update(x=_SENTINELS["x"], y=_SENTINELS["y"], z=_SENTINELS["z"])
+        body["orientation"].update(z=_SENTINELS["qz"], w=_SENTINELS["qw"])
+        text["position"].update(x=_SENTINELS["x"], y=_SENTINELS["y"], z=_SENTINELS["tz"])
+        data = encode_proto("foxglove.SceneEntity", entity)
+        self.size = len(data)
+        marks = {struct.pack("<d", value): name for name, value in _SENTINELS.items()}
+        self.pieces: list[bytes] = []  # the bytes around the numbers, in order (one more than slots)
+        self.slots: list[str] = []
+        pos = 0
+        while True:
+            hits = [(data.find(mark, pos), name) for mark, name in marks.items()]
+            hits = [(at, name) for at, name in hits if at >= 0]
+            if not hits:
+                break
+            at, name = min(hits)
+            self.pieces.append(data[pos:at])
+            self.slots.append(name)
+            pos = at + 8
+        self.pieces.append(data[pos:])
+        if sorted(self.slots) != sorted(["x", "y"] * 3 + ["z", "qz", "qw"] * 2 + ["tz"]):  # body, arrow, text
+            raise AssertionError(f"a vehicle entity's numbers are not where they were expected: {self.slots}")
         length, _, height = (float(s) for s in size)
         self._height, self._half_length = height, 0.5 * length
-
-    def fill(self, fixed: Mapping[str, str]) -> tuple[list[str], list[str]]:
-        """The entity's canonical JSON cut at the slots it leaves open, those not in ``fixed`` (written as its
-        texts): the texts around the open slots, and their names, in order."""
-        texts, slots = [""], []
-        for i, piece in enumerate(self._pieces):
-            if i % 2 == 0 or piece in fixed:
-                texts[-1] += piece if i % 2 == 0 else fixed[piece]
-            else:
-                slots.append(piece)
-                texts.append("")
-        return texts, slots
 
     def numbers(self, v: Vehicle) -> tuple[float, ...]:
         """x, y, z, qz, qw, tz (_VEHICLE_SLOTS) as vehicle_entity and _yaw_pose compute them."""
@@ -1070,104 +1401,166 @@ class _VehicleTemplate:
                 float(z + self._height + self._half_length))
 
 
-_VEHICLE_SLOTS = ("x", "y", "z", "qz", "qw", "tz")  # what numbers() gives, in order; then the scene's sec, nsec
-
-
-class _SceneTemplate:
-    """A whole foxglove.SceneUpdate of these vehicles (no deletions) as one %-format: one format a scene."""
+class _SceneFormat:
+    """A whole foxglove.SceneUpdate of these vehicles (no deletions), protobuf, as one struct format for each
+    length of the timestamp's encoding: the bytes around every vehicle's numbers, its doubles in between."""
 
     def __init__(self, keys: tuple[tuple[Any, ...], ...]) -> None:
-        self.vehicles = [_vehicle_template(key) for key in keys]
-        n = len(_VEHICLE_SLOTS) * len(keys)
-        stamp = {"sec": n, "nsec": n + 1}  # shared by every entity, after the vehicles' numbers
-        order = [stamp[name] if name in stamp else i * len(_VEHICLE_SLOTS) + _VEHICLE_SLOTS.index(name)
-                 for i, t in enumerate(self.vehicles) for name in t.slots]
-        self._pick = operator.itemgetter(*order) if order else (lambda values: ())
-        self.format = '{"deletions":[],"entities":[' + ",".join(t.format for t in self.vehicles) + "]}"
+        self.vehicles = [_vehicle_entity(key) for key in keys]
+        self.count = len(keys)
+        width = len(_VEHICLE_SLOTS)
+        order = [i * width + _VEHICLE_SLOTS.index(name) for i, v in enumerate(self.vehicles) for name in v.slots]
+        self._pick = operator.itemgetter(*order) if order else (lambda numbers: ())
+        self._formats: dict[int, tuple[struct.Struct, list[Any], list[tuple[int, bytes, bytes, bytes]]]] = {}
+        self._layouts: dict[tuple[int, int, int], _SceneLayout] = {}
 
-    def render(self, vehicles: Sequence[Vehicle], timestamp_ns: int) -> bytes:
-        numbers: list[float] = []
-        for template, v in zip(self.vehicles, vehicles):
-            numbers += template.numbers(v)
-        finite = math.isfinite(sum(numbers))  # one check for all: NaN and inf carry through a sum
-        texts = list(map(float.__repr__, numbers) if finite else map(_number_json, numbers))
-        texts += divmod(timestamp_ns, 1_000_000_000)
-        return (self.format % self._pick(texts)).encode()
+    def _format(self, stamp: int) -> tuple[struct.Struct, list[Any], list[tuple[int, bytes, bytes, bytes]]]:
+        """For a timestamp field of ``stamp`` bytes: the struct, its arguments (texts at the even places, every
+        vehicle's doubles at the odd ones) and, per vehicle, (argument, text before, entity head, text after):
+        the text where one vehicle's entity ends, the next one's tag, length and timestamp begin."""
+        pieces: list[bytes] = [b""]
+        heads = []
+        for v in self.vehicles:
+            heads.append((2 * (len(pieces) - 1), pieces[-1], _ENTITY_TAG + _varint(stamp + v.size), v.pieces[0]))
+            pieces[-1] += heads[-1][2] + bytes(stamp) + v.pieces[0]
+            pieces += v.pieces[1:]
+        code = "<" + "d".join(f"{len(p)}s" for p in pieces)
+        args: list[Any] = [b""] * (2 * len(pieces) - 1)
+        args[0::2] = pieces
+        made = self._formats[stamp] = (struct.Struct(code), args, heads)
+        return made
+
+    def render(self, numbers: list[float], timestamp_ns: int) -> bytes:
+        """The message with x, y, z, qz, qw, tz of each vehicle in turn (``numbers``)."""
+        stamp = _stamp_field(timestamp_ns)
+        made = self._formats.get(len(stamp))
+        packer, args, heads = made if made is not None else self._format(len(stamp))
+        for index, before, head, after in heads:
+            args[index] = before + head + stamp + after
+        args[1::2] = self._pick(numbers)
+        return packer.pack(*args)
+
+    def records(self, channel_id: int, sequence: int, log_times: np.ndarray, numbers: np.ndarray) -> list[
+            tuple[np.ndarray, np.ndarray]]:
+        """n scenes as MCAP Message records, what ``message_record`` of ``render`` of each gives: ``numbers`` (n,
+        6 per vehicle: x, y, z, qz, qw, tz) float64, ``log_times`` (n,) uint64 (= each entity's timestamp), their
+        sequence numbers from ``sequence``. As (log times, (k, record size) uint8 block) of each run of scenes
+        whose timestamps take as many bytes, in order: every block one fixed layout, filled by strided copies."""
+        sec, nsec = np.divmod(log_times, np.uint64(1_000_000_000))
+        lengths = _varint_lengths(sec) * 8 + _varint_lengths(nsec)  # one number per (seconds, nanos) length pair
+        cuts = np.flatnonzero(np.diff(lengths)) + 1
+        out = []
+        for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(log_times)]):
+            sec_length, nsec_length = divmod(int(lengths[a]), 8)
+            block = self._block(channel_id, sec_length, nsec_length, b - a)
+            layout = self._layouts[(channel_id, sec_length, nsec_length)]
+            rows = block.shape[1]
+            np.ndarray((b - a,), "<u4", buffer=block, offset=11, strides=(rows,))[...] = np.arange(
+                sequence + a, sequence + b, dtype=np.uint32)
+            np.ndarray((b - a, 2), "<u8", buffer=block, offset=15, strides=(rows, 8))[...] = log_times[a:b, None]
+            stamp = np.empty((b - a, 2 + sec_length + nsec_length), np.uint8)
+            stamp[:, 0] = _SECONDS_TAG[0]
+            _varint_bytes(sec[a:b], stamp[:, 1:1 + sec_length])
+            stamp[:, 1 + sec_length] = _NANOS_TAG[0]
+            _varint_bytes(nsec[a:b], stamp[:, 2 + sec_length:])
+            for offset in layout.stamps:
+                np.ndarray(stamp.shape, np.uint8, buffer=block, offset=offset, strides=(rows, 1))[...] = stamp
+            for offset, count, step, column, column_step in layout.runs:
+                np.ndarray((b - a, count), "<f8", buffer=block, offset=offset, strides=(rows, step))[...] = (
+                    numbers[a:b, column:column + column_step * count:column_step])
+            out.append((log_times[a:b], block))
+        return out
+
+    def _block(self, channel_id: int, sec_length: int, nsec_length: int, n: int) -> np.ndarray:
+        """n copies of the record template of scenes whose timestamps' seconds and nanos take these lengths."""
+        key = (channel_id, sec_length, nsec_length)
+        layout = self._layouts.get(key)
+        if layout is None:
+            layout = self._layouts[key] = _SceneLayout.make(self.vehicles, channel_id, sec_length, nsec_length)
+        block = np.empty((n, len(layout.template)), np.uint8)
+        block[...] = layout.template
+        return block
 
 
-_POSED_SLOTS = ("x", "y", "qz", "qw")  # what VehicleScene.render writes per vehicle; then sec, nsec
+class _SceneLayout(NamedTuple):
+    """The Message record of a scene whose timestamp's seconds and nanos take given lengths: the bytes, where
+    each entity's timestamp value (its seconds' tag on) goes, and runs of doubles as (offset, count, byte stride,
+    first column of the numbers, column stride)."""
+
+    template: np.ndarray
+    stamps: list[int]
+    runs: list[tuple[int, int, int, int, int]]
+
+    @classmethod
+    def make(cls, vehicles: Sequence[_VehicleEntity], channel_id: int, sec_length: int,
+             nsec_length: int) -> _SceneLayout:
+        stamp = 2 + sec_length + nsec_length  # tags and values of seconds and nanos
+        field = 2 + stamp  # the timestamp field: its tag, length and the stamp
+        message, stamps, slots = bytearray(), [], []
+        for i, v in enumerate(vehicles):
+            message += _ENTITY_TAG + _varint(field + v.size)
+            message += _STAMP_TAG + _varint(stamp)
+            stamps.append(RECORD_HEADER_SIZE + len(message))
+            message += bytes(stamp)
+            message += v.pieces[0]
+            for name, piece in zip(v.slots, v.pieces[1:]):
+                slots.append((RECORD_HEADER_SIZE + len(message), i * len(_VEHICLE_SLOTS) + _VEHICLE_SLOTS.index(name)))
+                message += bytes(8) + piece
+        record = message_record(channel_id, 0, 0, bytes(message))
+        runs: list[list[int]] = []
+        for offset, column in slots:
+            if runs:
+                first, count, step, first_column, column_step = runs[-1]
+                d_offset = offset - (first + (count - 1) * step)
+                d_column = column - (first_column + (count - 1) * column_step)
+                if d_offset >= 8 and d_column >= 1 and (count == 1 or (d_offset, d_column) == (step, column_step)):
+                    runs[-1] = [first, count + 1, d_offset, first_column, d_column]
+                    continue
+            runs.append([offset, 1, 8, column, 1])
+        return cls(np.frombuffer(record, np.uint8).copy(), stamps, [tuple(r) for r in runs])  # type: ignore[misc]
 
 
 class VehicleScene:
     """The scene of a fixed set of vehicles (what :class:`Vehicle` gives of each but x, y and heading, which it
     ignores) with only what a pose changes left open: made once, e.g. per run, for
     :meth:`TraceWriter.posed_scene`, which writes what vehicle_scene of those vehicles at those poses writes,
-    byte for byte, without a Vehicle, a template lookup or a number that cannot change (z and the label's).
-    A number's text is kept while its vehicle's pose repeats: a vehicle that waits costs no float repr."""
+    byte for byte, without a Vehicle or a template lookup per scene."""
 
     def __init__(self, vehicles: Sequence[Vehicle]) -> None:
+        self.vehicles = list(vehicles)
         self.size = len(vehicles)
-        n = len(_POSED_SLOTS) * self.size
-        stamp = {"sec": n, "nsec": n + 1}  # shared by every entity, after the vehicles' numbers
-        texts, order = ['{"deletions":[],"entities":['], []
-        for i, v in enumerate(vehicles):
-            template = _vehicle_template(v.template_key)
-            _, _, z, _, _, tz = template.numbers(v)  # as vehicle_scene computes them; no pose changes them
-            around, slots = template.fill({"z": _number_json(z), "tz": _number_json(tz)})
-            texts[-1] += ("," if i else "") + around[0]
-            texts += around[1:]
-            order += [stamp[name] if name in stamp else i * len(_POSED_SLOTS) + _POSED_SLOTS.index(name)
-                      for name in slots]
-        texts[-1] += "]}"
-        self._parts: list[str] = [""] * (2 * len(texts) - 1)  # the fixed texts, the open slots between them
-        self._parts[0::2] = texts
-        self._pick = operator.itemgetter(*order) if order else (lambda values: ())
-        self._numbers = [""] * (n + 2)  # the texts of the last render: x, y, qz, qw of each vehicle, sec, nsec
-        self._last = [(math.nan, math.nan, math.nan)] * self.size  # the poses they are of (NaN: none yet)
+        self._format = _scene_format(tuple(v.template_key for v in vehicles))
+        self._fixed = []  # z and tz of each vehicle, as vehicle_scene computes them; no pose changes them
+        for template, v in zip(self._format.vehicles, vehicles):
+            _, _, z, _, _, tz = template.numbers(v._replace(heading=0.0))
+            self._fixed.append((z, tz))
 
     def render(self, poses: Sequence[float], timestamp_ns: int) -> bytes:
         """The scene's message with each vehicle at its x [m], y [m], heading [rad] (``poses``, flat)."""
         if len(poses) != 3 * self.size:
             raise ValueError(f"a scene of {self.size} vehicles takes {3 * self.size} numbers, got {len(poses)}")
-        numbers, last = self._numbers, self._last
+        numbers: list[float] = []
         each = iter(poses)
-        for i, (x, y, heading) in enumerate(zip(each, each, each)):
-            x, y, heading = float(x), float(y), float(heading)
-            lx, ly, lh = last[i]
-            k = len(_POSED_SLOTS) * i
-            # the same texts where the numbers are (0.0 and -0.0 compare equal but are written apart)
-            if not (heading == lh and heading):
-                half = 0.5 * heading  # as _yaw_pose; an infinite heading raises here, before any text changes
-                qz, qw = math.sin(half), math.cos(half)
-                numbers[k + 2], numbers[k + 3] = _number_json(qz), _number_json(qw)
-            if not (x == lx and y == ly and x and y):
-                numbers[k], numbers[k + 1] = _number_json(x), _number_json(y)
-            last[i] = (x, y, heading)
-        sec, nsec = divmod(timestamp_ns, 1_000_000_000)
-        numbers[-2], numbers[-1] = str(sec), str(nsec)
-        parts = self._parts.copy()
-        parts[1::2] = self._pick(numbers)
-        return "".join(parts).encode()
+        sin, cos = math.sin, math.cos
+        for (x, y, heading), (z, tz) in zip(zip(each, each, each), self._fixed):
+            half = 0.5 * float(heading)  # as _yaw_pose; an infinite heading raises here
+            numbers += (float(x), float(y), z, sin(half), cos(half), tz)
+        return self._format.render(numbers, timestamp_ns)
 
 
-def _place(target: dict[str, Any], **slots: str) -> None:
-    for key, name in slots.items():
-        target[key] = f"\0{name}\0"
-
-
-def _number_json(value: float) -> str:
-    # as canonical_json writes it (NaN, inf: null); what _SceneTemplate.render writes of any one number
-    return float.__repr__(value) if value - value == 0.0 else "null"
+def _entity_of(v: Vehicle) -> dict[str, Any]:
+    return vehicle_entity(v.entity_id, v.x, v.y, v.heading, v.color, z=v.z, size=v.size, shape=v.shape,
+                          label=v.label, frame_id=v.frame_id)
 
 
 @functools.lru_cache(maxsize=256)
-def _vehicle_template(key: tuple[Any, ...]) -> _VehicleTemplate:
-    return _VehicleTemplate(*key)
+def _vehicle_entity(key: tuple[Any, ...]) -> _VehicleEntity:
+    return _VehicleEntity(*key)
 
 
 @functools.lru_cache(maxsize=64)
-def _scene_template(keys: tuple[tuple[Any, ...], ...]) -> _SceneTemplate:
-    return _SceneTemplate(keys)
+def _scene_format(keys: tuple[tuple[Any, ...], ...]) -> _SceneFormat:
+    return _SceneFormat(keys)
 
 
 # --- reader ---------------------------------------------------------------------------------------
@@ -1368,6 +1761,7 @@ class Trace:
         self._schema_data: dict[str, bytes] = {}
         self._schema_encodings: dict[str, str] = {}
         self._columns: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}  # protobuf: (times, columns)
+        self._flat: dict[str, bool] = {}  # protobuf topic -> whether it is a table (flat messages)
         self._counts: dict[str, int] | None = None  # from the summary's statistics
         self._raw: dict[str, list[tuple[int, bytes]]] | None = None
         self._chunks: list[ChunkIndex] = []  # a finished file's chunk indexes: read directly (_read_chunks)
@@ -1537,11 +1931,37 @@ class Trace:
             return {"type": "object", "title": self._schema_names[topic],
                     "properties": {name: {"type": _JSON_KINDS[kind]} for name, kind in zip(schema.names, schema.kinds)
                                    if kind in _JSON_KINDS}}
+        if self._is_protobuf(topic):  # a Foxglove message (the scene): its JSON form's schema, where known
+            return json.loads(json.dumps(FOXGLOVE_SCHEMAS.get(self._schema_names[topic], {})))
         data = self._schema_data[topic]
         return json.loads(data) if data else {}
 
-    def _is_table(self, topic: str) -> bool:
+    def _is_protobuf(self, topic: str) -> bool:
         return self._channels[topic].message_encoding == "protobuf" and self._schema_encodings[topic] == "protobuf"
+
+    def _is_table(self, topic: str) -> bool:
+        """A protobuf topic of flat messages (scalar fields only: a table channel); not, e.g., a scene."""
+        if not self._is_protobuf(topic):
+            return False
+        flat = self._flat.get(topic)
+        if flat is None:
+            try:
+                fields = proto_schema_of(self._schema_data[topic]).messages.get(self._schema_names[topic])
+            except Exception:  # a damaged or foreign schema: the table reader says what is wrong with it
+                fields = None
+            flat = self._flat[topic] = fields is None or not any(f.repeated or f.type_name for f in fields)
+        return flat
+
+    def _decode_protobuf(self, topic: str) -> list[tuple[float, dict[str, Any]]]:
+        """Every message of a protobuf topic of nested messages (the scene), by its file's schema, as dicts
+        of their JSON form (foxglove_proto.ProtoSchema)."""
+        name = self._schema_names[topic]
+        try:
+            schema = proto_schema_of(self._schema_data[topic])
+            raw = self._load_raw()[topic]
+            return [(self.sim_time_s(log_time), schema.decode(name, data)) for log_time, data in raw]
+        except ValueError as exc:
+            raise TraceError(f"{self.path}: a message on {topic!r} is not valid protobuf {name} ({exc})") from None
 
     def _proto_schema(self, topic: str) -> Any:
         try:
@@ -1598,6 +2018,9 @@ class Trace:
         if self._is_table(topic):
             decoded = _rows_of(*self._table_columns(topic))
             self._decoded[topic] = decoded
+            return decoded
+        if self._is_protobuf(topic):
+            decoded = self._decoded[topic] = self._decode_protobuf(topic)
             return decoded
         if encoding != "json":
             raise TraceError(f"{self.path}: topic {topic!r} has message encoding {encoding!r}, not json or protobuf")

@@ -11,9 +11,15 @@ is a serialized ``google.protobuf.FileDescriptorSet``, encoded here by hand).
 Names: protobuf field names must be identifiers, FMU names (``probe[1].T``) need not be; the field name is
 the sanitized name and ``json_name`` holds the real one, which is what a reader gives back.
 
+:class:`TableGroup` encodes several channels written together, step by step: k steps' records of all of
+them as one ``(k, width)`` array, each row step i's record of every channel in turn (what ``record`` of
+each, step after step, gives).
+
 :class:`BulkWriter` is mcap's ``Writer`` with its chunk builder replaced, so that the message records of a
-block go into the chunk being filled in one append (with the chunk's message index and the file's
-statistics updated as ``Writer.add_message`` would), and chunks are compressed with a cheaper zstd level.
+block (of one channel, or of a group's steps) go into the chunk being filled in one append (with the
+chunk's message indexes and the file's statistics updated as ``Writer.add_message`` would, and the chunk
+closed after the same record), into one buffer kept for the whole file, and chunks are compressed with a
+cheaper zstd level and written straight to the file.
 It uses the mcap Writer's name-mangled internals (mcap 1.6); :func:`bulk_supported` says whether this mcap
 has them, and where it does not the trace falls back to one ``add_message`` per row (same messages).
 """
@@ -26,7 +32,7 @@ import struct
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
@@ -41,6 +47,7 @@ __all__ = [
     "DecodedSchema",
     "TableChannel",
     "TableField",
+    "TableGroup",
     "TableLayout",
     "bulk_supported",
     "decode_descriptor",
@@ -63,6 +70,8 @@ _RECORD = struct.Struct("<BQHIQQ")
 RECORD_HEADER_SIZE = _RECORD.size  # 31
 _MESSAGE_OPCODE = int(Opcode.MESSAGE)
 _MESSAGE_INDEX_OPCODE = int(Opcode.MESSAGE_INDEX)
+_CHUNK_OPCODE = int(Opcode.CHUNK)
+_CHUNK_HEAD = struct.Struct("<BQQQQII")  # Chunk: opcode, length, start, end, uncompressed size, crc, name length
 _SEQ, _LOG, _PUB = 11, 15, 23  # byte offsets in the record header
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -91,6 +100,8 @@ class TableField:
 
 
 def _varint(value: int) -> bytes:
+    if 0 <= value < 0x80:
+        return _SMALL[value]
     out = bytearray()
     value &= (1 << 64) - 1  # negative ints are ten-byte two's complement, as protobuf's
     while True:
@@ -101,6 +112,9 @@ def _varint(value: int) -> bytes:
         else:
             out.append(byte)
             return bytes(out)
+
+
+_SMALL = [bytes((i,)) for i in range(0x80)]
 
 
 def _key(number: int, wire: int) -> bytes:
@@ -410,6 +424,82 @@ class TableChannel:
         return cached
 
 
+class TableGroup:
+    """Encodes the records of several table channels written together, step by step: the k steps of a block
+    as one ``(k, width)`` byte array whose row i is step i's record of each channel in order, the bytes k rounds
+    of :meth:`TableChannel.record` over the channels give, filled by a few strided numpy assignments for all
+    of them (where a block per channel costs a round of numpy calls per channel)."""
+
+    def __init__(self, tables: Sequence[TableChannel]):
+        self.tables = tuple(tables)
+        self.channel_ids = [t.channel_id for t in self.tables]
+        self.sizes = [t.record_size for t in self.tables]
+        self.starts = list(itertools.accumulate(self.sizes, initial=0))[:-1]  # each record's offset in a step
+        self.ends = [a + n for a, n in zip(self.starts, self.sizes)]
+        self.width = sum(self.sizes)
+        self.columns = list(itertools.accumulate((len(t.layout.names) for t in self.tables), initial=0))
+        self._template = np.concatenate([t._template for t in self.tables]) if self.tables else np.zeros(0, np.uint8)
+        self._checked = [(t.layout, self.columns[i], self.columns[i + 1])
+                         for i, t in enumerate(self.tables) if t.layout.int_columns]
+        self._buffers: dict[int, GroupBuffer] = {}
+
+    def check(self, rows: np.ndarray) -> None:
+        """Integer fields must hold integers in their type's range (TableLayout.check_ints of each channel)."""
+        for layout, a, b in self._checked:
+            layout.check_ints(rows[:, a:b])
+
+    def records(self, sequences: Sequence[int], log_times: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """k steps' records as a (k, width) uint8 array: ``rows`` (k, fields of every channel in order) float64,
+        checked (:meth:`check`), ``sequences`` the first sequence number of each channel. Valid until the next
+        call (the chunk copies it)."""
+        k = rows.shape[0]
+        cached = self._buffers.get(k)
+        if cached is None:
+            if len(self._buffers) >= 8:
+                self._buffers.pop(next(iter(self._buffers)))
+            cached = self._buffers[k] = self.buffer(k)
+        self.fill(cached, 0, sequences, log_times, rows)
+        return cached.block
+
+    def buffer(self, k: int) -> GroupBuffer:
+        """Room for k steps' records: the tags written, views of every sequence, time and value run (the values
+        are overwritten per use, the rest stays)."""
+        width = self.width
+        block = np.empty((k, width), np.uint8)
+        block[...] = self._template
+        seqs, times, runs = [], [], []
+        for table, start, column in zip(self.tables, self.starts, self.columns):
+            seqs.append(np.ndarray((k,), "<u4", buffer=block, offset=start + _SEQ, strides=(width,)))
+            times.append(np.ndarray((k, 2), "<u8", buffer=block, offset=start + _LOG, strides=(width, _PUB - _LOG)))
+            runs += [(np.ndarray((k, count), dtype, buffer=block, offset=start + RECORD_HEADER_SIZE + offset,
+                                 strides=(width, step)), column + first, count)
+                     for first, count, offset, step, dtype in table.layout.runs]
+        return GroupBuffer(block, seqs, times, runs)
+
+    def fill(self, buffer: GroupBuffer, at: int, sequences: Sequence[int], log_times: np.ndarray,
+             rows: np.ndarray) -> None:
+        """The records of k steps into rows ``at`` .. ``at + k`` of ``buffer``."""
+        k = rows.shape[0]
+        stop = at + k
+        count = np.arange(k, dtype=np.uint32)
+        for view, first in zip(buffer.seqs, sequences):
+            np.add(count, np.uint32(first), out=view[at:stop])
+        stamps = log_times[:, None]
+        for view in buffer.times:
+            view[at:stop] = stamps  # log time and publish time
+        for view, first, n in buffer.runs:
+            view[at:stop] = rows[:, first:first + n]
+
+
+class GroupBuffer(NamedTuple):
+    """Rows of a group's records (TableGroup.buffer) and views of what varies in them."""
+
+    block: np.ndarray
+    seqs: list[np.ndarray]
+    times: list[np.ndarray]
+    runs: list[tuple[np.ndarray, int, int]]
+
+
 def message_record(channel_id: int, sequence: int, log_time: int, data: bytes) -> bytes:
     """The MCAP Message record of ``data`` (log time = publish time), as mcap's Message.write writes it."""
     return _RECORD.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time, log_time) + data
@@ -578,10 +668,13 @@ class _MessageIndex:
 
 
 class _ChunkBuilder:
-    """What mcap's ChunkBuilder does, on a bytearray, with whole records appended in one go."""
+    """What mcap's ChunkBuilder does, with whole records appended in one go, into one buffer kept for every
+    chunk of the file (a fresh megabyte a chunk costs its page faults, in every copy made of it)."""
 
     def __init__(self) -> None:
-        self.buffer = bytearray()
+        self._data = bytearray(64 * 1024)
+        self._used = 0
+        self._view: memoryview | None = None  # what end() handed out, until reset()
         self.message_indices: dict[int, _MessageIndex] = {}
         self.message_start_time = 0
         self.message_end_time = 0
@@ -589,15 +682,34 @@ class _ChunkBuilder:
 
     @property
     def count(self) -> int:
-        return len(self.buffer)
+        return self._used
 
-    def end(self) -> bytes:
-        data = bytes(self.buffer)
-        self.buffer = bytearray()
-        return data
+    def _append(self, data: Any) -> None:
+        start = self._used
+        stop = start + len(data)  # bytes (a memoryview's are cast to "B")
+        if stop > len(self._data):
+            self._grow(stop)
+        self._data[start:stop] = data
+        self._used = stop
+
+    def _grow(self, size: int) -> None:
+        self._release()
+        self._data.extend(bytes(max(size, 2 * len(self._data)) - len(self._data)))
+
+    def _release(self) -> None:
+        if self._view is not None:
+            self._view.release()
+            self._view = None
+
+    def end(self) -> memoryview:
+        """The chunk's records: a view of the buffer, valid until reset() (compress and checksum it first)."""
+        self._release()
+        self._view = memoryview(self._data)[:self._used]
+        return self._view
 
     def reset(self) -> None:
-        self.buffer = bytearray()
+        self._release()
+        self._used = 0
         self.message_indices = {}
         self.message_start_time = self.message_end_time = self.num_messages = 0
 
@@ -610,7 +722,7 @@ class _ChunkBuilder:
     def _add_other(self, record: Channel | Schema) -> None:
         builder = RecordBuilder()
         record.write(builder)
-        self.buffer += builder.end()
+        self._append(builder.end())
 
     def add_message(self, message: Any) -> None:
         data = message.data
@@ -628,9 +740,9 @@ class _ChunkBuilder:
         if index is None:
             index = self.message_indices[channel_id] = _MessageIndex(channel_id)
         index.times.append(log_time)
-        index.offsets.append(len(self.buffer))
+        index.offsets.append(self._used)
         self.num_messages += 1
-        self.buffer += record
+        self._append(record)
 
     def add_records(self, channel_id: int, log_times: np.ndarray, records: Any, record_size: int, lo: int,
                     hi: int) -> None:
@@ -642,9 +754,35 @@ class _ChunkBuilder:
         index = self.message_indices.get(channel_id)
         if index is None:
             index = self.message_indices[channel_id] = _MessageIndex(channel_id)
-        index.add_block(log_times, len(self.buffer), k, record_size)
+        index.add_block(log_times, self._used, k, record_size)
         self.num_messages += k
-        self.buffer += records
+        self._append(records)
+
+    def add_group_records(self, group: TableGroup, log_times: np.ndarray, flat: memoryview, start: int, stop: int,
+                          bounds: tuple[int, int] | None) -> None:
+        """Append the records in bytes ``start`` .. ``stop`` (record boundaries) of a group's block (``flat``, its
+        steps ``group.width`` bytes each, log times ``log_times``); ``bounds``: their (min, max) log time."""
+        width, base = group.width, self._used
+        first_step, last_step = start // width, (stop - 1) // width
+        if bounds is None:
+            part = log_times[first_step:last_step + 1]
+            bounds = (int(part.min()), int(part.max()))
+        lo, hi = bounds
+        self.message_start_time = lo if self.num_messages == 0 else min(self.message_start_time, lo)
+        self.message_end_time = max(self.message_end_time, hi)
+        first = group.starts.index(start % width)  # indexes in the order the piece's records come
+        for channel_id, offset in itertools.chain(zip(group.channel_ids[first:], group.starts[first:]),
+                                                  zip(group.channel_ids[:first], group.starts[:first])):
+            i0 = -((offset - start) // width)  # the first step whose record of this channel starts at or after start
+            i1 = -((offset - stop) // width)
+            if i1 <= i0:
+                continue
+            index = self.message_indices.get(channel_id)
+            if index is None:
+                index = self.message_indices[channel_id] = _MessageIndex(channel_id)
+            index.add_block(log_times[i0:i1], base + i0 * width + offset - start, i1 - i0, width)
+            self.num_messages += i1 - i0
+        self._append(flat[start:stop])
 
 
 class BulkWriter(Writer):
@@ -670,7 +808,7 @@ class BulkWriter(Writer):
         self._count(channel_id, 1, log_time, log_time)
         builder = self._builder
         builder.add_record(channel_id, log_time, record)
-        if len(builder.buffer) > self._limit:  # Writer.__maybe_finalize_chunk, inline on the per-step path
+        if builder.count > self._limit:  # Writer.__maybe_finalize_chunk, inline on the per-step path
             self._Writer__finalize_chunk()
 
     def add_records(self, channel_id: int, log_times: np.ndarray, block: np.ndarray, lo: int, hi: int) -> None:
@@ -689,6 +827,29 @@ class BulkWriter(Writer):
             bounds = (lo, hi) if n == k else (int(part.min()), int(part.max()))
             builder.add_records(channel_id, part, memoryview(block[done:done + n]).cast("B"), size, *bounds)
             done += n
+            if builder.count > self._limit:  # Writer.__maybe_finalize_chunk
+                self._Writer__finalize_chunk()
+
+    def add_group_records(self, group: TableGroup, log_times: np.ndarray, block: np.ndarray, lo: int,
+                          hi: int) -> None:
+        """k steps of ``group``'s channels, rows of ``block`` (k, group.width), each row a record of every channel
+        in turn, log times (k,) from ``lo`` to ``hi``: split over chunks exactly where add_message of each record
+        in that order would close them (after the record that takes a chunk past chunk_size)."""
+        k, width = block.shape
+        if not k:
+            return
+        for channel_id in group.channel_ids:
+            self._count(channel_id, k, lo, hi)
+        flat = memoryview(block).cast("B")
+        builder, total, start = self._builder, k * width, 0
+        while start < total:
+            # the first record ending past it closes the chunk (the first one, where the chunk is past its size)
+            threshold = start + max(self._limit - builder.count, 0)
+            step, rest = divmod(threshold, width)
+            stop = total if step >= k else step * width + next(e for e in group.ends if e > rest)
+            builder.add_group_records(group, log_times, flat, start, min(stop, total), (lo, hi) if start == 0
+                                      and stop >= total else None)
+            start = min(stop, total)
             if builder.count > self._limit:  # Writer.__maybe_finalize_chunk
                 self._Writer__finalize_chunk()
 
@@ -716,12 +877,22 @@ class BulkWriter(Writer):
         records, stream = self._Writer__record_builder, self._Writer__stream
         self._Writer__flush()
         chunk_start = stream.tell()
-        chunk.write(records)
+        if getattr(self, "_Writer__enable_data_crcs", False):  # the data section's CRC sees every byte
+            chunk.write(records)
+            chunk_length = records.count
+            self._Writer__flush()
+        else:  # Chunk.write's bytes, the compressed records straight to the file (no copy through the builder)
+            name = compression.encode()
+            head = _CHUNK_HEAD.pack(_CHUNK_OPCODE, 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(compressed),
+                                    chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size,
+                                    chunk.uncompressed_crc, len(name)) + name + struct.pack("<Q", len(compressed))
+            stream.write(head)
+            stream.write(compressed)
+            chunk_length = len(head) + len(compressed)
         index = ChunkIndex(message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-                           chunk_start_offset=chunk_start, chunk_length=records.count, message_index_offsets={},
+                           chunk_start_offset=chunk_start, chunk_length=chunk_length, message_index_offsets={},
                            message_index_length=0, compression=compression, compressed_size=len(compressed),
                            uncompressed_size=len(data))
-        self._Writer__flush()
         index_start = stream.tell()
         if self._Writer__index_types & IndexType.MESSAGE:
             for channel_id, message_index in builder.message_indices.items():

@@ -86,6 +86,14 @@ class PipeTraceWriter:
         self._send("write_rows", (topic, sim_ns, np.ascontiguousarray(rows, dtype=np.float64)), {})
         return len(sim_ns)
 
+    def write_table_rows(self, topics: Sequence[str], sim_ns: np.ndarray, rows: np.ndarray) -> int:
+        """A block of steps of several table topics: one frame, written by the parent in one call."""
+        sim_ns = np.asarray(sim_ns)
+        if len(sim_ns):
+            self._last_sim = max(self._last_sim, int(sim_ns.max()) / 1e9)
+        self._send("write_table_rows", (list(topics), sim_ns, np.ascontiguousarray(rows, dtype=np.float64)), {})
+        return len(sim_ns)
+
     def event(self, sim_time_s: float, *args: Any, **kwargs: Any) -> None:
         self._last_sim = max(self._last_sim, float(sim_time_s))
         self._send("event", (sim_time_s, *args), kwargs)

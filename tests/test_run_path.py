@@ -92,7 +92,8 @@ def test_a_multi_agent_policy_for_other_agents_is_refused(tmp_path):
 
 @pytest.mark.parametrize(("text", "fragment"), [
     ("{not json", "config.json: not valid JSON"),
-    ('{"algo": "ppo", "hyperparameters": {"hidden": [8]}}', "key 'algo': expected one of ddpg, maddpg, got 'ppo'"),
+    ('{"algo": "ppo", "hyperparameters": {"hidden": [8]}}',
+     "key 'algo': expected one of ddpg, maddpg, shared, got 'ppo'"),
     ('{"algo": "ddpg", "obs_dim": 8, "act_dim": 1}', "key 'hyperparameters': expected an object"),
     ('{"algo": "ddpg", "hyperparameters": {"hidden": "abc"}}', "key 'hyperparameters.hidden': expected a list"),
 ])

@@ -3,6 +3,7 @@ read back with the FMU's names and exact values, in a file mcap indexes as it in
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import struct
@@ -16,15 +17,19 @@ from mcap.writer import CompressionType, Writer
 
 from seaair.orchestrator import recording
 from seaair.orchestrator import trace as trace_module
+from seaair.orchestrator.foxglove_proto import SCENE_UPDATE, schema_of
+from seaair.orchestrator.foxglove_schemas import SCENE_UPDATE_SCHEMA
 from seaair.orchestrator.recording import OutputRecorder
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.trace import (
+    SCENE_TOPIC,
     TableField,
     TraceError,
     TraceWriter,
     Vehicle,
     VehicleScene,
     canonical_json,
+    polyline_entity,
     read_trace,
     scene_update_payload,
     sim_time_ns,
@@ -283,6 +288,96 @@ def test_bulk_writer_writes_what_mcaps_writer_writes_byte_for_byte(compression):
         writer.finish()
         outputs.append(out.getvalue())
     assert outputs[0] == outputs[1]
+
+
+SECOND = [TableField("u", "double"), TableField("flag", "bool"), TableField("n", "sfixed32")]
+
+
+def _write_steps(path: Path, blocks: list[int], *, per_step: bool = False, other: bool = False, **kwargs) -> np.ndarray:
+    """Two table topics written step by step (write_row of each in turn) or in blocks of steps of both
+    (write_table_rows), 0.1 s apart, with a JSON message after each block when `other`; returns the rows."""
+    first = _rows(sum(blocks))
+    rows = np.concatenate([first, first[:, [0, 3, 2]]], axis=1)
+    ticks = np.arange(len(rows), dtype=np.int64) * 100_000_000
+    with TraceWriter(path, **kwargs) as trace:
+        trace.add_table_channel("/fmu/t", "seaair.fmu.T", FIELDS)
+        trace.add_table_channel("/fmu/s", "seaair.fmu.S", SECOND)
+        trace.add_channel("/other", "O", {"type": "object"})
+        start = 0
+        for size in blocks:
+            if per_step:
+                for i in range(start, start + size):
+                    trace.write_row("/fmu/t", int(ticks[i]), rows[i, :6].tolist())
+                    trace.write_row("/fmu/s", int(ticks[i]), rows[i, 6:].tolist())
+            else:
+                trace.write_table_rows(["/fmu/t", "/fmu/s"], ticks[start:start + size], rows[start:start + size])
+            if other:
+                trace.write_ns("/other", int(ticks[start]), {"at": start})
+            start += size
+    return rows
+
+
+def _before_run_metadata(path: Path) -> bytes:
+    data = path.read_bytes()
+    return data[:data.index(b"seaair.run")]  # the rest: wall clock times
+
+
+@pytest.mark.parametrize("chunk_size", [300, 2048, 50_000])
+def test_steps_of_several_topics_write_the_file_steps_one_by_one_write(tmp_path, chunk_size, monkeypatch):
+    blocks = [1, 2, 3, 500, 7, 300, 1200]
+    for bulk in (True, False):
+        monkeypatch.setattr(trace_module, "_BULK", bulk)
+        a, b = tmp_path / f"steps-{bulk}.mcap", tmp_path / f"one-{bulk}.mcap"
+        _write_steps(a, blocks, chunk_size=chunk_size)
+        _write_steps(b, blocks, per_step=True, chunk_size=chunk_size)
+        assert _before_run_metadata(a) == _before_run_metadata(b)  # chunks, indexes, statistics: byte for byte
+    ta, tb = read_trace(tmp_path / "steps-True.mcap"), read_trace(tmp_path / "steps-False.mcap")
+    for topic in ta.topics:
+        assert ta.raw_messages(topic) == tb.raw_messages(topic)
+    assert ta.table("/fmu/s")["flag"].dtype == bool and ta.message_count("/fmu/t") == sum(blocks)
+
+
+def test_steps_held_back_keep_every_topics_messages_and_their_order(tmp_path):
+    # a JSON message after every block: the steps are written later than it, each topic's messages as ever
+    a, b = tmp_path / "steps.mcap", tmp_path / "one.mcap"
+    rows = _write_steps(a, [5, 70, 70, 3, 700, 1], other=True, chunk_size=4096)
+    _write_steps(b, [5, 70, 70, 3, 700, 1], per_step=True, other=True, chunk_size=4096)
+    ta, tb = read_trace(a), read_trace(b)
+    assert ta.complete and ta.topics == tb.topics
+    for topic in ta.topics:
+        assert ta.raw_messages(topic) == tb.raw_messages(topic), topic
+    np.testing.assert_array_equal(_bits(ta.table("/fmu/s")["u"]), _bits(rows[:, 6]))
+    with open(a, "rb") as f:  # sequences per channel, in log-time order, as mcap reads them through the indexes
+        sequences = [m.sequence for _, c, m in make_reader(f).iter_messages(topics=["/fmu/t"])]
+    assert sequences == list(range(len(rows)))
+
+
+def test_a_row_of_a_held_topic_comes_after_the_held_steps_and_flush_writes_them(tmp_path):
+    rows = _rows(12)
+    both = np.concatenate([rows, rows[:, [0, 3, 2]]], axis=1)
+    ticks = np.arange(12, dtype=np.int64) * 10
+    with TraceWriter(tmp_path / "t.mcap") as trace:
+        trace.add_table_channel("/fmu/t", "seaair.fmu.T", FIELDS)
+        trace.add_table_channel("/fmu/s", "seaair.fmu.S", SECOND)
+        trace.write_table_rows(["/fmu/t", "/fmu/s"], ticks[:10], both[:10])
+        trace.write_row("/fmu/s", 100, both[10, 6:].tolist())  # the held steps of /fmu/s go first
+        trace.write_table_rows(["/fmu/t", "/fmu/s"], ticks[11:], both[11:])
+        trace.flush()
+        assert trace._pending.count == 0
+        with pytest.raises(ValueError, match="cannot hold"):  # checked when written, not when the steps go out
+            trace.write_table_rows(["/fmu/t", "/fmu/s"], ticks[:3], np.where(np.arange(9) == 2, 0.5, both[:3]))
+        with pytest.raises(ValueError, match="shape"):
+            trace.write_table_rows(["/fmu/t", "/fmu/s"], ticks[:3], both[:3, :8])
+        with pytest.raises(TraceError, match="JSON topic"):
+            trace.add_channel("/j", "J", {"type": "object"})
+            trace.write_table_rows(["/fmu/t", "/j"], ticks[:1], both[:1, :7])
+    trace = read_trace(tmp_path / "t.mcap")
+    assert [t for t, _ in trace.raw_messages("/fmu/s")] == [trace.start_time_ns + 10 * i for i in range(10)] + [
+        trace.start_time_ns + 100, trace.start_time_ns + 110]
+    with open(tmp_path / "t.mcap", "rb") as f:
+        sequences = [m.sequence for _, c, m in make_reader(f).iter_messages(log_time_order=False)
+                     if c.topic == "/fmu/s"]
+    assert sequences == list(range(12))
 
 
 def test_decimation_of_blocks_keeps_every_nth_row_as_rows_one_by_one_would(tmp_path):
@@ -579,6 +674,124 @@ def test_a_posed_scene_is_the_bytes_vehicle_scene_of_the_same_vehicles_writes(tm
         scene.render([0.0] * 9, 0)
 
 
+def test_posed_scenes_at_once_are_the_bytes_of_each_posed_scene(tmp_path):
+    rng = np.random.default_rng(3)
+    fleet = [Vehicle(f"v{i}", 0.0, 0.0, 0.0, "#ff8800", z=float(i), shape=("cube", "sphere")[i % 2]) for i in range(3)]
+    scene = VehicleScene(fleet)
+    with TraceWriter(tmp_path / "many.mcap") as many, TraceWriter(tmp_path / "each.mcap") as each:
+        start = 0
+        for k in [1, 7, 3, 100, 2, 64, 9]:
+            times = (start + np.arange(k)) * 0.25  # timestamps whose nanos take one to four bytes
+            poses = rng.normal(size=(k, 9)) * 1e4
+            poses[rng.random(k) < 0.1] = math.nan
+            many.posed_scenes(times, scene, poses)
+            for t, pose in zip(times.tolist(), poses.tolist()):
+                each.posed_scene(t, scene, pose)
+            start += k
+        with pytest.raises(ValueError):
+            many.posed_scenes(np.array([1.0, 2.0]), scene, np.array([[0.0] * 9, [0.0] * 8 + [math.inf]]))
+        with pytest.raises(ValueError, match="shape"):
+            many.posed_scenes(np.array([1.0]), scene, np.zeros((1, 6)))
+    a, b = read_trace(tmp_path / "many.mcap"), read_trace(tmp_path / "each.mcap")
+    assert a.raw_messages("/scene") == b.raw_messages("/scene") and a.message_count("/scene") == 186
+
+
+def test_scenes_from_rows_are_the_scenes_from_each_row(tmp_path, master, monkeypatch):
+    scenario, m = master
+    real = recording._pose_outputs
+
+    def converted(comp):  # km and degrees for one vehicle, as a partner FMU's, without a heading for another
+        (x, fx, ox), (y, fy, oy), psi = real(comp)
+        if comp.name == "usv_1":
+            return (x, 1000.0, 0.0), (y, 1000.0, -50.0), (psi[0], math.pi / 180, 0.0)
+        return (x, fx, ox), (y, fy, oy), ((None, 1.0, 0.0) if comp.name == "usv_2" else psi)
+
+    monkeypatch.setattr(recording, "_pose_outputs", converted)
+    with TraceWriter(tmp_path / "rows.mcap") as a, TraceWriter(tmp_path / "row.mcap") as b:
+        together, each = OutputRecorder(a, m, scenario.roles), OutputRecorder(b, m, scenario.roles)
+        times, rows = [], []
+        for _ in range(20):
+            times.append(m.time)
+            rows.append(together.row_reader.read().copy())
+            m.step(3)
+        rows[4][:] = -0.0
+        together.scenes_from_rows(np.array(times[:1]), np.array(rows[:1]))
+        together.scenes_from_rows(np.array(times[1:]), np.array(rows[1:]))
+        for t, row in zip(times, rows):
+            each.scene_from_row(t, row)
+    scenes = read_trace(tmp_path / "rows.mcap").raw_messages("/scene")
+    assert len(scenes) == 20 and scenes == read_trace(tmp_path / "row.mcap").raw_messages("/scene")
+
+
+def test_the_scene_is_foxgloves_protobuf_scene_update_which_google_protobuf_parses(tmp_path):
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    theta = np.linspace(0.0, 2 * np.pi, 6, endpoint=False)
+    vehicles = [Vehicle("usv_0", 10.0, 20.0, 0.5, (0.1, 0.45, 0.85, 1.0), size=(40.0, 16.0, 8.0)),
+                Vehicle("uav_0", -5.0, 7.5, -1.0, "#ff8800", z=100.0, shape="sphere", label="UAV")]
+    with TraceWriter(tmp_path / "t.mcap") as trace:
+        trace.vehicle_scene(1.5, vehicles)
+        trace.scene_update(2.0, [polyline_entity("iso", np.column_stack([np.cos(theta), np.sin(theta)]), "#ff0000",
+                                                 closed=True)], deletions=[{"timestamp": {"sec": 1, "nsec": 2},
+                                                                            "type": 1, "id": "old"}])
+        trace.posed_scene(2.5, VehicleScene(vehicles), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    back = read_trace(tmp_path / "t.mcap")
+    channel = back._channels[SCENE_TOPIC]
+    assert (channel.message_encoding, back._schema_encodings[SCENE_TOPIC]) == ("protobuf", "protobuf")
+    assert back.schemas[SCENE_TOPIC] == "foxglove.SceneUpdate"
+    files = descriptor_pb2.FileDescriptorSet.FromString(back._schema_data[SCENE_TOPIC])
+    assert [f.name for f in files.file][-2:] == ["foxglove/SceneEntity.proto", "foxglove/SceneUpdate.proto"]
+    pool = descriptor_pool.DescriptorPool()
+    for file in files.file:
+        pool.Add(file)
+    entity = pool.FindMessageTypeByName("foxglove.SceneEntity")
+    # Foxglove's field numbers (schemas/proto/foxglove/*.proto of foxglove-sdk)
+    assert {f.name: f.number for f in entity.fields} == {
+        "timestamp": 1, "frame_id": 2, "id": 3, "lifetime": 4, "frame_locked": 5, "metadata": 6, "arrows": 7,
+        "cubes": 8, "spheres": 9, "cylinders": 10, "lines": 11, "triangles": 12, "texts": 13, "models": 14}
+    assert entity.fields_by_name["timestamp"].message_type.full_name == "google.protobuf.Timestamp"
+    line = pool.FindMessageTypeByName("foxglove.LinePrimitive")
+    assert [(v.name, v.number) for v in line.fields_by_name["type"].enum_type.values] == [
+        ("LINE_STRIP", 0), ("LINE_LOOP", 1), ("LINE_LIST", 2)]
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.SceneUpdate"))
+    decoded = list(back.messages(SCENE_TOPIC))
+    assert [t for t, _ in decoded] == [1.5, 2.0, 2.5]
+    for (_, data), (_, payload) in zip(back.raw_messages(SCENE_TOPIC), decoded):
+        message = cls.FromString(data)
+        assert len(message.entities) == len(payload["entities"])
+        for parsed, mine in zip(message.entities, payload["entities"]):
+            assert parsed.id == mine["id"] and parsed.frame_id == "map"
+            assert (parsed.timestamp.seconds, parsed.timestamp.nanos) == (mine["timestamp"]["sec"],
+                                                                         mine["timestamp"]["nsec"])
+        # what protobuf itself serializes (defaults left out) reads back to the same dicts
+        assert schema_of(back._schema_data[SCENE_TOPIC]).decode(SCENE_UPDATE, message.SerializeToString()) == payload
+    usv = decoded[0][1]["entities"][0]
+    assert usv == json.loads(json.dumps(scene_update_payload(
+        [vehicle_entity("usv_0", 10.0, 20.0, 0.5, (0.1, 0.45, 0.85, 1.0), size=(40.0, 16.0, 8.0))],
+        timestamp_ns=trace.start_time_ns + 1_500_000_000)["entities"][0]))
+    assert decoded[1][1]["deletions"] == [{"timestamp": {"sec": 1, "nsec": 2}, "type": 1, "id": "old"}]
+    assert decoded[1][1]["entities"][0]["lines"][0]["type"] == 1 and len(decoded[1][1]["entities"][0]["lines"][0][
+        "points"]) == 6
+    assert cls.FromString(back.raw_messages(SCENE_TOPIC)[2][1]).entities[1].spheres[0].pose.position.z == 100.0
+    assert back.json_schema(SCENE_TOPIC)["title"] == "foxglove.SceneUpdate"
+
+
+def test_a_scene_topic_registered_as_json_gets_json_scenes_that_read_as_the_protobuf_ones(tmp_path):
+    vehicles = [Vehicle("usv_0", 10.0, 20.0, 0.5, (0.1, 0.45, 0.85, 1.0)), Vehicle("uav_0", 1.0, 2.0, 0.0, "#ff8800")]
+    with TraceWriter(tmp_path / "json.mcap") as old, TraceWriter(tmp_path / "proto.mcap") as new:
+        old.add_channel(SCENE_TOPIC, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)  # as traces were written
+        for writer in (old, new):
+            writer.vehicle_scene(1.0, vehicles)
+            writer.posed_scene(2.0, VehicleScene(vehicles), [3.0, 4.0, 0.25, 5.0, 6.0, -0.25])
+            writer.posed_scenes(np.array([3.0, 4.0]), VehicleScene(vehicles), np.ones((2, 6)))
+    a, b = read_trace(tmp_path / "json.mcap"), read_trace(tmp_path / "proto.mcap")
+    assert a._channels[SCENE_TOPIC].message_encoding == "json"
+    assert a.raw_messages(SCENE_TOPIC)[0][1].startswith(b'{"deletions":[],"entities":[{"arrows":')
+    assert list(a.messages(SCENE_TOPIC)) == list(b.messages(SCENE_TOPIC))
+    assert a.json_schema(SCENE_TOPIC) == b.json_schema(SCENE_TOPIC) == SCENE_UPDATE_SCHEMA
+    assert a.table(SCENE_TOPIC).keys() == b.table(SCENE_TOPIC).keys()
+
+
 def test_canonical_json_of_numpy_enums_and_bad_values():
     import enum
 
@@ -609,7 +822,8 @@ def test_a_supervised_run_forwards_blocks_as_one_frame_each_and_the_parent_write
     def calls(trace) -> None:
         trace.add_table_channel("/fmu/t", "seaair.fmu.T", FIELDS, title="Outputs of t (T)")
         trace.write_row("/fmu/t", 0, rows[0].tolist())
-        trace.write_rows("/fmu/t", ticks[1:], rows[1:])
+        trace.write_rows("/fmu/t", ticks[1:200], rows[1:200])
+        trace.write_table_rows(["/fmu/t"], ticks[200:], rows[200:])
         trace.vehicle_scene(1.0, vehicles)
         trace.close()
 
@@ -637,7 +851,7 @@ def test_a_supervised_run_forwards_blocks_as_one_frame_each_and_the_parent_write
     os.close(write_fd)
     thread.join(timeout=60)
     assert child.last_sim_time_s == pytest.approx(29.9)
-    assert len(frames) == 6  # open, channel, one row, one block, the scene, close
+    assert len(frames) == 7  # open, channel, one row, two blocks, the scene, close
     direct = TraceWriter(tmp_path / "direct.mcap")
     calls(direct)
     a, b = read_trace(tmp_path / "piped.mcap"), read_trace(tmp_path / "direct.mcap")
