@@ -14,8 +14,11 @@ episode. Modes (the same for both contenders):
 Timings: wall clock (time.perf_counter) and process CPU time (time.process_time; in cli mode the children's
 user + system time). Keys: report_over_run, the median over the rounds of report wall / run wall (the issue's
 target is <= 0.3), with its min/max; report_over_run_cpu likewise in CPU time; run and report (medians with
-min/max); pages, the median cost of each step of make_report ("load" = reading the trace, one per page, then
-"finish" = the fonts written when the PDF closes) from in-process reports; same_pdf_bytes, whether a trace
+min/max); matplotlib_floor, the same number of pages each holding one axes with one two-point line,
+written with matplotlib's PDF backend in the report's page size (the least a matplotlib report costs; a third
+contender in every round), and matplotlib_floor_over_run; pages, the median cost of each step of make_report
+("load" = reading the trace, one per page, then "finish" = the fonts written when the PDF closes) from
+in-process reports; same_pdf_bytes, whether a trace
 reported again gave the same PDF bytes (two runs' PDFs differ: each trace records its run's wall clock).
 Prints JSON and writes bench/results/report_cost.json. About a minute with the defaults.
 
@@ -96,6 +99,29 @@ class Contenders:
         return wall, cpu, result
 
 
+def matplotlib_floor(pages: int, pdf: Path) -> tuple[float, float]:
+    """(wall, CPU) of the least a matplotlib report of `pages` pages costs: each page one axes with one
+    two-point line, saved to one PDF, in the report's style and page size."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from seaair.reports.style import PAGE_SIZE
+
+    matplotlib.use("pdf")
+
+    def write() -> None:
+        with PdfPages(pdf) as out:
+            for _ in range(pages):
+                fig = plt.figure(figsize=PAGE_SIZE)
+                fig.add_subplot(111).plot([0.0, 1.0], [0.0, 1.0])
+                out.savefig(fig)
+                plt.close(fig)
+
+    wall, cpu, _ = timed(write)
+    return wall, cpu
+
+
 def spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
@@ -111,13 +137,17 @@ def contest(contenders: Contenders, warm: Contenders, rounds: int, folder: Path)
     """The interleaved rounds: timings of both contenders, what each page cost, and the bytes check."""
     warm.run(folder / "warm.mcap")  # untimed: imports, the policy's and FMUs' first loads, the file cache
     warm.report(folder / "warm.mcap", folder / "warm.pdf")
-    cost: dict[str, dict[str, list[float]]] = {k: {"wall_s": [], "cpu_s": []} for k in ("run", "report")}
+    pages = make_report(folder / "warm.mcap", folder / "warm.pdf").pages
+    matplotlib_floor(pages, folder / "floor.pdf")
+    cost: dict[str, dict[str, list[float]]] = {k: {"wall_s": [], "cpu_s": []} for k in ("run", "report", "floor")}
     results: list[ReportResult] = []
     for r in range(rounds):
         trace, pdf = folder / f"run-{r}.mcap", folder / f"run-{r}.pdf"
         run_wall, run_cpu = contenders.run(trace)
         report_wall, report_cpu, result = contenders.report(trace, pdf)
-        for name, wall, cpu in (("run", run_wall, run_cpu), ("report", report_wall, report_cpu)):
+        floor_wall, floor_cpu = matplotlib_floor(pages, folder / "floor.pdf")
+        for name, wall, cpu in (("run", run_wall, run_cpu), ("report", report_wall, report_cpu),
+                                ("floor", floor_wall, floor_cpu)):
             cost[name]["wall_s"].append(wall)
             cost[name]["cpu_s"].append(cpu)
         if result is not None:
@@ -130,6 +160,7 @@ def contest(contenders: Contenders, warm: Contenders, rounds: int, folder: Path)
                for r in range(rounds) if (folder / f"again-{r}.pdf").exists())
     ratios = [b / a for a, b in zip(cost["run"]["wall_s"], cost["report"]["wall_s"])]
     cpu_ratios = [b / a for a, b in zip(cost["run"]["cpu_s"], cost["report"]["cpu_s"])]
+    floor_ratios = [b / a for a, b in zip(cost["run"]["wall_s"], cost["floor"]["wall_s"])]
     return {
         "report_over_run": statistics.median(ratios),
         "report_over_run_spread": {"min": min(ratios), "max": max(ratios)},
@@ -139,6 +170,9 @@ def contest(contenders: Contenders, warm: Contenders, rounds: int, folder: Path)
         "meets_target": statistics.median(ratios) <= TARGET,
         "run": {k: spread(v) for k, v in cost["run"].items()},
         "report": {k: spread(v) for k, v in cost["report"].items()},
+        "matplotlib_floor": {k: spread(v) for k, v in cost["floor"].items()},
+        "matplotlib_floor_over_run": {"median": statistics.median(floor_ratios), "min": min(floor_ratios),
+                                      "max": max(floor_ratios)},
         "pages": page_breakdown([result.timings for result in results]),
         "pdf_pages": results[0].pages,
         "same_pdf_bytes": same,

@@ -66,6 +66,19 @@ class BatchData:
         """(label, runs) per variant; the label names only the grid parameters."""
         return [(", ".join(f"{k}={v}" for k, v in key) or "all runs", runs) for key, runs in self.groups()]
 
+    def numeric_axis(self) -> str | None:
+        """The one grid parameter whose values are all numbers, at least three of them: the x axis of rate
+        curves (success against message loss, say); None if there is no such single parameter."""
+        numeric = []
+        for key in self.grid_keys:
+            vals = {dict(r.variant).get(key) for r in self.runs}
+            try:
+                if None not in vals and len({float(v) for v in vals}) >= 3:
+                    numeric.append(key)
+            except ValueError:
+                continue
+        return numeric[0] if len(numeric) == 1 else None
+
     def metric_names(self) -> list[str]:
         """Numeric (not boolean) scalar metrics present in any run, in first-seen order."""
         names: dict[str, None] = {}

@@ -20,6 +20,9 @@ def batch_pages(batch: BatchData) -> list[Page]:
     labels = variant_labels(batch)
     pages = [Page("title", "Batch", lambda: title_pages(batch, labels)),
              Page("rates", "Completion and success rates", lambda: rates_page(batch, labels))]
+    axis = batch.numeric_axis()
+    if axis is not None and batch.flag_names():
+        pages.append(Page("rate-curves", f"Rates against {axis}", lambda: rate_curves_page(batch, axis)))
     metrics = batch.metric_names()
     for k in range(0, len(metrics), METRICS_PER_PAGE):
         chunk = metrics[k:k + METRICS_PER_PAGE]
@@ -133,6 +136,44 @@ def rates_page(batch: BatchData, labels: dict[str, str]) -> Figure:
     else:
         no_data(ax2, "no yes/no metrics (such as success) in the runs' metrics")
     ax2.set_title("mission outcome rates")
+    return fig
+
+
+def rate_curves_page(batch: BatchData, axis: str) -> Figure:
+    """Each yes/no metric's rate against the grid's numeric parameter, one line per combination of the other
+    grid parameters, with a binomial standard error as a band."""
+    fig = new_page(f"Mission outcome rates against {axis}",
+                   "rate among finished runs at each value, ± one binomial standard error (shaded); one line per "
+                   "combination of the other grid parameters", None)
+    flags = batch.flag_names()
+    others = [k for k in batch.grid_keys if k != axis]
+    gs = fig.add_gridspec(1, len(flags), left=0.08, right=0.97, top=0.84, bottom=0.12, wspace=0.25)
+    lines: dict[tuple, dict[float, list[BatchRun]]] = {}
+    for run in batch.runs:
+        if run.status != "ok":
+            continue
+        v = dict(run.variant)
+        lines.setdefault(tuple(v.get(k) for k in others), {}).setdefault(float(v[axis]), []).append(run)
+    for j, flag in enumerate(flags):
+        ax = fig.add_subplot(gs[0, j])
+        for key, points in lines.items():
+            xs, rates, errs = [], [], []
+            for x in sorted(points):
+                vals = [r.metrics[flag] for r in points[x] if isinstance(r.metrics.get(flag), bool)]
+                if vals:
+                    p = float(np.mean(vals))
+                    xs.append(x)
+                    rates.append(100.0 * p)
+                    errs.append(100.0 * np.sqrt(p * (1.0 - p) / len(vals)))
+            if xs:
+                label = ", ".join(f"{k}={v}" for k, v in zip(others, key)) or None
+                line, = ax.plot(xs, rates, marker="o", label=label)
+                ax.fill_between(xs, np.subtract(rates, errs), np.add(rates, errs), color=line.get_color(), alpha=0.2)
+        ax.set_xlabel(axis)
+        ax.set_ylabel(f"{metric_label(flag, with_unit=False)} [%]")
+        ax.set_ylim(-5, 105)
+        if others and len(lines) > 1:
+            ax.legend(fontsize=7)
     return fig
 
 

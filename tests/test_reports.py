@@ -170,6 +170,24 @@ def test_batch_report(tmp_path: Path) -> None:
     assert [len(runs) for _, runs in batch.variants()] == [3, 3]
 
 
+def test_a_batch_over_one_numeric_parameter_draws_its_rates_against_it(tmp_path: Path) -> None:
+    folder = tmp_path / "loss"
+    (folder / "runs").mkdir(parents=True)
+    runs = [{"id": f"run-{i:03d}", "seed": seed, "params": {"mission.beidou_loss": loss, "seed": seed}, "status": "ok",
+             "error": None, "trace": None, "wall_s": 1.0, "metrics": {"success": seed < 4 - 6 * loss}}
+            for i, (loss, seed) in enumerate((p, s) for p in (0.0, 0.25, 0.5) for s in range(4))]
+    (folder / "summary.json").write_text(json.dumps({"scenario": "rendezvous-paper", "runs": runs}))
+    result = make_report(folder, tmp_path / "loss.pdf")
+    _check(result, tmp_path / "loss.pdf")
+    assert "Rates against mission.beidou_loss" in result.page_titles
+    from seaair.reports.batch import load_batch
+    from seaair.reports.figures_batch import rate_curves_page
+
+    line = rate_curves_page(load_batch(folder), "mission.beidou_loss").axes[0].lines[0]
+    assert list(line.get_xdata()) == [0.0, 0.25, 0.5] and list(line.get_ydata()) == [100.0, 75.0, 25.0]
+    assert load_batch(batch_folder(tmp_path / "two-values")).numeric_axis() is None  # two values are no curve
+
+
 def test_folder_of_traces(traces: dict[str, Path], tmp_path: Path) -> None:
     folder = tmp_path / "many"
     folder.mkdir()
