@@ -206,6 +206,50 @@ class RunData:
             windows.setdefault(agent, []).append((t0, self.t_end))
         return windows
 
+    @property
+    def is_fleet(self) -> bool:
+        """A fleet's run (orchestrator/envs/fleet.py, or a system of several UAVs): its pages colour the
+        vehicles by UAV and summarise the USVs, instead of one line and one legend entry per vehicle."""
+        return self.mission.get("kind") == "fleet" or len(self.uavs) > 1
+
+    def read_by(self) -> dict[str, str]:
+        """USV -> the UAV whose radio completed its read: the data_read event's ``uav`` (the only UAV of a
+        run with one), else the episode metrics' ``read_by``; a USV never read is absent."""
+        only = self.uavs[0].name if len(self.uavs) == 1 else None
+        out: dict[str, str] = {}
+        for e in self.events_named("data_read"):
+            f = e.get("fields", {})
+            uav = f.get("uav", only)
+            if uav is not None:
+                out.setdefault(str(f.get("agent", "")), str(uav))
+        recorded = self.metrics.get("all", {}).get("read_by")
+        if isinstance(recorded, dict):
+            for usv, uav in recorded.items():
+                if isinstance(uav, str):
+                    out.setdefault(str(usv), uav)
+        return out
+
+    def uav_link_windows(self) -> list[tuple[str, str, float, float, bool]]:
+        """Every radio link as (USV, UAV, start, end, read): from link_start to link_end or data_read (read:
+        it ended with all the USV's data read), or to the trace's end; in the order the links started."""
+        only = self.uavs[0].name if len(self.uavs) == 1 else ""
+        out: list[tuple[str, str, float, float, bool]] = []
+        open_at: dict[tuple[str, str], int] = {}
+        for e in self.events:
+            name = e.get("name")
+            if name not in ("link_start", "link_end", "data_read"):
+                continue
+            f = e.get("fields", {})
+            key = (str(f.get("agent", "")), str(f.get("uav", only)))
+            t = float(e.get("time", 0.0))
+            if name == "link_start":
+                open_at[key] = len(out)
+                out.append((*key, t, self.t_end, False))
+            elif key in open_at:
+                k = open_at.pop(key)
+                out[k] = (*key, out[k][2], t, name == "data_read")
+        return out
+
     def read_times(self) -> dict[str, float]:
         """USV -> the time all its data had been read by the UAV."""
         out = {}

@@ -41,6 +41,10 @@ def run_pages(run: RunData) -> list[Page]:
             frames.append(MapFrame(run))
         return frames[0]
 
+    if run.is_fleet:
+        from .figures_fleet import fleet_pages
+
+        return fleet_pages(run, frame, banner)
     pages = [Page("title", f"{run.scenario_name}: run", lambda: title_page(run)),
              Page("scenario", "Scenario and mission settings", lambda: scenario_pages(run, banner))]
     if run.vehicles:
@@ -92,7 +96,7 @@ def title_rows(run: RunData) -> list[list[str]]:
         ["Scenario", run.scenario_name],
         ["Scenario file", Path(str(r.get("path"))).name if r.get("path") else "—"],
         ["System", Path(str(r.get("system"))).name if r.get("system") else "—"],
-        ["Mission", MISSION_NAMES.get(run.kind, str(run.kind))],
+        ["Mission", _mission_name(run)],
         ["Policy", run.policy or "none"],
         ["Seed", str(seed)],
         ["Master", f"{r.get('algorithm', '?')}, step {fmt(r.get('step_size'), 6)} s, duration "
@@ -105,6 +109,14 @@ def title_rows(run: RunData) -> list[list[str]]:
         ["Versions", versions],
     ]
     return [[k, wrap(v, 120)] for k, v in rows]
+
+
+def _mission_name(run: RunData) -> str:
+    if run.is_fleet and run.kind is not None:
+        from .figures_fleet import mission_name
+
+        return mission_name(run)
+    return MISSION_NAMES.get(run.kind, str(run.kind))
 
 
 def fmu_rows(run: RunData) -> list[list[str]]:
@@ -141,8 +153,13 @@ def title_page(run: RunData) -> Figure:
     y = 1.0 - used - 0.04
     ax.text(0.0, y, "FMUs (identity as recorded in the trace)", fontsize=9, fontweight="bold", va="top",
             transform=ax.transAxes)
-    draw_table(ax, fmu_rows(run) or [["(no FMU record in the trace)"] + [""] * 6],
-               [0.07, 0.045, 0.055, 0.03, 0.245, 0.415, 0.14],
+    if run.is_fleet:  # one row per FMU, naming the components that run it
+        from .figures_fleet import fleet_fmu_rows
+
+        rows, widths = fleet_fmu_rows(run), [0.11, 0.045, 0.055, 0.03, 0.225, 0.395, 0.14]
+    else:
+        rows, widths = fmu_rows(run), [0.07, 0.045, 0.055, 0.03, 0.245, 0.415, 0.14]
+    draw_table(ax, rows or [["(no FMU record in the trace)"] + [""] * 6], widths,
                header=["component", "role", "model", "FMI", "GUID", "SHA-256", "file; tool"], fontsize=7,
                mono=(4, 5), top=y - 0.035)
     return fig

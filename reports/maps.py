@@ -18,7 +18,16 @@ from matplotlib.ticker import MaxNLocator
 from .data import RunData, Vehicle
 from .labels import legend_size
 from .pages import new_page, no_data
-from .style import FIELD_CMAP, RASTER_POINTS, decimate, length_scale, time_scale, vehicle_color
+from .style import (
+    FIELD_CMAP,
+    RASTER_POINTS,
+    UNREAD_COLOR,
+    decimate,
+    fleet_color,
+    length_scale,
+    time_scale,
+    vehicle_color,
+)
 
 Extent = tuple[float, float, float, float]  # xmin, xmax, ymin, ymax [m]
 GRID_MAP = 260
@@ -55,6 +64,15 @@ def slot_aspect(fig: Figure, ax: Axes) -> float:
     return (pos.width * fig.get_figwidth()) / (pos.height * fig.get_figheight())
 
 
+def fleet_colors(run: RunData) -> dict[str, str]:
+    """A fleet's colours: each UAV its own, each USV that of the UAV that read it, grey for one none read."""
+    uavs = {v.name: fleet_color(i) for i, v in enumerate(run.uavs)}
+    by = run.read_by()
+    out = {v.name: uavs.get(by.get(v.name, ""), UNREAD_COLOR) for v in run.usvs}
+    out.update(uavs)
+    return out
+
+
 class MapFrame:
     """The shared geometry of a run's maps: extents [m], display unit, colours and field levels."""
 
@@ -69,6 +87,8 @@ class MapFrame:
         self.scale, self.unit = length_scale(np.r_[self.bbox])
         self.colors = {v.name: vehicle_color(v.role, i) for i, v in enumerate(run.usvs)}
         self.colors.update({v.name: vehicle_color(v.role, i) for i, v in enumerate(run.uavs)})
+        if run.is_fleet:  # by UAV: a UAV's own colour, a USV the colour of the UAV that read it (grey: none)
+            self.colors = fleet_colors(run)
         self.zoom = self._zoom_bbox()
         self.field = run.eddy.field if run.eddy is not None else None
         self._grids: dict[tuple[Extent, float, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

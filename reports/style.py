@@ -47,12 +47,22 @@ RC_PARAMS: dict[str, Any] = {
 USV_COLORS = ["#8c510a", "#1f78b4", "#33a02c", "#6a3d9a", "#e31a1c", "#ff7f00", "#b15928", "#a6cee3"]
 UAV_COLORS = ["#000000", "#525252", "#969696"]
 FIELD_CMAP = "RdYlBu_r"
+# A fleet's UAVs (and the USVs each read): saturated colours that stay apart over the faded field; no grey,
+# which is for the USVs no UAV read. Beyond these, tab20's other colours.
+FLEET_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
+                "#000080", "#808000", "#aec7e8", "#ff9896", "#98df8a", "#c5b0d5", "#ffbb78", "#c49c94"]
+UNREAD_COLOR = "#9a9a9a"
 
 
 def vehicle_color(role: str, index: int) -> str:
     """The paper's Figure 22 palette: brown, blue, green USVs and a black UAV."""
     palette = USV_COLORS if role == "usv" else UAV_COLORS
     return palette[index % len(palette)]
+
+
+def fleet_color(index: int) -> str:
+    """The colour of a fleet's UAV number ``index`` (and of the USVs it read)."""
+    return FLEET_COLORS[index % len(FLEET_COLORS)]
 
 
 def length_scale(values: Sequence[float] | np.ndarray) -> tuple[float, str]:
@@ -186,12 +196,32 @@ METRIC_LABELS = {
     "episodes": "evaluation episodes",
     "acquired_frac": "episodes that acquired the isotherm",
     "length": "steps",
+    # the fleet mission's (orchestrator/envs/fleet.py)
+    "usvs": "USVs",
+    "fraction_read": "fraction of USVs read",
+    "usvs_read_per_wh": "USVs read per Wh of UAV energy",
+    "time_to_read_all_s": "time to read all USVs",
+    "uavs_launched": "UAVs launched",
+    "uavs_landed": "UAVs landed",
+    "uavs_battery_empty": "UAVs whose battery emptied",
+    "uav_near_misses": "UAV near misses",
+    "near_miss_separation_m": "near-miss separation",
+    "uav_min_separation_m": "least UAV separation (both airborne)",
+    "uav_energy_wh_per_uav": "UAV energy used",
+    "uav_distance_km_per_uav": "UAV distance flown",
+    "usvs_read_per_uav": "USVs read",
+    "uav_launched": "UAV launched",
+    "read_by": "read by",
 }
+# Units the name's suffix does not give (or gives wrongly: "per Wh" is not in Wh)
+METRIC_UNITS = {"usvs_read_per_wh": "1/Wh", "uav_energy_wh_per_uav": "Wh", "uav_distance_km_per_uav": "km"}
 
 
 def metric_unit(name: str) -> str:
     if name.endswith("_mean"):  # an average over evaluation episodes: the unit of what is averaged
         name = name[: -len("_mean")]
+    if name in METRIC_UNITS:
+        return METRIC_UNITS[name]
     for suffix, unit in _SUFFIX_UNITS:
         if name.endswith(suffix):
             return unit
