@@ -319,6 +319,11 @@ class MADDPGLearner:
         return {"agents": self.agents, "obs_dims": self.obs_dims, "act_dim": 1, "heading": self.config.heading,
                 "base": self.config.base}
 
+    def bind_env(self, env: Any) -> None:
+        """The env this episode runs in, just reset (agents/train.py calls it): the headings and the residual's
+        base controller plan on it, not on the env the learner was built with (whose clock never moves)."""
+        self.env = env
+
     def start_episode(self, episode: int) -> None:
         c = self.config
         self.episode = episode

@@ -410,3 +410,21 @@ def test_residual_learner_stores_the_correction_and_the_base_action_it_observed(
         np.testing.assert_array_equal(data["obs"][0, i, :d], obs[a])
         assert data["obs"][0, i, d] == base[i]
     env.close()
+
+
+def test_a_learner_built_on_a_probe_env_plans_on_the_env_it_trains_in(tmp_path):
+    probe = rendezvous()  # as `seaair train` does: the learner is built on an env that is then closed
+    learner = MADDPGLearner(probe, config(base="planner", episodes=1))
+    probe.close()
+    envs, times = [], []
+    act = learner.residual.controller.act
+
+    def make_env():
+        envs.append(rendezvous())
+        return envs[-1]
+
+    learner.residual.controller.act = lambda o, i: times.append(envs[0].master.time) or act(o, i)
+    train(make_env, learner, episodes=1, out=tmp_path / "out", seed=0, eval_every=10, eval_episodes=1, config={},
+          progress=False)
+    assert len(times) > 3 and times == sorted(set(times))  # the base asked anew at each decision's time
+    assert learner.env is envs[0]
