@@ -16,7 +16,7 @@ from .evaluate import json_safe
 
 FORMAT = "seaair.policy/1"
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
-ALGOS = ("ddpg", "maddpg")
+ALGOS = ("ddpg", "maddpg", "shared")
 
 
 class CheckpointError(ValueError):

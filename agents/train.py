@@ -4,7 +4,8 @@ per-episode return, length, losses and Q values - what the paper's Figures 12-13
 
 A learner implements: start_episode(episode), act(obs, infos, explore) -> actions,
 observe(obs, actions, rewards, next_obs, terms, truncs, infos) -> list of update stats, policy(),
-policy_state(), training_state(), load_training_state(state), describe().
+policy_state(), training_state(), load_training_state(state), describe(); optionally bind_env(env), called
+with the training env after each reset.
 """
 from __future__ import annotations
 
@@ -102,6 +103,8 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
         for ep in bar:
             learner.start_episode(ep)
             obs, infos = env.reset(seed=seed + ep)
+            if hasattr(learner, "bind_env"):  # a learner that plans on the env it trains in (agents/shared.py)
+                learner.bind_env(env)
             ep_return, length, stats = 0.0, 0, []
             last_infos = infos
             while env.agents:
