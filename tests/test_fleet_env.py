@@ -13,8 +13,10 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from seaair.orchestrator import native_loop
-from seaair.orchestrator.envs import make
+from seaair.orchestrator.envs import make, sensing
+from seaair.orchestrator.envs.comms import BeidouNetwork, Report
 from seaair.orchestrator.envs.fleet import FleetEnv
+from seaair.orchestrator.envs.sensing import TemperatureBank, TemperatureFilter, add_columns, summaries
 from seaair.orchestrator.scenario import ScenarioError, load_scenario, resolve
 
 SMALL = {"fleet.usvs": 5, "fleet.uavs": 2, "duration": 3600.0, "mission.d_max": 20000.0}
@@ -115,6 +117,53 @@ def test_same_seed_same_episode_other_seed_other_noise():
     b, _ = episode(make(sc), seeded_actions(5), seed=7)
     c, _ = episode(make(sc), seeded_actions(5), seed=8)
     assert a == b and a != c
+
+
+def test_thermometers_stepped_together_are_each_filters_own_bits():
+    # a fleet's alpha-beta filters go through a decision as one bank (TemperatureBank): the same state and
+    # summaries, bit for bit, as each filter's add_many and summary, over blocks of any length
+    rng = np.random.default_rng(3)
+    n = sensing.BANK_MIN
+    own, banked, columns = ([TemperatureFilter(tau, 1.0) for tau in np.linspace(45.0, 300.0, n).tolist()]
+                            for _ in range(3))
+    for fs in (own, banked, columns):
+        for k, f in enumerate(fs):
+            f.reset(18.0 + k)
+    assert TemperatureBank.start(own[:-1]) is None  # too few to pay
+    for _ in range(4):  # decisions
+        blocks = [18.0 + rng.normal(0.0, 0.5, (k, n)).cumsum(axis=0) for k in rng.integers(1, 40, 3)]
+        bank = TemperatureBank.start(banked)
+        assert bank is not None
+        for zs in blocks:
+            for k, f in enumerate(own):
+                f.add_many(zs[:, k].tolist())
+            bank.add(zs)
+            add_columns(columns, zs, np.zeros_like(zs))
+        expected = [f.summary() for f in own]
+        assert bank.summaries() == expected == summaries(columns)
+        assert [(f.level, f.trend, f._samples) for f in banked] == [(f.level, f.trend, []) for f in own]
+    bank = TemperatureBank.start(banked)
+    bank.add(blocks[0])
+    bank.write_back()  # (after a failed decision) the filters as add_many leaves them
+    for k, f in enumerate(own):
+        f.add_many(blocks[0][:, k].tolist())
+    assert [(f.level, f.trend, f._samples) for f in banked] == [(f.level, f.trend, f._samples) for f in own]
+
+
+def test_a_broadcast_is_its_messages_sent_one_by_one():
+    for loss, delay in ((0.0, 0.0), (0.3, 50.0)):
+        one, many = BeidouNetwork(loss, delay, seed=4), BeidouNetwork(loss, delay, seed=4)
+        for t in range(0, 600, 7):
+            k = t % 5
+            rep = Report(k, float(t), 1.0, 2.0, 3.0, 0, 0.5, 1.0)
+            receivers = tuple(j for j in range(5) if j != k)
+            for j in receivers:
+                one.send(float(t), k, j, rep)
+            many.broadcast(float(t), k, receivers, rep)
+            if t % 3 == 0:
+                grouped = [(j, s, r) for js, s, r in many.arrivals_grouped(float(t)) for j in js]
+                assert one.arrivals(float(t)) == grouped
+        assert (one.messages, one.lost) == (many.messages, many.lost) and (one.lost > 0) == (loss > 0)
 
 
 # ---- spaces, metrics, near misses -------------------------------------------------------------------

@@ -34,7 +34,7 @@ from ..sampling import Block, Sampler
 from ..scenario import Scenario, ScenarioError
 from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
-from .sensing import CompassFilter, TemperatureFilter
+from .sensing import CompassFilter, TemperatureBank, TemperatureFilter, add_columns
 from .settings import episode_settings, mission_family, per_agent
 
 USV_OUTPUTS = ("x", "y", "psi", "r", "U", "energy_used", "soc")
@@ -112,6 +112,7 @@ class MissionEnv(ParallelEnv, Generic[V]):
         self._sampler: Sampler | None = None  # built at the first decision, with what the mission and watchers need
         self._own: dict[str, int] = {}
         self._filter_cols: Callable[[np.ndarray], np.ndarray] | None = None
+        self._filter_bank: TemperatureBank | None = None  # set by a mission for a decision (FleetEnv.step)
         self._events: list[tuple[float, str, str, dict]] = []
         self.episode_seed = scenario.seed
         self._eddy_seed_var = self._find_seed_parameter()
@@ -449,10 +450,11 @@ class MissionEnv(ParallelEnv, Generic[V]):
         if not rows.shape[0]:
             return
         vals = self._filter_cols(rows)
-        filters = [v.filter for v in self.vehicles.values()]
-        n = len(filters)
-        for i, f in enumerate(filters):
-            f.add_many(vals[:, i].tolist(), vals[:, n + i].tolist())
+        n = len(self.vehicles)
+        if self._filter_bank is not None:  # a mission stepping its filters together through the decision
+            self._filter_bank.add(vals[:, :n])
+            return
+        add_columns([v.filter for v in self.vehicles.values()], vals[:, :n], vals[:, n:2 * n])
 
     def _block_plan(self, n: int) -> tuple[int, tuple | list]:
         """How many steps the next block may take (at most n) and its stop rules: every step may be quiet."""

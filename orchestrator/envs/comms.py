@@ -94,7 +94,8 @@ class BeidouNetwork:
 
     def __init__(self, loss: float = 0.0, delay: float = 0.0, seed: int = 0):
         self.loss, self.delay, self.seed = loss, delay, seed
-        self._in_flight: list[tuple[float, int, int, Report]] = []  # arrival, receiver, sender, in sending order
+        # arrival, receivers, sender, report: one entry per send or broadcast, in sending order
+        self._in_flight: list[tuple[float, tuple[int, ...], int, Report]] = []
         self.messages = 0  # sent to one receiver, this episode
         self.lost = 0
 
@@ -103,16 +104,34 @@ class BeidouNetwork:
         if self.loss > 0.0 and unit_draw(self.seed, f"beidou/{sender}/{receiver}/{t!r}") < self.loss:
             self.lost += 1
             return
-        self._in_flight.append((t + self.delay, receiver, sender, report))
+        self._in_flight.append((t + self.delay, (receiver,), sender, report))
+
+    def broadcast(self, t: float, sender: int, receivers: tuple[int, ...], report: Report) -> None:
+        """`send(t, sender, j, report)` to each receiver j in turn (each message lost or not on its own), kept
+        as one entry: a fleet's report goes to every other agent."""
+        self.messages += len(receivers)
+        if self.loss > 0.0:
+            kept = tuple(j for j in receivers if not unit_draw(self.seed, f"beidou/{sender}/{j}/{t!r}") < self.loss)
+            self.lost += len(receivers) - len(kept)
+            receivers = kept
+        if receivers:
+            self._in_flight.append((t + self.delay, receivers, sender, report))
+
+    def _due(self, t: float) -> list[tuple[float, tuple[int, ...], int, Report]]:
+        due = [m for m in self._in_flight if m[0] <= t]
+        if due:
+            self._in_flight = [m for m in self._in_flight if m[0] > t]
+        return due
 
     def arrivals(self, t: float) -> list[tuple[int, int, Report]]:
         """The messages that have arrived by time t, not handed out before, in the order they were sent:
         (receiver, sender, report)."""
-        due = [m for m in self._in_flight if m[0] <= t]
-        if not due:
-            return []
-        self._in_flight = [m for m in self._in_flight if m[0] > t]
-        return [(r, s, rep) for _, r, s, rep in due]
+        return [(r, s, rep) for _, rs, s, rep in self._due(t) for r in rs]
+
+    def arrivals_grouped(self, t: float) -> list[tuple[tuple[int, ...], int, Report]]:
+        """`arrivals(t)` as sent: (receivers, sender, report), one entry per send or broadcast, in sending order
+        (the receivers of one entry in the order they were given)."""
+        return [(rs, s, rep) for _, rs, s, rep in self._due(t)]
 
 
 class DataLink:

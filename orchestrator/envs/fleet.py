@@ -49,7 +49,11 @@ decision's first step at or after the launch time). BeiDou reports and
 near misses need no block to end: they are booked after each block from its rows (every step's positions,
 speeds, phases, charges, and the data left of each link's USV step by step), in the order single steps
 would book them. So a decision costs a few calls of the compiled loop, and the episode is the one of taking
-the steps one at a time (tests/test_fleet_env.py).
+the steps one at a time (tests/test_fleet_env.py). The decision's Python works on arrays over the fleet, with
+the float operations of one agent at a time: the thermometers of a fleet (40 USVs or more) are stepped together
+(sensing.TemperatureBank), all agents' observations are computed at once, a report goes to every receiver as
+one broadcast (BeidouNetwork.broadcast), and the block plan and near misses take distances over arrays
+(bench/fleet.py measures what is left).
 """
 from __future__ import annotations
 
@@ -70,7 +74,7 @@ from .base import MissionEnv
 from .comms import BeidouNetwork, DataLink, Report, decode, encode
 from .geometry import clamp
 from .rendezvous import EMPTY, INBOUND, LANDED, ON_DECK, OUTBOUND, TAKE_OFF, UAV_OUTPUTS, RendezvousUsv, UavState
-from .sensing import SensorSummary, onboard_observation, sensor_info
+from .sensing import SensorSummary, TemperatureBank, onboard_observation, sensor_info, summaries
 from .settings import FleetSettings
 
 OBS_LIMIT = 10.0
@@ -147,6 +151,11 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         self.read_by: dict[str, str | None] = dict.fromkeys(self.usvs)
         self._last_msg_time = -1.0
         self._read_now: list[str] = []
+        n_agents = len(self.possible_agents)
+        # each agent's receivers of its reports: every other agent, as a tuple and as an index array
+        self._others = [(tuple(j for j in range(n_agents) if j != k), np.array([j for j in range(n_agents) if j != k],
+                                                                              dtype=np.intp)) for k in range(n_agents)]
+        self._pairs = np.triu_indices(len(self.uavs), 1)  # the UAV pairs of the near misses
         self._block: Block | None = None
         self._bits_hist: dict[str, list[float]] = {}
         self._bits_start: dict[str, float] = {}
@@ -155,6 +164,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         self.near_misses = 0
         self._near_now = 0
         self._pos: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None  # UAV x, y; USV x, y
+        self._usv_now: tuple[int, dict] | None = None  # (tick, usv_state()) last read
         self.uav_reader: RoleReader | None = None
         self.uav_speed: RoleWriter | None = None
         self.uav_launch: dict[str, RoleWriter] = {}
@@ -295,6 +305,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         s = self.settings
         self.agents = list(self.possible_agents)
         usv, probe, uav = self.usv_state(), self.probe_state(), self.uav_state()
+        self._usv_now = (self.master.tick, usv)
         self._new_links()
         self.read_by = dict.fromkeys(self.usvs)
         for u, v in self.vehicles.items():
@@ -318,7 +329,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         self._book_separation(np.array([self.master.time]), row)
         self._pos = self._positions(row[0])
         obs, infos = {}, {}
-        summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
+        summary = dict(zip(self.usvs, summaries([v.filter for v in self.vehicles.values()])))
         obs = self._observe_all(self.agents, usv, uav)
         for a in self.agents:
             infos[a] = self._info(a, usv, uav, summary)
@@ -328,7 +339,10 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
 
     def step(self, actions: dict[str, np.ndarray]):
         s = self.settings
-        usv = self.usv_state()
+        # the USVs' outputs as the last reset or step read them, where no step was taken since (nothing else
+        # writes their inputs in between): a fleet's read costs ~0.5 ms
+        now = self._usv_now
+        usv = now[1] if now is not None and now[0] == self.master.tick else self.usv_state()
         for a in self.agents:
             act = [clamp(x, -1.0, 1.0) for x in np.asarray(actions[a], dtype=float).reshape(-1).tolist()]
             air = self.aircraft.get(a)
@@ -352,9 +366,19 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                 self._turn(u)
         self._read_now = read_now = []
         self._near_now = 0
-        self.advance()
+        filters = [v.filter for v in self.vehicles.values()]
+        self._filter_bank = bank = TemperatureBank.start(filters)  # the thermometers stepped together
+        try:
+            self.advance()
+        except BaseException:
+            if bank is not None:
+                bank.write_back()
+            raise
+        finally:
+            self._filter_bank = None
         usv, uav = self.usv_state(), self.uav_state()
-        summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
+        self._usv_now = (self.master.tick, usv)
+        summary = dict(zip(self.usvs, bank.summaries() if bank is not None else summaries(filters)))
         over = (all(a.done for a in self.aircraft.values())
                 or (not self._unread() and not any(a.flying_mission for a in self.aircraft.values())))
         truncated = self.truncated_now and not over
@@ -385,6 +409,10 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
 
     def _unread(self) -> list[str]:
         return [u for u, v in self.vehicles.items() if v.read_time is None]
+
+    def _unread_mask(self) -> np.ndarray:
+        """Which USVs are unread, in their order (a new array)."""
+        return np.fromiter((v.read_time is None for v in self.vehicles.values()), dtype=bool, count=len(self.usvs))
 
     def _turn(self, u: str) -> None:
         writer = self.uav_turn[u]
@@ -418,9 +446,15 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         stops: list = []
         r = s.d_max * cols["scale"]
         ux, uy, sx, sy = self._pos
-        unread = [k for k, v in enumerate(self.vehicles.values()) if v.read_time is None]
+        # the unread USVs no radio serves (a link's own end is its UAV's event), and their distances from each UAV
+        # (numpy's hypot: only to pick the candidates, each then measured as before)
+        free = self._unread_mask()
+        for link in self.links.values():
+            if link.active is not None:
+                free[self._usv_index[link.active]] = False
+        ks = np.flatnonzero(free)
+        dist = np.hypot(sx[ks][None, :] - ux[:, None], sy[ks][None, :] - uy[:, None])
         reach = s.d_max + CLOSING_MAX * n * m.step_size
-        actives = {link.active: u for u, link in self.links.items() if link.active is not None}
         for j, (u, air) in enumerate(self.aircraft.items()):
             if air.done:
                 continue
@@ -438,10 +472,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             d_active = (math.hypot(sx[self._usv_index[link.active]] - ux[j], sy[self._usv_index[link.active]] - uy[j])
                         if link.active is not None else math.inf)
             closing = 2.0 * (air.V_limits[1] + CLOSING_MAX) * m.step_size
-            for k in unread:
+            for k in ks[dist[j] <= near * (1.0 + 1e-9) + 1.0].tolist():  # every one within `near`, and a margin
                 name = self.usvs[k]
-                if name == link.active or actives.get(name, u) != u:
-                    continue  # (another UAV's link: its end is that UAV's event)
                 d = math.hypot(sx[k] - ux[j], sy[k] - uy[j])
                 if d > near:
                     continue
@@ -501,13 +533,15 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             if not air.launched and not air.home_flag and t >= air.launch_time and phase == ON_DECK:
                 self.uav_launch[u].write([1.0])
                 air.launched = True
-        unread = np.array([v.read_time is None for v in self.vehicles.values()], dtype=bool)
+        unread = self._unread_mask()
         taken: set[str] = set()
+        dists = np.hypot(sx[None, :] - ux[:, None], sy[None, :] - uy[:, None])  # UAV x USV
+        in_range = dists <= self.settings.d_max
         for j, (u, air) in enumerate(self.aircraft.items()):
             link = self.links[u]
             flying = air.phase in FLYING
-            dist = np.hypot(sx - ux[j], sy - uy[j])
-            cand = np.flatnonzero(unread & (dist <= self.settings.d_max))
+            dist = dists[j]
+            cand = np.flatnonzero(unread & in_range[j])
             distances = {self.usvs[k]: float(dist[k]) for k in cand.tolist() if self.usvs[k] not in taken}
             for kind, name in link.update(distances, flying, h):
                 dm = float(dist[self._usv_index[name]])
@@ -548,12 +582,14 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         a = len(ROW_UAV)
         x, y, ph = vals[:, 0:a * M:a], vals[:, 1:a * M:a], vals[:, 3:a * M:a]
         air = (ph >= TAKE_OFF) & (ph <= INBOUND)
-        both = air[:, :, None] & air[:, None, :]
-        d2 = (x[:, :, None] - x[:, None, :]) ** 2 + (y[:, :, None] - y[:, None, :]) ** 2
-        iu = np.triu_indices(M, 1)
-        both, d2 = both[:, iu[0], iu[1]], d2[:, iu[0], iu[1]]
-        if both.any():
-            self.min_separation_m = min(self.min_separation_m, math.sqrt(float(d2[both].min())))
+        iu = self._pairs
+        both = air[:, iu[0]] & air[:, iu[1]]  # per row and pair i < j
+        if not both.any():  # no two airborne together: no separation to book, no pair inside
+            if self._near.any():
+                self._near = np.zeros((M, M), dtype=bool)
+            return
+        d2 = (x[:, iu[0]] - x[:, iu[1]]) ** 2 + (y[:, iu[0]] - y[:, iu[1]]) ** 2
+        self.min_separation_m = min(self.min_separation_m, math.sqrt(float(d2[both].min())))
         sep = self.settings.separation_m
         inside = both & (d2 < sep * sep)
         prev = np.vstack([self._near[iu][None, :], inside[:-1]])
@@ -594,14 +630,19 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             due[0] = times[0] >= offs
         rows, senders = np.nonzero(due)  # row-major: by step, then by agent
         last = len(times) - 1
+        others = self._others
         for r, k in zip(rows.tolist(), senders.tolist()):
             rep = decode(encode(self._report(k, agents[k], float(times[r]), vals[r], r, last), s.beidou_bytes))
-            for j in range(n):
-                if j != k:
-                    self.network.send(float(times[r]), k, j, rep)
-        for j, k, rep in self.network.arrivals(t_last):
-            self.knowledge[agents[j]][agents[k]] = rep
-            self._known[j, k] = (rep.x, rep.y, rep.speed, rep.phase, rep.soc, rep.data_left, rep.time)
+            self.network.broadcast(float(times[r]), k, others[k][0], rep)  # to every other agent, in their order
+        arrived = self.network.arrivals_grouped(t_last)
+        if arrived:
+            known = [self.knowledge[a] for a in agents]
+            for js, k, rep in arrived:  # in sending order: the last report wins
+                sender = agents[k]
+                for j in js:
+                    known[j][sender] = rep
+                self._known[others[k][1] if js is others[k][0] else list(js), k] = (
+                    rep.x, rep.y, rep.speed, rep.phase, rep.soc, rep.data_left, rep.time)
         self._last_msg_time = t_last
 
     def _report(self, k: int, agent: str, t: float, row: np.ndarray, r: int, last: int) -> Report:
@@ -681,7 +722,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         if usv_rows:
             idx = np.array(usv_rows)
             P = np.array([[usv[self.usvs[k]]["x"], usv[self.usvs[k]]["y"]] for k in usv_rows])
-            A = K[idx][:, N:, :]                                     # (n, M, 7): the UAVs as each USV knows them
+            Kr = K[:N] if len(usv_rows) == N else K[idx]
+            A = Kr[:, N:, :]                                         # (n, M, 7): the UAVs as each USV knows them
             age = t - A[:, :, 6]
             valid = np.isfinite(A[:, :, 6])
             d = np.hypot(A[:, :, 0] - P[:, :1], A[:, :, 1] - P[:, 1:])
@@ -691,62 +733,110 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             fa = np.stack([(mine - theirs) / scale, cross / scale, d / scale, A[:, :, 3] / 5.0, A[:, :, 4],
                            age / period, np.ones_like(d)], axis=2)
             fa_sel = self._nearest(fa, np.where(valid, d, np.inf), ka)
-            Uk = K[idx][:, :N, :]                                    # (n, N, 7): the USVs as each USV knows them
+            Uk = Kr[:, :N, :]                                        # (n, N, 7): the USVs as each USV knows them
             dx, dy = Uk[:, :, 0] - P[:, :1], Uk[:, :, 1] - P[:, 1:]
             du = np.hypot(dx, dy)
             unread = np.isfinite(Uk[:, :, 6]) & (Uk[:, :, 5] > 0.0)
             unread[np.arange(idx.size), idx] = False
-            fu = np.stack([dx / scale, dy / scale, Uk[:, :, 5], (t - Uk[:, :, 6]) / period, np.ones_like(du)], axis=2)
-            fu_sel = self._nearest(fu, np.where(unread, du, np.inf), ku)
+            order, ok = self._order(np.where(unread, du, np.inf), ku)  # the features of the k nearest only
+
+            def pick(x: np.ndarray) -> np.ndarray:
+                return np.take_along_axis(x, order, axis=1)
+            fu_sel = self._selected([pick(dx) / scale, pick(dy) / scale, pick(Uk[:, :, 5]),
+                                     (t - pick(Uk[:, :, 6])) / period], ok, ku)
             n_unread = unread.sum(axis=1)
             with np.errstate(invalid="ignore", divide="ignore"):
                 mdx = np.where(n_unread > 0, np.where(unread, dx, 0.0).sum(axis=1) / np.maximum(n_unread, 1), 0.0)
                 mdy = np.where(n_unread > 0, np.where(unread, dy, 0.0).sum(axis=1) / np.maximum(n_unread, 1), 0.0)
             flying = (valid & (A[:, :, 3] >= TAKE_OFF) & (A[:, :, 3] <= INBOUND)).sum(axis=1) / M
             min_age = np.where(valid, age, np.inf).min(axis=1)
-            for r, k in enumerate(usv_rows):
-                name, v = self.usvs[k], self.vehicles[self.usvs[k]]
-                st = usv[name]
-                me_unread = v.read_time is None
-                own = [st["U"] / v.U_limits[1], self.fraction_left(name), st["soc"], t / self.scenario.duration,
-                       float(min_age[r]) / period if math.isfinite(min_age[r]) else OBS_LIMIT]
-                summary = [(float(n_unread[r]) + me_unread) / N, float(mdx[r]) / scale, float(mdy[r]) / scale,
-                           float(flying[r])]
-                out[name] = self._clipped(np.concatenate([own, fa_sel[r].ravel(), fu_sel[r].ravel(), summary]))
-        for j, (u, air) in enumerate(self.aircraft.items()):
-            if u not in agents:
-                continue
-            st, row = uav[u], K[N + j]
-            x0, y0 = st["x"], st["y"]
-            own_along, own_cross = air.frame(x0, y0)
-            link = self.links[u]
-            own = [own_along / scale, own_cross / scale, st["V"] / air.V_limits[1], st["phase"] / 5.0, st["soc"],
-                   t / self.scenario.duration, float(air.home_flag), float(link.active is not None),
-                   self.fraction_left(link.active) if link.active is not None else 0.0]
-            Uk = row[:N]
-            unread = np.isfinite(Uk[:, 6]) & (Uk[:, 5] > 0.0)
-            for name in air.reads:
-                unread[self._usv_index[name]] = False
-            dx, dy = Uk[:, 0] - x0, Uk[:, 1] - y0
-            along, cross = dx * c[j] + dy * sn[j], -dx * sn[j] + dy * c[j]
+            # every USV's own values and summaries as columns, with the float operations of one USV at a time
+            names = [self.usvs[k] for k in usv_rows]
+            vs = [self.vehicles[a] for a in names]
+            volume = self.settings.data_volume * 8.0
+            own = np.empty((len(names), USV_OWN))
+            own[:, 0] = [usv[a]["U"] for a in names]
+            own[:, 0] /= [v.U_limits[1] for v in vs]
+            own[:, 1] = [self.bits_left[a] for a in names]
+            own[:, 1] /= volume                                     # fraction_left
+            own[:, 2] = [usv[a]["soc"] for a in names]
+            own[:, 3] = t / self.scenario.duration
+            own[:, 4] = np.where(np.isfinite(min_age), min_age / period, OBS_LIMIT)
+            summary = np.empty((len(names), SUMMARY))
+            summary[:, 0] = n_unread + np.array([v.read_time is None for v in vs], dtype=float)
+            summary[:, 0] /= N
+            summary[:, 1], summary[:, 2], summary[:, 3] = mdx / scale, mdy / scale, flying
+            obs = self._clipped(np.concatenate([own, fa_sel.reshape(len(names), -1), fu_sel.reshape(len(names), -1),
+                                                summary], axis=1))
+            out.update(zip(names, obs))
+        live = [j for j, u in enumerate(self.uavs) if u in agents]
+        if live:  # every UAV at once, each row with the float operations of one UAV at a time
+            jj = np.array(live)
+            names = [self.uavs[j] for j in live]
+            R = K[N + jj]                                            # (m, N + M, 7): what each UAV knows
+            X0 = np.array([uav[u]["x"] for u in names])[:, None]
+            Y0 = np.array([uav[u]["y"] for u in names])[:, None]
+            cj, sj = c[jj][:, None], sn[jj][:, None]
+            own, own_cross = [], []
+            for u in names:
+                st, air, link = uav[u], self.aircraft[u], self.links[u]
+                along0, cross0 = air.frame(st["x"], st["y"])
+                own_cross.append(cross0)
+                own.append([along0 / scale, cross0 / scale, st["V"] / air.V_limits[1], st["phase"] / 5.0, st["soc"],
+                            t / self.scenario.duration, float(air.home_flag), float(link.active is not None),
+                            self.fraction_left(link.active) if link.active is not None else 0.0])
+            Uk = R[:, :N]
+            unread = np.isfinite(Uk[:, :, 6]) & (Uk[:, :, 5] > 0.0)
+            for r, u in enumerate(names):
+                for name in self.aircraft[u].reads:
+                    unread[r, self._usv_index[name]] = False
+            dx, dy = Uk[:, :, 0] - X0, Uk[:, :, 1] - Y0
+            along, cross = dx * cj + dy * sj, -dx * sj + dy * cj
             du = np.hypot(dx, dy)
-            fu = np.stack([along / scale, (own_cross + cross) / scale, du / scale, Uk[:, 5], (t - Uk[:, 6]) / period,
-                           np.ones_like(du)], axis=1)
-            fu_sel = self._nearest(fu[None], np.where(unread, du, np.inf)[None], ku)[0]
-            Ak = row[N:]
-            others = np.isfinite(Ak[:, 6])
-            others[j] = False
-            ax, ay = Ak[:, 0] - x0, Ak[:, 1] - y0
+            order, ok = self._order(np.where(unread, du, np.inf), ku)
+
+            def pick(x: np.ndarray) -> np.ndarray:
+                return np.take_along_axis(x, order, axis=1)
+            fu_sel = self._selected([pick(along) / scale, (np.array(own_cross)[:, None] + pick(cross)) / scale,
+                                     pick(du) / scale, pick(Uk[:, :, 5]), (t - pick(Uk[:, :, 6])) / period], ok, ku)
+            Ak = R[:, N:]
+            others = np.isfinite(Ak[:, :, 6])
+            others[np.arange(jj.size), jj] = False
+            ax, ay = Ak[:, :, 0] - X0, Ak[:, :, 1] - Y0
             da = np.hypot(ax, ay)
-            fa = np.stack([(ax * c[j] + ay * sn[j]) / scale, (-ax * sn[j] + ay * c[j]) / scale, da / scale,
-                           Ak[:, 3] / 5.0, Ak[:, 4], (t - Ak[:, 6]) / period, np.ones_like(da)], axis=1)
-            fa_sel = self._nearest(fa[None], np.where(others, da, np.inf)[None], ka)[0]
-            n_unread = int(unread.sum())
-            airborne = others & (Ak[:, 3] >= TAKE_OFF) & (Ak[:, 3] <= INBOUND)
-            summary = [n_unread / N, float(along[unread].mean()) / scale if n_unread else 0.0,
-                       float(cross[unread].mean()) / scale if n_unread else 0.0,
-                       float(airborne.sum()) / max(int(others.sum()), 1) if others.any() else 0.0]
-            out[u] = self._clipped(np.concatenate([own, fu_sel.ravel(), fa_sel.ravel(), summary]))
+            fa = np.stack([(ax * cj + ay * sj) / scale, (-ax * sj + ay * cj) / scale, da / scale,
+                           Ak[:, :, 3] / 5.0, Ak[:, :, 4], (t - Ak[:, :, 6]) / period, np.ones_like(da)], axis=2)
+            fa_sel = self._nearest(fa, np.where(others, da, np.inf), ka)
+            airborne = others & (Ak[:, :, 3] >= TAKE_OFF) & (Ak[:, :, 3] <= INBOUND)
+            summary = []
+            for r in range(len(names)):
+                mask = unread[r]
+                n_unread = int(mask.sum())
+                n_others = int(others[r].sum())
+                summary.append([n_unread / N, float(along[r][mask].mean()) / scale if n_unread else 0.0,
+                                float(cross[r][mask].mean()) / scale if n_unread else 0.0,
+                                float(airborne[r].sum()) / max(n_others, 1) if n_others else 0.0])
+            obs = self._clipped(np.concatenate([np.array(own), fu_sel.reshape(len(names), -1),
+                                                fa_sel.reshape(len(names), -1), np.array(summary)], axis=1))
+            out.update(zip(names, obs))
+        return out
+
+    @staticmethod
+    def _order(dist: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per row of `dist` (rows, others): the indices of the k least, nearest first (ties: the lower index), and
+        which of them are finite (known)."""
+        order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+        return order, np.isfinite(np.take_along_axis(dist, order, axis=1))
+
+    @staticmethod
+    def _selected(columns: list[np.ndarray], ok: np.ndarray, k: int) -> np.ndarray:
+        """The features (`columns`, each rows x picked, then a validity 1) of the picked others as `_nearest`
+        gives them: zeros (validity 0) where not known or fewer than k."""
+        rows, n = ok.shape
+        out = np.zeros((rows, k, len(columns) + 1))
+        if n:
+            take = np.stack([*columns, np.ones(ok.shape)], axis=2)
+            out[:, :n] = np.where(ok[:, :, None], take, 0.0)
         return out
 
     @staticmethod
@@ -771,7 +861,9 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
 
     def _info(self, agent: str, usv: dict, uav: dict, summary: dict[str, SensorSummary]) -> dict[str, Any]:
         known = self.knowledge[agent]
-        info: dict[str, Any] = {"knowledge": {o: r for o, r in known.items() if o != agent}}
+        others = dict(known)  # every report it has, but its own
+        others.pop(agent, None)
+        info: dict[str, Any] = {"knowledge": others}
         air = self.aircraft.get(agent)
         if air is not None:
             info["state"] = dict(uav[agent])

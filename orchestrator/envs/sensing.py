@@ -99,6 +99,112 @@ class TemperatureFilter:
         return SensorSummary(self.level, self.trend, mean, spread, n)
 
 
+# the fewest filters a TemperatureBank steps: a row costs it a few numpy calls (~1 us each), a Python loop ~0.13 us
+# a filter, so below ~40 filters each one's own add_many is the cheaper
+BANK_MIN = 40
+
+
+def add_columns(filters: list, zs: np.ndarray, headings: np.ndarray) -> None:
+    """Each filter's `add_many` of its column of `zs` (rows x filters; `headings` alike), with the same float
+    operations: many alpha-beta filters under way are stepped together (TemperatureBank), any other mix (or a
+    few) filter by filter."""
+    if not zs.shape[0]:
+        return
+    bank = TemperatureBank.start(filters, holding=True)
+    if bank is None:
+        for i, f in enumerate(filters):
+            f.add_many(zs[:, i].tolist(), headings[:, i].tolist())
+        return
+    bank.add(zs)
+    bank.write_back()
+
+
+def summaries(filters: list) -> list[SensorSummary]:
+    """`[f.summary() for f in filters]`, the same values: alpha-beta filters that all hold the same number of
+    samples have their means and spreads reduced together (_reduce_rows); any other mix goes filter by filter."""
+    n = len(filters[0]._samples) if filters else 0
+    if not n or not all(type(f) is TemperatureFilter and len(f._samples) == n for f in filters):
+        return [f.summary() for f in filters]
+    out = []
+    for f, mean, sd in zip(filters, *_reduce_rows(np.array([f._samples for f in filters]))):
+        f._samples = []
+        out.append(SensorSummary(f.level, f.trend, mean, sd, n))
+    return out
+
+
+def _reduce_rows(s: np.ndarray) -> tuple[list[float], list[float]]:
+    """_mean_std's mean and spread of each row of `s` (C order, rows x samples), the same bits: numpy sums along
+    the contiguous last axis pairwise, row by row, as it sums one row's array."""
+    n = s.shape[1]
+    mean = np.add.reduce(s, axis=1) / n
+    d = s - mean[:, None]
+    return mean.tolist(), np.sqrt(np.add.reduce(d * d, axis=1) / n).tolist()
+
+
+class TemperatureBank:
+    """Alpha-beta filters (TemperatureFilter) stepped together through one decision: `add` takes a block's
+    columns (rows x filters) with add_many's float operations, one numpy operation a row over all filters, and
+    keeps the blocks; `summaries` ends the decision as each filter's `summary` would (its state written back,
+    its samples' mean and spread reduced as _mean_std reduces them) without a Python loop per vehicle and
+    sample. Until then the filters' own state is that of the decision's start (`write_back` brings it up to
+    date, the samples kept as `add_many` keeps them). `start` gives None where the filters do not fit or do not
+    pay: fewer than BANK_MIN, another estimator, a filter waiting for its first sample or (unless only written
+    back) holding samples already."""
+
+    def __init__(self, filters: list[TemperatureFilter]):
+        self.filters = filters
+        self.level = np.array([f.level for f in filters])
+        self.trend = np.array([f.trend for f in filters])
+        self.dt = np.array([f.dt for f in filters])
+        self.alpha = np.array([f.alpha for f in filters])
+        self.gain = np.array([f.beta / f.dt for f in filters])  # add_many's gain, the same division
+        self.blocks: list[np.ndarray] = []
+
+    @classmethod
+    def start(cls, filters: list, holding: bool = False) -> TemperatureBank | None:
+        """A bank of `filters`, or None where they do not fit (`holding`: they may hold samples already, for a
+        bank that only steps them and writes back)."""
+        if len(filters) >= BANK_MIN and all(type(f) is TemperatureFilter and not math.isnan(f.level)
+                                            and (holding or not f._samples) for f in filters):
+            return cls(filters)
+        return None
+
+    def add(self, zs: np.ndarray) -> None:
+        if not zs.shape[0]:
+            return
+        level, trend, dt, alpha, gain = self.level, self.trend, self.dt, self.alpha, self.gain
+        for z in zs:  # add_many's loop, elementwise
+            predicted = level + trend * dt
+            residual = z - predicted
+            level = predicted + alpha * residual
+            trend = trend + gain * residual
+        self.level, self.trend = level, trend
+        self.blocks.append(zs)
+
+    def write_back(self) -> None:
+        """The filters' state and samples as add_many would have left them (the bank then holds no blocks)."""
+        for f, lv, tr in zip(self.filters, self.level.tolist(), self.trend.tolist()):
+            f.level, f.trend = lv, tr
+        for zs in self.blocks:
+            for f, col in zip(self.filters, zs.T.tolist()):
+                f._samples.extend(col)
+        self.blocks = []
+
+    def summaries(self) -> list[SensorSummary]:
+        """Every filter's `summary()`, the same values, and the filters left as it leaves them."""
+        if not self.blocks:
+            self.write_back()
+            return [f.summary() for f in self.filters]
+        s = np.ascontiguousarray(np.concatenate(self.blocks, axis=0).T)  # filters x samples
+        n = s.shape[1]
+        self.blocks = []
+        out = []
+        for f, lv, tr, mean, sd in zip(self.filters, self.level.tolist(), self.trend.tolist(), *_reduce_rows(s)):
+            f.level, f.trend, f._samples = lv, tr, []
+            out.append(SensorSummary(lv, tr, mean, sd, n))
+        return out
+
+
 class CompassFilter:
     """The "compass" estimator: an extended Kalman filter on [T, V, S, omega] (see the module docstring)."""
 
