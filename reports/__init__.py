@@ -58,11 +58,13 @@ def _trace_pages(path: Path, footer: str | None = None) -> tuple[str, str, list[
             data = load_training(trace)
             pages, title = training_pages(data), f"seaair training report: {data.algo} {data.preset}".strip()
         else:
+            from .figures_fleet import fleet_pages
             from .figures_run import run_pages
 
             run = load_run(trace)
             data = run
-            pages, title = run_pages(run), f"seaair run report: {run.scenario_name}"
+            pages = fleet_pages(run) if run.is_fleet else run_pages(run)
+            title = f"seaair run report: {run.scenario_name}"
     except TraceError as exc:
         raise ReportError(f"cannot report on {path}: {exc}") from None
     for page in pages:

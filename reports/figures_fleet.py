@@ -9,10 +9,8 @@ Tracks and series are drawn as one line collection per panel, so a hundred USVs 
 from __future__ import annotations
 
 import math
-import re
 import warnings
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -31,8 +29,13 @@ from .figures_run import (
     _temperatures,
     _time_axis,
     _value_text,
+    events_pages,
     heading_locator,
+    metrics_pages,
+    run_banner,
+    title_page,
 )
+from .fleet_tables import _natural
 from .maps import (
     GRID_SNAPSHOT,
     PAGE_BOTTOM,
@@ -41,6 +44,7 @@ from .maps import (
     SideColumn,
     fit_aspect,
     fleet_colors,
+    lazy_frame,
     slot_aspect,
     snapshot_times,
 )
@@ -250,48 +254,6 @@ def _series(ax: Axes, items: list[tuple[np.ndarray, np.ndarray, str]], ts: float
         lo, hi = float(ys.min()), float(ys.max())
         pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi) * 0.05, 1e-3)
         ax.set_ylim(lo - pad, hi + pad)
-
-
-def _natural(name: str) -> list[Any]:
-    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", name)]
-
-
-def _span_text(names: list[str]) -> str:
-    """Components for one cell: "usv_0 … usv_23 (24)" for a run of numbered names, else all of them."""
-    if len(names) == 1:
-        return names[0]
-    match = [re.fullmatch(r"(.*?)(\d+)", n) for n in names]
-    if all(match) and len({m.group(1) for m in match}) == 1:  # type: ignore[union-attr]
-        nums = sorted(int(m.group(2)) for m in match)  # type: ignore[union-attr]
-        if nums == list(range(nums[0], nums[0] + len(nums))):
-            prefix = match[0].group(1)  # type: ignore[union-attr]
-            return f"{prefix}{nums[0]} … {prefix}{nums[-1]} ({len(names)})"
-    return ", ".join(names)
-
-
-# --- title and scenario ---------------------------------------------------------------------------
-
-
-def mission_name(run: RunData) -> str:
-    return (f"sea–air rendezvous of a fleet (mission 2 for fleets): {len(run.usvs)} USVs, "
-            f"{len(run.uavs)} UAVs")
-
-
-def fleet_fmu_rows(run: RunData) -> list[list[str]]:
-    """The FMU table with the components of one FMU (same model, GUID and SHA-256) in one row."""
-    roles = {v.name: v.role for v in run.vehicles}
-    if run.eddy is not None:
-        roles[run.eddy.name] = "eddy"
-    groups: dict[tuple[str, ...], list[str]] = {}
-    for name, ident in run.fmus.items():
-        comp = run.resolved.get("components", {}).get(name, {})
-        role = comp.get("role") or roles.get(name, "—")
-        key = (str(role), str(ident.get("model", "?")), str(ident.get("fmi_version", "?")), str(ident.get("guid", "?")),
-               str(ident.get("sha256", "?")),
-               f"{Path(str(ident.get('path', '?'))).name}; {ident.get('generation_tool', '')}")
-        groups.setdefault(key, []).append(name)
-    return [[wrap(_span_text(sorted(names, key=_natural)), 20), *key[:5], wrap(key[5], 26)]
-            for key, names in groups.items()]
 
 
 def fleet_scenario_pages(run: RunData, banner: str | None) -> list[Figure]:
@@ -764,7 +726,6 @@ def _bars(ax: Axes, names: list[str], values: Sequence[float | None], colors: li
 def fleet_metrics_pages(run: RunData, banner: str | None) -> list[Figure]:
     """The episode's metrics: the fleet's values on the left, a row per UAV on the right, then a row per USV
     (read by, read time, any other per-USV value) over as many pages as they need."""
-    from .figures_run import metrics_pages
     from .style import METRIC_LABELS
 
     metrics = run.metrics.get("all")
@@ -805,10 +766,10 @@ def fleet_metrics_pages(run: RunData, banner: str | None) -> list[Figure]:
 # --- the pages ------------------------------------------------------------------------------------
 
 
-def fleet_pages(run: RunData, frame: Callable[[], MapFrame], banner: str | None) -> list[Page]:
+def fleet_pages(run: RunData) -> list[Page]:
     """Every page of a fleet's run report, in order: the run report's, each drawn for a fleet, with the read
     timeline and the UAVs' energy instead of one UAV's links and flight."""
-    from .figures_run import events_pages, title_page
+    banner, frame = run_banner(run), lazy_frame(run)
 
     pages = [Page("title", f"{run.scenario_name}: run", lambda: title_page(run)),
              Page("scenario", "Scenario and mission settings", lambda: fleet_scenario_pages(run, banner))]

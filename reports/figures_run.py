@@ -13,8 +13,10 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from .data import RunData, Vehicle
+from .fleet_tables import fleet_fmu_rows
+from .fleet_tables import mission_name as fleet_mission_name
 from .labels import Label, vertical_labels
-from .maps import MapFrame, geometry_page, map_page, snapshots_page
+from .maps import geometry_page, lazy_frame, map_page, snapshots_page
 from .pages import add_banner, content_axes, draw_table, new_page, no_data, table_pages, wrap
 from .pdf import Page
 from .style import METRIC_LABELS, RASTER_POINTS, decimate, envelope, fmt, metric_label, metric_unit, time_scale
@@ -33,18 +35,7 @@ def run_banner(run: RunData) -> str | None:
 
 def run_pages(run: RunData) -> list[Page]:
     """Every page of a run report, in order; pages with nothing to show are left out."""
-    banner = run_banner(run)
-    frames: list[MapFrame] = []
-
-    def frame() -> MapFrame:  # built on first use, inside a page, so that odd data costs one page at most
-        if not frames:
-            frames.append(MapFrame(run))
-        return frames[0]
-
-    if run.is_fleet:
-        from .figures_fleet import fleet_pages
-
-        return fleet_pages(run, frame, banner)
+    banner, frame = run_banner(run), lazy_frame(run)
     pages = [Page("title", f"{run.scenario_name}: run", lambda: title_page(run)),
              Page("scenario", "Scenario and mission settings", lambda: scenario_pages(run, banner))]
     if run.vehicles:
@@ -113,9 +104,7 @@ def title_rows(run: RunData) -> list[list[str]]:
 
 def _mission_name(run: RunData) -> str:
     if run.is_fleet and run.kind is not None:
-        from .figures_fleet import mission_name
-
-        return mission_name(run)
+        return fleet_mission_name(run)
     return MISSION_NAMES.get(run.kind, str(run.kind))
 
 
@@ -154,8 +143,6 @@ def title_page(run: RunData) -> Figure:
     ax.text(0.0, y, "FMUs (identity as recorded in the trace)", fontsize=9, fontweight="bold", va="top",
             transform=ax.transAxes)
     if run.is_fleet:  # one row per FMU, naming the components that run it
-        from .figures_fleet import fleet_fmu_rows
-
         rows, widths = fleet_fmu_rows(run), [0.11, 0.045, 0.055, 0.03, 0.225, 0.395, 0.14]
     else:
         rows, widths = fmu_rows(run), [0.07, 0.045, 0.055, 0.03, 0.245, 0.415, 0.14]

@@ -3,7 +3,7 @@ Figure 22) and a sequence of snapshots (the paper's Appendix A)."""
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -281,6 +281,18 @@ class MapFrame:
         return [Line2D([], [], color=self.colors[v.name], ls="--" if v.role == "uav" else "-", label=v.name)
                 for v in self.run.vehicles]
 
+
+
+def lazy_frame(run: RunData) -> Callable[[], MapFrame]:
+    """The run's map frame, built on first use inside a page, so that odd data costs one page at most."""
+    frames: list[MapFrame] = []
+
+    def frame() -> MapFrame:
+        if not frames:
+            frames.append(MapFrame(run))
+        return frames[0]
+
+    return frame
 
 def target_label(usv: Vehicle, several: bool) -> str:
     return f"target isotherm {usv.target_T:.2f} °C" + (f" ({usv.name})" if several else "")

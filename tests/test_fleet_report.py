@@ -15,12 +15,12 @@ from seaair.orchestrator.trace import read_trace
 from seaair.reports import make_report
 from seaair.reports.data import RunData, load_run
 from seaair.reports.figures_fleet import (
-    fleet_fmu_rows,
     fleet_map_page,
     fleet_snapshots_page,
     read_timeline_page,
     uav_energy_page,
 )
+from seaair.reports.fleet_tables import fleet_fmu_rows
 from seaair.reports.maps import MapFrame
 from seaair.reports.style import UNREAD_COLOR, fleet_color
 
