@@ -73,7 +73,18 @@ from .actions import action_speed
 from .base import MissionEnv
 from .comms import BeidouNetwork, DataLink, Report, decode, encode
 from .geometry import clamp
-from .rendezvous import EMPTY, INBOUND, LANDED, ON_DECK, OUTBOUND, TAKE_OFF, UAV_OUTPUTS, RendezvousUsv, UavState
+from .rendezvous import (
+    EMPTY,
+    INBOUND,
+    LANDED,
+    ON_DECK,
+    OUTBOUND,
+    TAKE_OFF,
+    UAV_OUTPUTS,
+    RendezvousUsv,
+    UavState,
+    read_uav_model,
+)
 from .sensing import SensorSummary, TemperatureBank, onboard_observation, sensor_info, summaries
 from .settings import FleetSettings
 
@@ -100,6 +111,8 @@ class FleetUav(UavState):
     range_out: float = 100e3
     E_bat: float = 600.0
     home: tuple[float, float] = (0.0, 0.0)
+    cruise_power: tuple[float, float] = (0.0, 0.0)  # c1, c2 of P(V) = c1 V^3 + c2 / V
+    V_best: float = 20.0          # best-range airspeed [m/s]
     wh_per_m: float = 0.0
     launch_time: float = 0.0      # the earliest it may take off [s]
     home_flag: bool = False       # its last action holds it on deck / heads it home
@@ -185,17 +198,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                                 f"values (one per UAV), got {len(launch)}")
         times = launch if isinstance(launch, list) else [launch] * len(self.uavs)
         for (u, air), t_launch in zip(self.aircraft.items(), times):
-            air.V_limits = (float(par(u, "V_min", "its speed range")), float(par(u, "V_max", "its speed range")))
-            air.course_origin = (float(par(u, "x0", "its course")), float(par(u, "y0", "its course")))
-            air.course = float(par(u, "heading", "its course"))
-            air.range_out = float(par(u, "range_out", "how far it flies out"))
-            air.E_bat = float(par(u, "E_bat", "its battery capacity, the scale of the energy reward"))
-            home = "where it lands, for the shaped reward's energy account"
-            air.home = (air.course_origin if bool(par(u, "return_home", home))
-                        else (float(par(u, "return_x", home)), float(par(u, "return_y", home))))
-            c1, c2 = float(par(u, "c1", "its cruise power")), float(par(u, "c2", "its cruise power"))
-            V_best = float(np.clip((c2 / c1) ** 0.25, *air.V_limits))
-            air.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0
+            read_uav_model(air, par, u)
             air.launch_time = float(t_launch)
 
     def _redraw(self) -> None:  # MissionEnv: a scenario family drew this episode's parameters and settings

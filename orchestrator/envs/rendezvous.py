@@ -114,6 +114,23 @@ class UavState:
         self.knowledge = {}
 
 
+def read_uav_model(into: Any, par: Callable[[str, str, str], Any], uav: str) -> None:
+    """Set on `into` a UAV's speed range, course, battery and cruise power as its parameters give them (`par`:
+    MissionEnv.start_value): V_limits, course_origin, course, range_out, E_bat, home, cruise_power (c1, c2 of
+    P(V) = c1 V^3 + c2 / V), V_best (best-range speed) and wh_per_m (cruise energy per metre at V_best)."""
+    into.V_limits = (float(par(uav, "V_min", "its speed range")), float(par(uav, "V_max", "its speed range")))
+    into.course_origin = (float(par(uav, "x0", "its course")), float(par(uav, "y0", "its course")))
+    into.course = float(par(uav, "heading", "its course"))
+    into.range_out = float(par(uav, "range_out", "how far it flies out"))
+    into.E_bat = float(par(uav, "E_bat", "its battery capacity, the scale of the energy reward"))
+    home = "where it lands, for the shaped reward's energy account"
+    into.home = (into.course_origin if bool(par(uav, "return_home", home))
+                 else (float(par(uav, "return_x", home)), float(par(uav, "return_y", home))))
+    c1, c2 = into.cruise_power = float(par(uav, "c1", "its cruise power")), float(par(uav, "c2", "its cruise power"))
+    into.V_best = float(np.clip((c2 / c1) ** 0.25, *into.V_limits))
+    into.wh_per_m = (c1 * into.V_best**3 + c2 / into.V_best) / into.V_best / 3600.0
+
+
 def _closest(current: list[float], dx: np.ndarray, dy: np.ndarray) -> list[float]:
     """Per column j: min(current[j], *map(math.hypot, dx[:, j], dy[:, j])), the same bits: math.hypot only on
     the rows whose squared sum is within a relative 1e-9 of the column's least (any other row's hypot is
@@ -160,19 +177,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
 
     def _read_uav(self) -> None:
         """The UAV's speed range, course, battery and cruise power, as the parameters (this episode's) give them."""
-        par, uav = self.start_value, self.uav
-        self.V_limits = (float(par(uav, "V_min", "its speed range")), float(par(uav, "V_max", "its speed range")))
-        self.course_origin = (float(par(uav, "x0", "its course")), float(par(uav, "y0", "its course")))
-        self.course = float(par(uav, "heading", "its course"))
-        self.range_out = float(par(uav, "range_out", "how far it flies out"))
-        self.E_bat = float(par(uav, "E_bat", "its battery capacity, the scale of the energy reward"))
-        home = "where it lands, for the shaped reward's energy account"
-        self.home = (self.course_origin if bool(par(uav, "return_home", home))
-                     else (float(par(uav, "return_x", home)), float(par(uav, "return_y", home))))
-        c1, c2 = float(par(uav, "c1", "its cruise power")), float(par(uav, "c2", "its cruise power"))
-        V_best = float(np.clip((c2 / c1) ** 0.25, *self.V_limits))
-        self.V_best = V_best
-        self.wh_per_m = (c1 * V_best**3 + c2 / V_best) / V_best / 3600.0  # cruise at best range
+        read_uav_model(self, self.start_value, self.uav)
+        c1, c2 = self.cruise_power
         a_max, mass, eta, E_vtol = self._energy_model()
         self.aircraft_model = Aircraft(*self.V_limits, a_max, mass, eta, c1, c2, E_vtol, self.E_bat)
         self._reserve_rate = self._reserve_drain()
