@@ -182,10 +182,11 @@ def test_failed_runs_are_redone_and_ok_runs_skipped(faults, tmp_path):
 def test_a_run_past_its_timeout_is_killed(tmp_path, partner_usv_fmu):
     scenario = partner_scenario(tmp_path, partner_usv_fmu, name="partner-batch")
     t0 = time.monotonic()
-    result = quiet_batch(scenario, out=tmp_path / "out", sets={"duration": 1e6}, timeout=2.0)
+    # (4 s: past a loaded machine's start-up of the supervised run, so that its trace is open when it is killed)
+    result = quiet_batch(scenario, out=tmp_path / "out", sets={"duration": 1e6}, timeout=4.0)
     (row,) = result.rows
-    assert row["status"] == "timeout" and row["error"].startswith("timeout: killed after 2 s")
-    assert 2.0 <= row["wall_s"] < 10 and time.monotonic() - t0 < 20
+    assert row["status"] == "timeout" and row["error"].startswith("timeout: killed after 4 s")
+    assert 4.0 <= row["wall_s"] < 12 and time.monotonic() - t0 < 24
     assert_rows_match_traces(tmp_path / "out", result.rows)
 
 

@@ -158,7 +158,7 @@ def test_a_suite_variant_policy_runs_when_no_policy_is_given(tmp_path, capsys):
      "--suite evaluates the suite's scenarios: give no SCENARIO"),
     (["eval", "--suite", "mission1-heldout", "--policy", "contour", "--seed", "3"], "--seed does not apply"),
     (["eval", "--suite", "no-such-suite", "--policy", "contour"],
-     "no suite 'no-such-suite': not a .toml file, and not a shipped suite (mission1-heldout, mission2-heldout"),
+     "no suite 'no-such-suite': not a .toml file, and not a shipped suite (beidou-loss, mission1-heldout, mission2-heldout"),
     (["eval", "--policy", "contour"], "give a SCENARIO, or --suite NAME"),
     (["eval", "isotherm-paper"], "--policy is required"),
 ])
