@@ -77,6 +77,7 @@ from .rendezvous import (
     EMPTY,
     INBOUND,
     LANDED,
+    OBS_LIMIT,
     ON_DECK,
     OUTBOUND,
     TAKE_OFF,
@@ -84,11 +85,11 @@ from .rendezvous import (
     RendezvousUsv,
     UavState,
     read_uav_model,
+    usv_speed_limits,
 )
 from .sensing import SensorSummary, TemperatureBank, onboard_observation, sensor_info, summaries
 from .settings import FleetSettings
 
-OBS_LIMIT = 10.0
 UAV_STATE = (*UAV_OUTPUTS, "range_left")  # what a UAV's state holds (range_left: NaN where its FMU lacks it)
 ROW_UAV = ("x", "y", "V", "phase", "soc")  # what a block's rows carry of each UAV, and of each USV:
 ROW_USV = ("x", "y", "U", "soc")
@@ -205,13 +206,11 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         super()._redraw()
         self._read_uavs()
         for u, v in self.vehicles.items():
-            v.U_limits = (float(self.start_value(u, "U_min", "the range of its speed action")),
-                          float(self.start_value(u, "U_max", "the range of its speed action")))
+            v.U_limits = usv_speed_limits(self.start_value, u)
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
-        return RendezvousUsv(**shared, U_limits=(float(self.start_value(u, "U_min", "the range of its speed action")),
-                                                 float(self.start_value(u, "U_max", "the range of its speed action"))))
+        return RendezvousUsv(**shared, U_limits=usv_speed_limits(self.start_value, u))
 
     def _new_links(self) -> None:
         """One radio a UAV, all drawing on the USVs' data left (one dict shared by the links)."""

@@ -114,6 +114,12 @@ class UavState:
         self.knowledge = {}
 
 
+def usv_speed_limits(par: Callable[[str, str, str], Any], usv: str) -> tuple[float, float]:
+    """The range of a USV's speed action, as its parameters give it (`par`: MissionEnv.start_value)."""
+    return (float(par(usv, "U_min", "the range of its speed action")),
+            float(par(usv, "U_max", "the range of its speed action")))
+
+
 def read_uav_model(into: Any, par: Callable[[str, str, str], Any], uav: str) -> None:
     """Set on `into` a UAV's speed range, course, battery and cruise power as its parameters give them (`par`:
     MissionEnv.start_value): V_limits, course_origin, course, range_out, E_bat, home, cruise_power (c1, c2 of
@@ -207,13 +213,11 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         self._read_uav()
         self.schedule = BeidouSchedule(len(self.possible_agents), self.settings.beidou_period)
         for u, v in self.vehicles.items():
-            v.U_limits = (float(self.start_value(u, "U_min", "the range of its speed action")),
-                          float(self.start_value(u, "U_max", "the range of its speed action")))
+            v.U_limits = usv_speed_limits(self.start_value, u)
 
     def _new_vehicle(self, **shared: Any) -> RendezvousUsv:
         u = shared["name"]
-        return RendezvousUsv(**shared, U_limits=(float(self.start_value(u, "U_min", "the range of its speed action")),
-                                                 float(self.start_value(u, "U_max", "the range of its speed action"))))
+        return RendezvousUsv(**shared, U_limits=usv_speed_limits(self.start_value, u))
 
     @property
     def uav_path(self) -> list[tuple[float, float]]:
