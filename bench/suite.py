@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "bench" / "results" / "suite.json"
 SUITES = ("mission1-heldout", "mission2-heldout")
 HEADLINE = {"isotherm": ("cross_track_mean_m", "cross_track_mean_m"),
-            "rendezvous": ("uav_energy_wh_mean", "uav_energy_wh")}
-FLAGS = {"isotherm": "acquire_time_s", "rendezvous": "success"}
+            "rendezvous": ("uav_energy_wh_mean", "uav_energy_wh"), "fleet": ("uav_energy_wh_mean", "uav_energy_wh")}
+FLAGS = {"isotherm": "acquire_time_s", "rendezvous": "success", "fleet": "success"}
 
 
 def compact(variant: dict[str, Any]) -> dict[str, Any]:

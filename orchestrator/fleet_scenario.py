@@ -27,12 +27,14 @@ centre at bearing ship_bearing_deg + 360 i / K; UAV j flies from ship j mod K, i
 turned by a fan: a ship's c UAVs at -fan_deg + 2 fan_deg q / (c - 1) (q = 0 .. c - 1; 0 for one).
 
 What the placement gives are [parameters] (usv_k.x0, .y0, .psi0, uav_j.x0, .y0, .heading) under the file's
-own, which win. The system file is written once per fleet size into the cache folder ($SEAAIR_CACHE, else
-$XDG_CACHE_HOME/seaair, else ~/.cache/seaair; systems/fleet-NusvMuavKship.ssd), again when the generator or
-the FMUs are newer than it.
+own, which win. The system file is written once per fleet size and FMU folder into the cache folder ($SEAAIR_CACHE, else
+$XDG_CACHE_HOME/seaair, else ~/.cache/seaair; systems/FOLDERHASH/fleet-NusvMuavKship.ssd), again when the
+generator or the FMUs are newer than it. The folder's hash is in the path because the system refers to the FMUs
+by a relative path: two checkouts (or a checkout and an installed wheel) must not share one file.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tempfile
@@ -68,12 +70,14 @@ def fleet_system_file(usvs: int, uavs: int, ships: int) -> Path:
     """The generated system of the fleet (written if missing or older than the generator or the FMUs)."""
     from . import fleet_system
 
-    path = cache_dir() / "systems" / f"fleet-{usvs}usv{uavs}uav{ships}ship.ssd"
-    sources = [Path(fleet_system.__file__), *(fleet_system.RESOURCES / f"{m}.fmu"
+    resources = fleet_system.RESOURCES
+    folder = hashlib.sha256(str(resources.resolve()).encode()).hexdigest()[:12]
+    path = cache_dir() / "systems" / folder / f"fleet-{usvs}usv{uavs}uav{ships}ship.ssd"
+    sources = [Path(fleet_system.__file__), *(resources / f"{m}.fmu"
                                               for m in (*fleet_system.EDDY_FMUS.values(), "USV", "UAV"))]
     newest = max((p.stat().st_mtime for p in sources if p.exists()), default=0.0)
     if not path.exists() or path.stat().st_mtime < newest:
-        fleet_system.write_fleet_system(path, usvs, uavs, ships, name=path.stem)
+        fleet_system.write_fleet_system(path, usvs, uavs, ships, name=path.stem, resources=resources)
     return path
 
 

@@ -126,6 +126,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.algo not in ("maddpg", "shared"):
             raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg or shared")
         changes["heading"] = args.heading
+    if args.focal is not None:
+        if args.algo != "shared":
+            raise ValueError("--focal sets the shared learner's trained agents per transition: use --algo shared")
+        changes["focal"] = args.focal
     config = preset(args.preset, **changes)
     # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
     config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
@@ -371,6 +375,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heading", default=None, metavar="POLICY",
                    help="maddpg, shared: each USV's heading controller (contour or a DDPG policy; default contour; "
                         "shared also takes none: the actor sets the whole action)")
+    p.add_argument("--focal", type=count(1), default=None, metavar="K",
+                   help="shared: train the critics and actors on K agents of each role per sampled transition "
+                        "(random, live ones first; the mean-field pools still see all): on a large fleet an update "
+                        "then costs K agents' heads instead of N's (default: all agents)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from OUT/training_state.pt")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -196,3 +196,23 @@ def test_bad_counts_are_refused_with_a_clear_message(tmp_path, capsys, monkeypat
     err = capsys.readouterr().err
     assert err.startswith("seaair: error:") and all(w in err for w in words), err
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_a_generated_system_is_cached_per_fmu_folder(tmp_path, monkeypatch):
+    # the cached system refers to its FMUs by a relative path: another checkout (or an installed wheel) sharing
+    # the cache must get its own file, not one that points at FMUs that may be gone
+    from seaair.orchestrator import fleet_scenario
+    from seaair.orchestrator import fleet_system as fs
+
+    monkeypatch.setenv("SEAAIR_CACHE", str(tmp_path / "cache"))
+    here = fleet_scenario.fleet_system_file(3, 1, 1)
+    other = tmp_path / "other" / "resources"
+    other.mkdir(parents=True)
+    for fmu in fs.RESOURCES.glob("*.fmu"):
+        (other / fmu.name).write_bytes(fmu.read_bytes())
+    monkeypatch.setattr(fs, "RESOURCES", other)
+    there = fleet_scenario.fleet_system_file(3, 1, 1)
+    assert here != there and here.exists() and there.exists()
+    for path, folder in ((here, SCENARIOS / "systems" / "resources"), (there, other)):
+        sources = {(path.parent / c.source).resolve().parent for c in read_ssd(path).components.values()}
+        assert sources == {folder.resolve()}

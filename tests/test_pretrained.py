@@ -48,5 +48,29 @@ def test_shipped_policy_was_made_with_todays_preset(name):
 
     config = json.loads((PRETRAINED / name / "config.json").read_text())
     preset = importlib.import_module(f"seaair.agents.{config['algo']}").preset
-    today = preset(config["preset"], episodes=config["hyperparameters"]["episodes"], seed=config["seed"])
-    assert json.loads(json.dumps(today.to_json())) == config["hyperparameters"]
+    hyper = config["hyperparameters"]
+    # what `seaair train` options set over the preset (--episodes, --seed, --heading, --focal, --set mission.*)
+    flags = {k: hyper[k] for k in ("episodes", "seed", "heading", "focal") if k in hyper}
+    today = preset(config["preset"], **flags)
+    today.env.update({k.split(".", 1)[1]: v for k, v in config["sets"].items() if k.startswith("mission.")})
+    assert json.loads(json.dumps(today.to_json())) == hyper
+
+
+def test_the_shipped_fleet_policy_acts_zero_shot_on_a_fleet_it_never_saw():
+    """fleet-24-shared was trained on 24 USVs and 3 UAVs; the same checkpoint drives fleet-100's 108 agents."""
+    name = "fleet-24-shared"
+    config = json.loads((PRETRAINED / name / "config.json").read_text())
+    assert config["trained_agents"] == {"usv": 24, "uav": 3}
+    scenario = load_scenario("fleet-100", {"duration": 1200.0})
+    env = make(scenario, **policy_env_overrides(str(PRETRAINED / name)))
+    policy = load_policy(name, env)
+    obs, infos = env.reset(seed=10_000)
+    policy.reset(env)
+    acted = set()
+    while env.agents:
+        actions = policy.act({a: obs[a] for a in env.agents}, infos)
+        assert set(actions) == set(env.agents) and all(env.action_space(a).contains(x) for a, x in actions.items())
+        acted |= set(actions)
+        obs, _, _, _, infos = env.step(actions)
+    env.close()
+    assert len(acted) == 108

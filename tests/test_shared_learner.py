@@ -292,12 +292,20 @@ def test_residual_with_zero_correction_acts_as_the_planner_and_asks_it_once_a_de
 
 def test_cli_trains_shared_and_eval_and_run_use_it(tmp_path, capsys):
     out = tmp_path / "shared"
-    assert cli.main(["train", "rendezvous-paper", "--algo", "shared", "--episodes", "1", "--out", str(out),
-                     "--set", "duration=900", "-q"]) == 0
+    assert cli.main(["train", "rendezvous-paper", "--algo", "shared", "--episodes", "1", "--focal", "2",
+                     "--out", str(out), "--set", "duration=900", "-q"]) == 0
     assert "trained shared (default)" in capsys.readouterr().out
+    assert json.loads((out / "config.json").read_text())["hyperparameters"]["focal"] == 2
     assert cli.main(["eval", "rendezvous-paper", "--policy", str(out), "--episodes", "1", "--set", "duration=900",
                      "--json"]) == 0
     assert "success_rate" in json.loads(capsys.readouterr().out)
     assert cli.main(["run", "rendezvous-paper", "--policy", str(out), "--set", "duration=900", "--in-process", "-q",
                      "--trace", str(tmp_path / "run.mcap")]) == 0
     assert (tmp_path / "run.mcap").exists()
+
+
+def test_focal_is_an_option_of_the_shared_learner_only(tmp_path, capsys):
+    assert cli.main(["train", "rendezvous-paper", "--algo", "maddpg", "--focal", "2", "--out", str(tmp_path / "m"),
+                     "-q"]) == 2
+    assert "--focal sets the shared learner's trained agents per transition: use --algo shared" in \
+        capsys.readouterr().err

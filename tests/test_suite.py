@@ -55,6 +55,19 @@ def test_one_shipped_suite_per_mission_over_the_shipped_scenarios_and_the_famili
     assert load_suite("mission1-heldout").baseline == "contour" and load_suite("mission2-heldout").baseline == "planner"
 
 
+def test_the_fleet_suite_runs_the_fleet_24_policy_zero_shot_on_fleet_100_beside_the_fleet_planner():
+    from seaair.agents.policy import policy_info
+
+    suite = load_suite("fleet-heldout")
+    assert suite.baseline == "planner" and len(suite.seeds) >= 20 and min(suite.seeds) >= HELDOUT_SEED_MIN
+    scenarios = [load_scenario(v.scenario, v.sets) for v in suite.variants]
+    assert [s.name for s in scenarios] == ["fleet-24", "fleet-100"]
+    assert {s.mission["kind"] for s in scenarios} == {"fleet"}
+    assert {v.policy for v in suite.variants} == {"fleet-24-shared"}  # one policy, trained on fleet-24 only
+    info = policy_info("fleet-24-shared")
+    assert info.trained_on == "fleet-24" and info.config["algo"] == "shared" and info.missions == ("fleet",)
+
+
 # ---- held out from training ---------------------------------------------------------------------------------
 
 
@@ -158,7 +171,8 @@ def test_a_suite_variant_policy_runs_when_no_policy_is_given(tmp_path, capsys):
      "--suite evaluates the suite's scenarios: give no SCENARIO"),
     (["eval", "--suite", "mission1-heldout", "--policy", "contour", "--seed", "3"], "--seed does not apply"),
     (["eval", "--suite", "no-such-suite", "--policy", "contour"],
-     "no suite 'no-such-suite': not a .toml file, and not a shipped suite (beidou-loss, mission1-heldout, mission2-heldout"),
+     "no suite 'no-such-suite': not a .toml file, and not a shipped suite (beidou-loss, fleet-heldout, "
+     "mission1-heldout, mission2-heldout"),
     (["eval", "--policy", "contour"], "give a SCENARIO, or --suite NAME"),
     (["eval", "isotherm-paper"], "--policy is required"),
 ])
