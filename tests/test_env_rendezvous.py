@@ -502,3 +502,26 @@ def test_the_battery_reserve_flies_home_at_best_range_speed_whatever_the_action(
     assert fired is not None and m["uav_landed"] and not m["uav_battery_empty"], m
     assert Vs and Vs[-1] == pytest.approx(20.0, abs=0.05)  # not the 28 m/s its action asks for
     env.close()
+
+
+def test_the_mission_observation_adds_the_plan_each_episode_of_a_family_draws():
+    # observation "mission": "full" and then, for every agent, what a family varies and the plan tells before
+    # the mission (hours to launch, battery, radio range, BeiDou period), so one policy can act on all of them
+    full = make("rendezvous-paper-random")
+    env = make("rendezvous-paper-random", observation="mission")
+    extra = 1 + len(rendezvous.PLAN_SCALES)
+    for a in env.possible_agents:
+        assert env.observation_space(a).shape[0] == full.observation_space(a).shape[0] + extra
+    seen = set()
+    for seed in (3, 4):
+        obs, _ = env.reset(seed=seed)
+        ref, _ = full.reset(seed=seed)
+        s, scales = env.settings, rendezvous.PLAN_SCALES
+        want = np.array([(s.launch_time - env.master.time) / env.scenario.duration, env.E_bat / scales["battery_wh"],
+                         s.d_max / scales["d_max_m"], s.beidou_period / scales["beidou_period_s"]], np.float32)
+        for a in env.possible_agents:
+            np.testing.assert_array_equal(obs[a][:-extra], ref[a])
+            np.testing.assert_array_equal(obs[a][-extra:], want)
+        seen.add(tuple(want.tolist()))
+        assert env.observation_space(UAV).contains(obs[UAV])
+    assert len(seen) == 2  # two seeds, two plans

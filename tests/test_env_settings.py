@@ -116,7 +116,8 @@ def test_overrides_are_checked_like_the_file():
     ("isotherm", "back_patience", 2.5, "expected decisions below back_threshold before steering back, got 2.5"),
     ("isotherm", "back_patience", 0, "expected decisions below back_threshold"),
     ("isotherm", "lost_m", -1.0, "expected end the episode for a USV farther than this"),
-    ("rendezvous", "observation", "onboard", 'expected "full" (eq. 33 plus own state) or "paper" (eq. 33)'),
+    ("rendezvous", "observation", "onboard", 'expected "full" (eq. 33 plus own state), "paper" (eq. 33) or '
+                                             '"mission" (full plus the plan\'s launch time, battery, radio range'),
     ("rendezvous", "reward", "paper_local", 'expected "shaped", "paper" (eq. 37, shared) or "paper-local"'),
     ("rendezvous", "comms", "radio", 'expected "ideal" or "beidou", got \'radio\''),
     ("rendezvous", "beidou_period", 0.0, "expected seconds between one agent's BeiDou short messages"),

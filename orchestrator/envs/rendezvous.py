@@ -19,7 +19,10 @@ Communication: "ideal" (everyone knows everyone's state) or "beidou" (others' st
 short-message reports every beidou_period; observations carry the report's age).
 Observations: "paper" = eq. 33, the three USV-UAV distances / d_scale; "full" (default) adds, for a USV,
 its along- and cross-course position, the UAV's along-course position, own speed, time, UAV phase and
-charge, own data left and the age of what it knows; for the UAV the same over all USVs.
+charge, own data left and the age of what it knows; for the UAV the same over all USVs; "mission" adds to
+"full" what a scenario family varies and every agent knows from the plan before the mission (PLAN_SCALES):
+the time to the planned launch (negative after it), the battery capacity, the radio range and the BeiDou
+period, so one policy can act on a whole family.
 Rewards: "paper" = eq. 37 (shared): 1 while an unread USV is within d_max, else -lambda1 * sum of unread
 distances [km] - lambda2 * (V_t - V_{t-1}) [m/s]; "paper-local" = eqs. 35-36 per agent; "shaped"
 (default, shared): +10 per USV read, +5 for landing with all read, -10 per USV unread at the end,
@@ -61,6 +64,9 @@ from .settings import RendezvousSettings
 UAV_OUTPUTS = ("x", "y", "V", "phase", "energy_used", "soc", "distance")
 ON_DECK, TAKE_OFF, OUTBOUND, INBOUND, LANDED, EMPTY = range(6)
 OBS_LIMIT = 10.0
+# observation "mission": the plan's quantities and their scales (the rendezvous-paper values give 1, but for
+# the launch time: hours to go, over the episode)
+PLAN_SCALES = {"battery_wh": 600.0, "d_max_m": 5000.0, "beidou_period_s": 600.0}
 
 
 @dataclass(slots=True, kw_only=True)
@@ -232,6 +238,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             dim = 4 * n + 6  # distances, along, cross, data left per USV; own along, V, t, phase, soc, age
         else:
             dim = n + 3 + 6
+        if self.settings.observation == "mission":
+            dim += 1 + len(PLAN_SCALES)
         return spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(dim,), dtype=np.float32)
 
     @cache  # noqa: B019
@@ -688,6 +696,10 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             vec = [*dists, a_ / scale, c_ / scale, uav_along, usv[agent]["U"] / self.vehicles[agent].U_limits[1],
                    self.master.time / self.scenario.duration, uav_rep.phase / 5.0, uav_rep.soc,
                    self.link.fraction_left(agent), min(uav_age, 1e6) / s.beidou_period]
+        if s.observation == "mission":
+            vec += [(s.launch_time - self.master.time) / self.scenario.duration,
+                    self.E_bat / PLAN_SCALES["battery_wh"], s.d_max / PLAN_SCALES["d_max_m"],
+                    s.beidou_period / PLAN_SCALES["beidou_period_s"]]
         # NaN (nothing known) and infinities to the limits, everything clipped to them
         return np.array([OBS_LIMIT if x != x else clamp(x, -OBS_LIMIT, OBS_LIMIT) for x in vec], dtype=np.float32)
 

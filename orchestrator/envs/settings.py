@@ -111,7 +111,9 @@ class IsothermSettings(CommonSettings):
 class RendezvousSettings(CommonSettings):
     control_period: float = setting(300.0, _pos, "the decision period in seconds, a multiple of step_size")
     sample_rate: float = setting(1.0, _pos, "sensor samples per second (at most 1 / step_size)")
-    observation: str = setting("full", _choice("full", "paper"), '"full" (eq. 33 plus own state) or "paper" (eq. 33)')
+    observation: str = setting("full", _choice("full", "paper", "mission"),
+                               '"full" (eq. 33 plus own state), "paper" (eq. 33) or "mission" (full plus the plan\'s '
+                               'launch time, battery, radio range and BeiDou period)')
     reward: str = setting("shaped", _choice("shaped", "paper", "paper-local"),
                           '"shaped", "paper" (eq. 37, shared) or "paper-local" (eqs. 35-36, per agent)')
     lambda1: float = setting(0.5, _num, "the paper's distance coefficient (Table 4)")
