@@ -197,8 +197,11 @@ def test_an_interrupted_batch_resumes_without_redoing_finished_runs(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "seaair", "batch", "isotherm-paper", "--seeds", "0:5",
            "--set", "duration=300", "--policy", "contour", "--workers", "1", "--no-report", "-q", "--out", str(out)]
-    # its own session, so that SIGINT to its group is a Ctrl-C in a terminal: batch and runs alike
-    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    # its own session, so that SIGINT to its group is a Ctrl-C in a terminal: batch and runs alike; SIGINT
+    # handled as a terminal's, even when pytest itself runs as a background job (which ignores SIGINT, and a
+    # child inherits that)
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
