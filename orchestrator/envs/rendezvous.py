@@ -64,8 +64,8 @@ from .settings import RendezvousSettings
 UAV_OUTPUTS = ("x", "y", "V", "phase", "energy_used", "soc", "distance")
 ON_DECK, TAKE_OFF, OUTBOUND, INBOUND, LANDED, EMPTY = range(6)
 OBS_LIMIT = 10.0
-# observation "mission": the plan's quantities and their scales (the rendezvous-paper values give 1, but for
-# the launch time: hours to go, over the episode)
+# observation "mission": the plan's quantities over these scales (rendezvous-paper's values give 1); the time
+# to the planned launch is over the episode's duration
 PLAN_SCALES = {"battery_wh": 600.0, "d_max_m": 5000.0, "beidou_period_s": 600.0}
 
 
