@@ -44,6 +44,7 @@ from .networks import Actor, Critic, soft_update
 from .noise import make_noise
 from .normalize import RunningNorm
 from .replay import ReplayBuffer
+from .training_state import LearnerState
 
 
 @dataclass
@@ -215,7 +216,7 @@ class DDPG:
         return make_noise(self.config.noise, dim, self.config.noise_sigma, self.rng)
 
 
-class DDPGLearner:
+class DDPGLearner(LearnerState):
     """DDPG on a PettingZoo env whose agents share one policy (mission 1's USVs)."""
 
     def __init__(self, env: Any, config: DDPGConfig):
@@ -265,16 +266,6 @@ class DDPGLearner:
 
     def policy(self) -> DDPGPolicy:
         return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env)
-
-    def policy_state(self) -> dict[str, Any]:
-        return self.algo.policy_state()
-
-    def training_state(self) -> dict[str, Any]:
-        return {**self.algo.training_state(), "steps": self.steps}
-
-    def load_training_state(self, state: dict[str, Any]) -> None:
-        self.algo.load_training_state(state)
-        self.steps = int(state["steps"])
 
 
 # ---- the acting policy: actor and observation normalization, nothing else ----

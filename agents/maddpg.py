@@ -33,9 +33,11 @@ from torch import nn
 from .baselines.contour import ContourTracker
 from .checkpoint import CheckpointError, load_policy_files, policy_folder
 from .ddpg import DDPGPolicy
+from .networks import soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import ResidualSpeeds
+from .training_state import LearnerState, SubPolicyState
 
 
 @dataclass
@@ -165,7 +167,9 @@ class AgentNets(nn.Module):
         return [*self.critics.parameters(), *(self.critics2.parameters() if self.twin else [])]
 
 
-class MADDPG:
+class MADDPG(SubPolicyState):
+    TORCH_RNG_OPTIONAL = True  # checkpoints from before the torch generator was saved still resume
+
     def __init__(self, obs_dims: list[int], act_dim: int, config: MADDPGConfig, buffers: bool = True):
         c = self.config = config
         self.rng = np.random.default_rng(c.seed)
@@ -252,35 +256,8 @@ class MADDPG:
         actor_loss.backward()
         self.actor_opts[k].step()
         with torch.no_grad():
-            for t, s in zip(target.parameters(), nets.parameters()):
-                t.mul_(1.0 - c.tau).add_(s, alpha=c.tau)
+            soft_update(target, nets, c.tau)
         return {**stats, "actor_loss": actor_loss.item()}
-
-    def policy_state(self) -> dict[str, Any]:
-        return {"nets": [m.state_dict() for m in self.nets]}
-
-    def training_state(self) -> dict[str, Any]:
-        return {"nets": [m.state_dict() for m in self.nets], "targets": [t.state_dict() for t in self.targets],
-                "actor_opts": [o.state_dict() for o in self.actor_opts],
-                "critic_opts": [o.state_dict() for o in self.critic_opts],
-                "buffers": [b.state_dict() for b in self.buffers], "updates": self.updates,
-                "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state()}
-
-    def load_training_state(self, s: dict[str, Any]) -> None:
-        for m, ms in zip(self.nets, s["nets"]):
-            m.load_state_dict(ms)
-        for t, ts in zip(self.targets, s["targets"]):
-            t.load_state_dict(ts)
-        for o, os_ in zip(self.actor_opts, s["actor_opts"]):
-            o.load_state_dict(os_)
-        for o, os_ in zip(self.critic_opts, s["critic_opts"]):
-            o.load_state_dict(os_)
-        for b, bs in zip(self.buffers, s["buffers"]):
-            b.load_state_dict(bs)
-        self.updates = int(s["updates"])
-        self.rng.bit_generator.state = s["rng"]
-        if "torch_rng" in s:
-            self.gen.set_state(s["torch_rng"])
 
 
 def pad(obs: np.ndarray, width: int) -> np.ndarray:
@@ -296,7 +273,7 @@ def stack(obs: dict, agents: list[str], width: int, residual: ResidualSpeeds, ba
                      else np.zeros(width, np.float32) for i, a in enumerate(agents)])
 
 
-class MADDPGLearner:
+class MADDPGLearner(LearnerState):
     """MADDPG speeds on the rendezvous env; each USV's heading from a mission-1 controller (hybrid)."""
 
     def __init__(self, env: Any, config: MADDPGConfig):
@@ -384,16 +361,6 @@ class MADDPGLearner:
     def policy(self) -> MADDPGPolicy:
         return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading,
                             ResidualSpeeds(self.config.base, self.config.residual_scale, self.agents), k=0)
-
-    def policy_state(self) -> dict[str, Any]:
-        return self.algo.policy_state()
-
-    def training_state(self) -> dict[str, Any]:
-        return {**self.algo.training_state(), "steps": self.steps}
-
-    def load_training_state(self, state: dict[str, Any]) -> None:
-        self.algo.load_training_state(state)
-        self.steps = int(state["steps"])
 
 
 def heading_controller(spec: str) -> Any:

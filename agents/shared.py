@@ -59,6 +59,7 @@ from .networks import Actor, soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import make_base
+from .training_state import LearnerState, SubPolicyState
 
 
 @dataclass
@@ -182,7 +183,7 @@ class RoleNets(nn.Module):
         return {r: self.actors[r](x) for r, x in obs.items()}
 
 
-class SharedMF:
+class SharedMF(SubPolicyState):
     """The algorithm: K sub-policies of RoleNets with targets, optimizers and replay (MADDPG's scheme).
 
     `dims`: role -> (observation width, action width) of its actor; `counts`: role -> agents of the training
@@ -298,25 +299,6 @@ class SharedMF:
         self.actor_opts[k].step()
         soft_update(target, nets, c.tau)
         return {**stats, "actor_loss": actor_loss.item() / len(b)}
-
-    def policy_state(self) -> dict[str, Any]:
-        return {"nets": [m.state_dict() for m in self.nets]}
-
-    def training_state(self) -> dict[str, Any]:
-        return {"nets": [m.state_dict() for m in self.nets], "targets": [t.state_dict() for t in self.targets],
-                "actor_opts": [o.state_dict() for o in self.actor_opts],
-                "critic_opts": [o.state_dict() for o in self.critic_opts],
-                "buffers": [b.state_dict() for b in self.buffers], "updates": self.updates,
-                "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state()}
-
-    def load_training_state(self, s: dict[str, Any]) -> None:
-        for mods, states in ((self.nets, s["nets"]), (self.targets, s["targets"]), (self.actor_opts, s["actor_opts"]),
-                             (self.critic_opts, s["critic_opts"]), (self.buffers, s["buffers"])):
-            for m, ms in zip(mods, states):
-                m.load_state_dict(ms)
-        self.updates = int(s["updates"])
-        self.rng.bit_generator.state = s["rng"]
-        self.gen.set_state(s["torch_rng"])
 
 
 # ---- acting: the env's agents grouped by role, base and heading controllers, the env's actions ----
@@ -487,7 +469,7 @@ class SharedPolicy:
 # ---- training (agents/train.py's learner interface) ----
 
 
-class SharedLearner:
+class SharedLearner(LearnerState):
     """Shared actors and mean-field critics on a mission-2 (or fleet) env; USVs' headings from a mission-1
     controller, optionally residual over a base controller."""
 
@@ -599,13 +581,3 @@ class SharedLearner:
 
     def policy(self) -> SharedPolicy:
         return SharedPolicy(self.algo, self.specs, self.config, heading=self.heading, k=0)
-
-    def policy_state(self) -> dict[str, Any]:
-        return self.algo.policy_state()
-
-    def training_state(self) -> dict[str, Any]:
-        return {**self.algo.training_state(), "steps": self.steps}
-
-    def load_training_state(self, state: dict[str, Any]) -> None:
-        self.algo.load_training_state(state)
-        self.steps = int(state["steps"])
