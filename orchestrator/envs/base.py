@@ -466,6 +466,16 @@ class MissionEnv(ParallelEnv, Generic[V]):
     def _step_logic(self) -> None:
         """The mission's logic after a block's last step, on the FMUs' live state."""
 
+    def _end_step(self, terms: dict[str, bool], truncs: dict[str, bool], infos: dict[str, dict[str, Any]],
+                  episode_metrics: Callable[[], dict[str, Any]]) -> None:
+        """Drop the agents this step finished; once none is left, every info of the step gets the episode's
+        metrics (the key PettingZoo loops read at the end)."""
+        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
+        if not self.agents:
+            m = episode_metrics()
+            for a in infos:
+                infos[a]["episode_metrics"] = m
+
     @property
     def truncated_now(self) -> bool:
         """The episode's time is up, or an FMU asked to end the simulation: every agent is truncated."""

@@ -396,11 +396,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             v.path.append((usv[u]["x"], usv[u]["y"]))
         for u, air in self.aircraft.items():
             air.prev_V = uav[u]["V"]
-        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
-        if not self.agents:
-            m = self.metrics(uav)
-            for a in infos:
-                infos[a]["episode_metrics"] = m
+        self._end_step(terms, truncs, infos, lambda: self.metrics(uav))
         return obs, rewards, terms, truncs, infos
 
     def _is_done(self, agent: str) -> bool:

@@ -182,20 +182,21 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
             v.prev.x, v.prev.y, v.prev.tangent, v.prev.U = st["x"], st["y"], truth["tangent"], st["U"]
             if terms[u] or truncs[u]:
                 infos[u]["metrics"] = self._metrics(v)
-        self.agents = [u for u in self.agents if not (terms[u] or truncs[u])]
-        if not self.agents:
-            results = [self._metrics(v) for v in self.vehicles.values()]
-            summary_all = mean_over(results)
-            unavailable: dict[str, str] = {}
-            for r in results:
-                for key, why in r.get("metrics_unavailable", {}).items():
-                    unavailable[key] = f"{unavailable[key]}; {why}" if key in unavailable else why
-            if unavailable:  # a mean over the USVs that have it would pass for the fleet's: none at all
-                summary_all.update(dict.fromkeys(unavailable))
-                summary_all["metrics_unavailable"] = unavailable
-            for u in infos:
-                infos[u]["episode_metrics"] = summary_all
+        self._end_step(terms, truncs, infos, self._episode_metrics)
         return obs, rewards, terms, truncs, infos
+
+    def _episode_metrics(self) -> dict[str, Any]:
+        """The mean of every USV's metrics; a metric some USV lacks is None for all, with the reasons."""
+        results = [self._metrics(v) for v in self.vehicles.values()]
+        summary_all = mean_over(results)
+        unavailable: dict[str, str] = {}
+        for r in results:
+            for key, why in r.get("metrics_unavailable", {}).items():
+                unavailable[key] = f"{unavailable[key]}; {why}" if key in unavailable else why
+        if unavailable:  # a mean over the USVs that have it would pass for the fleet's: none at all
+            summary_all.update(dict.fromkeys(unavailable))
+            summary_all["metrics_unavailable"] = unavailable
+        return summary_all
 
     # ---- pieces ----
 

@@ -378,11 +378,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             v.path.append((usv[u]["x"], usv[u]["y"]))
             v.prev_distance = d[u]
         air.prev_V = uav["V"]
-        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
-        if not self.agents:
-            m = self.metrics(uav)
-            for a in infos:
-                infos[a]["episode_metrics"] = m
+        self._end_step(terms, truncs, infos, lambda: self.metrics(uav))
         return obs, rewards, terms, truncs, infos
 
     def _is_read(self, agent: str) -> bool:
