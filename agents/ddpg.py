@@ -44,7 +44,7 @@ from .networks import Actor, Critic, soft_update
 from .noise import make_noise
 from .normalize import RunningNorm
 from .replay import ReplayBuffer
-from .training_state import LearnerState
+from .resumable import LearnerState
 
 
 @dataclass

@@ -37,7 +37,7 @@ from .networks import soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import ResidualSpeeds
-from .training_state import LearnerState, SubPolicyState
+from .resumable import LearnerState, SubPolicyState
 
 
 @dataclass

@@ -59,7 +59,7 @@ from .networks import Actor, soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import make_base
-from .training_state import LearnerState, SubPolicyState
+from .resumable import LearnerState, SubPolicyState
 
 
 @dataclass
