@@ -16,6 +16,14 @@
 
 #define ODE_MAX_STATES 16
 
+/* For a model's right-hand side: inlined into rk4_step (four calls a substep) so that the stages' states stay in
+ * registers; the same operations, so the same bits. */
+#if defined(__GNUC__) || defined(__clang__)
+#define ODE_RHS static inline __attribute__((always_inline))
+#else
+#define ODE_RHS static inline
+#endif
+
 typedef void (*OdeRhs)(const void *ctx, double t, const double *x, double *dxdt);
 
 static inline int ode_substeps(double h, double max_dt) {
@@ -35,8 +43,11 @@ static inline void rk4_step(OdeRhs f, const void *ctx, double t, double dt, doub
     for (size_t i = 0; i < n; i++) x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
+/* a in [-pi, pi). fmod costs tens of ns and an autopilot wraps a heading error near zero four times a substep:
+ * where |a + pi| < 2 pi, fmod(a + pi, 2 pi) is a + pi itself (fmod is exact), so it is skipped, same bits. */
 static inline double wrap_pi(double a) {
-    a = fmod(a + M_PI, 2.0 * M_PI);
+    a += M_PI;
+    if (!(fabs(a) < 2.0 * M_PI)) a = fmod(a, 2.0 * M_PI);
     if (a < 0) a += 2.0 * M_PI;
     return a - M_PI;
 }

@@ -181,12 +181,33 @@ static uint64_t splitmix64(uint64_t x) {
     return x ^ (x >> 31);
 }
 
-/* Standard normal draw keyed by (seed, t, probe): Box-Muller on two hashed uniforms. */
-static double gauss_at(int seed, double t, int probe) {
+/* What every probe's sample at time t shares, computed once per output evaluation rather than per probe (the
+ * same operations in the same order, so the same bits): the frame, the swirl's scale and the time's share of
+ * the noise key. */
+typedef struct {
+    double t, cx, cy, ct, st, S;
+    uint64_t key;
+} Frame;
+
+static Frame frame_at(const Eddy *m, double t) {
+    Frame f;
+    f.t = t;
+    f.cx = m->x0 + m->drift_u * t;
+    f.cy = m->y0 + m->drift_v * t;
+    f.ct = cos(m->theta);
+    f.st = sin(m->theta);
+    double L = sqrt(m->a * m->b);
+    f.S = -m->v_max * sqrt(2.0 * M_E) * L / 2.0;
     uint64_t tb;
     t += 0.0;  /* -0.0 and 0.0 are the same instant */
     memcpy(&tb, &t, sizeof tb);
-    uint64_t k = splitmix64(splitmix64((uint64_t)(uint32_t)seed) ^ splitmix64(tb) ^ ((uint64_t)probe << 56));
+    f.key = splitmix64((uint64_t)(uint32_t)m->seed) ^ splitmix64(tb);
+    return f;
+}
+
+/* Standard normal draw keyed by (seed, t, probe): Box-Muller on two hashed uniforms. */
+static double gauss_at(const Frame *f, int probe) {
+    uint64_t k = splitmix64(f->key ^ ((uint64_t)probe << 56));
     uint64_t k2 = splitmix64(k);
     double u1 = ((k >> 11) + 1.0) * 0x1.0p-53;  /* (0, 1] */
     double u2 = (k2 >> 11) * 0x1.0p-53;         /* [0, 1) */
@@ -197,9 +218,9 @@ typedef struct {
     double T, dTdx, dTdy, u, v;
 } Sample;
 
-static Sample field(const Eddy *m, double t, double x, double y) {
-    double ct = cos(m->theta), st = sin(m->theta);
-    double dx = x - (m->x0 + m->drift_u * t), dy = y - (m->y0 + m->drift_v * t);
+static Sample field(const Eddy *m, const Frame *f, double x, double y) {
+    double t = f->t, ct = f->ct, st = f->st;
+    double dx = x - f->cx, dy = y - f->cy;
     double xe = ct * dx + st * dy, ye = -st * dx + ct * dy;
     double q = sqrt((xe / m->a) * (xe / m->a) + (ye / m->b) * (ye / m->b));
     double rho = q, drho_xe = 0.0, drho_ye = 0.0;  /* rho and its gradient in the eddy frame */
@@ -230,8 +251,7 @@ static Sample field(const Eddy *m, double t, double x, double y) {
         s.dTdx = m->dT * g * (-2.0 * rho) * drho_x;
         s.dTdy = m->dT * g * (-2.0 * rho) * drho_y + m->dTdy_bg;
     }
-    double L = sqrt(m->a * m->b), S = -m->v_max * sqrt(2.0 * M_E) * L / 2.0;
-    double dpsi = S * g * (-2.0 * rho);  /* dPsi/drho */
+    double dpsi = f->S * g * (-2.0 * rho);  /* dPsi/drho */
     s.u = -dpsi * drho_y;
     s.v = dpsi * drho_x;
     return s;
@@ -241,14 +261,14 @@ static Sample field(const Eddy *m, double t, double x, double y) {
 static int same_bits(double a, double b) { return a == a && memcmp(&a, &b, sizeof a) == 0; }
 
 /* Probe i's outputs at time t, and the (t, x, y) they are for. */
-static void evaluate(Eddy *m, int i, double t) {
+static void evaluate(Eddy *m, int i, const Frame *f) {
     m->at_valid[i] = 1;
-    m->at_t[i] = t;
+    m->at_t[i] = f->t;
     m->at_x[i] = m->px[i];
     m->at_y[i] = m->py[i];
-    Sample s = field(m, t, m->px[i], m->py[i]);
+    Sample s = field(m, f, m->px[i], m->py[i]);
     m->T_true[i] = s.T;
-    m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(m->seed, t, i) : 0.0);
+    m->T[i] = s.T + (m->noise_std > 0.0 ? m->noise_std * gauss_at(f, i) : 0.0);
     m->dTdx[i] = s.dTdx;
     m->dTdy[i] = s.dTdy;
     m->u[i] = s.u;
@@ -257,20 +277,21 @@ static void evaluate(Eddy *m, int i, double t) {
 
 static void outputs(void *mv, double t) {
     Eddy *m = mv;
-    m->centre_x = m->x0 + m->drift_u * t;
-    m->centre_y = m->y0 + m->drift_v * t;
+    Frame f = frame_at(m, t);
+    m->centre_x = f.cx;
+    m->centre_y = f.cy;
     for (int i = 0; i < m->n_probes; i++) {
         /* an input set between steps makes the next read evaluate again: only the probes that moved */
         if (m->at_valid[i] && same_bits(m->at_t[i], t) && same_bits(m->at_x[i], m->px[i]) &&
             same_bits(m->at_y[i], m->py[i]))
             continue;
-        evaluate(m, i, t);
+        evaluate(m, i, &f);
     }
     if (m->n_pending == 0) return;  /* the usual case: nothing beyond n_probes to look at */
     for (int i = m->n_probes; i < NPROBE; i++)
         if (m->pending[i]) {
             m->pending[i] = 0;
-            evaluate(m, i, t);
+            evaluate(m, i, &f);
         }
     m->n_pending = 0;
 }

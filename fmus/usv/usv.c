@@ -93,15 +93,16 @@ static void init(void *mv, double t0) {
     m->s[SE] = 0.0;
 }
 
-static void rhs(const void *mv, double t, const double *s, double *ds) {
+ODE_RHS void rhs(const void *mv, double t, const double *s, double *ds) {
     const Usv *m = mv;
     (void)t;
     int empty = s[SE] >= m->E_bat;
     double r_d = clamp(m->K_psi * wrap_pi(m->psi_cmd - s[SPSI]), -m->r_max, m->r_max);
     double U_target = empty ? 0.0 : clamp(m->U_cmd, m->U_min, m->U_max);
-    double U = s[SU];
-    ds[SX] = U * cos(s[SPSI]) + m->u_c;
-    ds[SY] = U * sin(s[SPSI]) + m->v_c;
+    double U = s[SU], psi = s[SPSI];  /* read once: ds may alias s, and one argument lets cos and sin be one sincos */
+    double c = cos(psi), sn = sin(psi);
+    ds[SX] = U * c + m->u_c;
+    ds[SY] = U * sn + m->v_c;
     ds[SPSI] = s[SR];
     ds[SR] = (r_d - s[SR]) / m->T_yaw;
     ds[SU] = (U_target - U) / m->T_surge;
