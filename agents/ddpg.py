@@ -27,6 +27,12 @@ noise-free policy carries over to the noise varies from run to run (a constant e
 instead of 0.2 to 0.05: 6.1 m). On isotherm-eddy the noise-free policy does not carry over (its noise is
 about 2 km of cross-track per sample): train there with the noise. `--set mission.KEY=VALUE` overrides
 these settings (`seaair train` keeps them in the policy's config).
+
+PRESETS["residual"] learns a correction to the contour tracker's heading change (agents/residual.py, as MADDPG's
+default preset does over the schedule planner): heading action = clip(tracker + residual_scale * net, -1, 1), the
+network observing the tracker's action beside the onboard observation. It keeps the tracker's mission settings
+(the alpha-beta filter the tracker is tuned with, the scenario's heading range), so with a zero correction it is
+the tracker.
 """
 from __future__ import annotations
 
@@ -44,6 +50,7 @@ from .networks import Actor, Critic, soft_update
 from .noise import make_noise
 from .normalize import RunningNorm
 from .replay import ReplayBuffer
+from .residual import ResidualActions
 from .resumable import LearnerState
 
 
@@ -70,6 +77,10 @@ class DDPGConfig:
     eval_every: int = 10
     eval_episodes: int = 1
     seed: int = 0
+    # Residual headings (agents/residual.py): "none" = the actor sets the heading change; "contour" = it corrects
+    # the contour tracker's by up to +-residual_scale (and observes it).
+    base: str = "none"
+    residual_scale: float = 0.1
     env: dict[str, Any] = field(default_factory=dict)  # mission-setting overrides for training
 
     def to_json(self) -> dict[str, Any]:
@@ -97,6 +108,9 @@ PRESETS = {
     "default": DDPGConfig(episodes=100, gamma=0.99,
                           env={"observation": "onboard", "reward": "shaped", "estimator": "compass", "ekf_q": 0.1,
                                "heading_range_deg": 15.0, "precision": 0.2, "approach": 1.0}),
+    # The default's TD3 and reward, learning a correction of the contour tracker's heading (module docstring).
+    "residual": DDPGConfig(episodes=100, gamma=0.99, base="contour", residual_scale=0.1,
+                           env={"observation": "onboard", "reward": "shaped", "precision": 0.2, "approach": 1.0}),
 }
 
 
@@ -115,6 +129,10 @@ class DDPG:
             torch.manual_seed(config.seed)
             self.actor = Actor(obs_dim, act_dim, config.hidden)
             self.critics = [Critic(obs_dim, act_dim, config.hidden) for _ in range(2 if config.td3 else 1)]
+        if config.base != "none":  # a residual starts as its base controller: a zero correction everywhere
+            with torch.no_grad():
+                self.actor.net[-1].weight.zero_()
+                self.actor.net[-1].bias.zero_()
         self.gen = torch.Generator().manual_seed(config.seed)  # TD3 target smoothing noise
         self.rng = np.random.default_rng(config.seed)
         self.actor_target = copy.deepcopy(self.actor)
@@ -221,37 +239,62 @@ class DDPGLearner(LearnerState):
 
     def __init__(self, env: Any, config: DDPGConfig):
         agent = env.possible_agents[0]
-        obs_dim = int(np.prod(env.observation_space(agent).shape))
+        self.agents = list(env.possible_agents)
+        self.residual = ResidualActions(config.base, config.residual_scale, self.agents)
+        obs_dim = int(np.prod(env.observation_space(agent).shape)) + self.residual.features
         act_dim = int(np.prod(env.action_space(agent).shape))
         self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
         self.algo = DDPG(obs_dim, act_dim, config)
         self.noise: dict[str, Any] = {}
         self.steps = 0
         self.sigma = config.noise_sigma
+        self.env = env
+        self._episode_ready = False
+        self._seen: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (observation, network action) last act
+
+    def bind_env(self, env: Any) -> None:
+        """The env this episode runs in, just reset (agents/train.py calls it): the residual's tracker reads it."""
+        self.env = env
 
     def start_episode(self, episode: int) -> None:
         c = self.config
         frac = min(1.0, episode / max(1, c.episodes - 1))
         self.sigma = c.noise_sigma + (c.noise_final_sigma - c.noise_sigma) * frac
         self.noise = {}
+        self._episode_ready = False
 
     def act(self, obs: dict, infos: dict, explore: bool) -> dict[str, np.ndarray]:
+        if not self._episode_ready:
+            self.residual.reset(self.env)
+            self._episode_ready = True
+        res = self.residual
+        base = res.base_actions(obs, infos)
         out = {}
         for a, o in obs.items():
+            i = self.agents.index(a)
+            o = res.augment(o, base, i)
             if explore and self.steps < self.config.warmup_steps:
-                out[a] = self.algo.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
-                continue
-            act = self.algo.act(o)
-            if explore:
-                noise = self.noise.setdefault(a, self.algo.exploration(self.act_dim))
-                noise.sigma = self.sigma
-                act = np.clip(act + noise(), -1.0, 1.0)
-            out[a] = act.astype(np.float32)
+                act = self.algo.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
+            else:
+                act = self.algo.act(o)
+                if explore:
+                    noise = self.noise.setdefault(a, self.algo.exploration(self.act_dim))
+                    noise.sigma = self.sigma
+                    act = np.clip(act + noise(), -1.0, 1.0)
+                act = act.astype(np.float32)
+            self._seen[a] = (o, act)
+            out[a] = res.combine(act[None, :], base[i:i + 1])[0].astype(np.float32)
         return out
 
     def observe(self, obs, actions, rewards, next_obs, terms, truncs, infos) -> list[dict[str, float]]:
-        for a, act in actions.items():
-            self.algo.remember(obs[a], act, rewards[a], next_obs[a], terms[a])
+        res = self.residual
+        next_base = res.base_actions(next_obs, infos)  # the next act() at this time reuses it
+        for a, action in actions.items():
+            if res.controller is None:
+                self.algo.remember(obs[a], action, rewards[a], next_obs[a], terms[a])
+                continue
+            o, net = self._seen[a]  # what the actor saw and chose: a correction of the base's action
+            self.algo.remember(o, net, rewards[a], res.augment(next_obs[a], next_base, self.agents.index(a)), terms[a])
         self.steps += 1
         stats = []
         if len(self.algo.buffer) >= self.config.batch_size and self.steps % self.config.update_every == 0:
@@ -265,7 +308,8 @@ class DDPGLearner(LearnerState):
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim}
 
     def policy(self) -> DDPGPolicy:
-        return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env)
+        return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env, self.config.base,
+                          self.config.residual_scale)
 
 
 # ---- the acting policy: actor and observation normalization, nothing else ----
@@ -290,10 +334,14 @@ def load_norm(state: dict, dim: int) -> RunningNorm | None:
 
 
 class DDPGPolicy:
-    """A mission-1 DDPG actor shared by every USV (also usable as mission 2's heading controller)."""
+    """A mission-1 DDPG actor shared by every USV (also usable as mission 2's heading controller), with its
+    base controller where it learned a residual."""
 
-    def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any]):
+    def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any],
+                 base: str = "none", residual_scale: float = 0.1):
         self.actor, self.norm, self.name, self.env_overrides = actor, norm, name, env_overrides
+        self.base, self.residual_scale = base, residual_scale
+        self.residual: ResidualActions | None = None if base != "none" else ResidualActions("none", 0.0, [])
         self.actor.eval()
 
     @classmethod
@@ -301,18 +349,28 @@ class DDPGPolicy:
         hidden = tuple(config["hyperparameters"]["hidden"])
         obs_dim, act_dim = int(config["obs_dim"]), int(config["act_dim"])
         actor = load_actor(state, "actor", obs_dim, act_dim, hidden, folder)
-        return cls(actor, load_norm(state.get("obs_norm", {}), obs_dim), Path(folder).name,
-                   config["hyperparameters"].get("env", {}))
+        hp = config["hyperparameters"]
+        return cls(actor, load_norm(state.get("obs_norm", {}), obs_dim), Path(folder).name, hp.get("env", {}),
+                   hp.get("base", "none"), float(hp.get("residual_scale", 0.1)))
 
     def reset(self, env: Any) -> None:
-        pass  # stateless: the observation carries everything
+        """A new episode: the base controller (if any) starts over on env's agents. The actor is stateless."""
+        if self.base != "none":
+            self.residual = ResidualActions(self.base, self.residual_scale, list(env.possible_agents))
+            self.residual.reset(env)
 
     @torch.no_grad()
     def act(self, observations, infos):
+        res = self.residual
+        if res is None:
+            raise RuntimeError(f"policy {self.name!r} corrects the {self.base} controller: call reset(env) before "
+                               f"act, once per episode")
+        base = res.base_actions(observations, infos)
         out = {}
         for a, o in observations.items():
-            x = torch.as_tensor(np.asarray(o, dtype=np.float32))
+            i = res.agents.index(a) if res.controller is not None else 0
+            x = torch.as_tensor(res.augment(np.asarray(o, dtype=np.float32), base, i))
             if self.norm is not None:
                 x = self.norm(x)
-            out[a] = self.actor(x).numpy()
+            out[a] = res.combine(self.actor(x).numpy()[None, :], base[i:i + 1])[0]
         return out

@@ -36,7 +36,7 @@ from .ddpg import DDPGPolicy
 from .networks import soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
-from .residual import ResidualSpeeds
+from .residual import ResidualActions
 from .resumable import LearnerState, SubPolicyState
 
 
@@ -266,7 +266,7 @@ def pad(obs: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
-def stack(obs: dict, agents: list[str], width: int, residual: ResidualSpeeds, base: np.ndarray) -> np.ndarray:
+def stack(obs: dict, agents: list[str], width: int, residual: ResidualActions, base: np.ndarray) -> np.ndarray:
     """Every agent's observation (with its base action, if any), zero-padded to `width`: [n, width];
     zeros for agents not in `obs`."""
     return np.stack([pad(residual.augment(np.asarray(obs[a], np.float32), base, i), width) if a in obs
@@ -279,7 +279,7 @@ class MADDPGLearner(LearnerState):
     def __init__(self, env: Any, config: MADDPGConfig):
         self.config, self.agents = config, list(env.possible_agents)
         self.uav = env.uav
-        self.residual = ResidualSpeeds(config.base, config.residual_scale, self.agents)
+        self.residual = ResidualActions(config.base, config.residual_scale, self.agents)
         self.obs_dims = [int(np.prod(env.observation_space(a).shape)) + self.residual.features for a in self.agents]
         self.algo = MADDPG(self.obs_dims, 1, config)
         self.heading = heading_controller(config.heading)
@@ -360,7 +360,7 @@ class MADDPGLearner(LearnerState):
 
     def policy(self) -> MADDPGPolicy:
         return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading,
-                            ResidualSpeeds(self.config.base, self.config.residual_scale, self.agents), k=0)
+                            ResidualActions(self.config.base, self.config.residual_scale, self.agents), k=0)
 
 
 def heading_controller(spec: str) -> Any:
@@ -383,7 +383,7 @@ def heading_controller(spec: str) -> Any:
 class MADDPGPolicy:
     """MADDPG speeds (sub-policy k) with each USV's heading from its mission-1 controller."""
 
-    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: ResidualSpeeds, k: int = 0,
+    def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: ResidualActions, k: int = 0,
                  name: str = "maddpg"):
         self.algo, self.agents, self.uav, self.heading, self.k, self.name = algo, agents, uav, heading, k, name
         self.residual = residual
@@ -403,7 +403,7 @@ class MADDPGPolicy:
         except (KeyError, RuntimeError) as exc:
             raise CheckpointError(f"{folder}: stored networks do not fit: {str(exc).splitlines()[0][:200]}") from None
         return cls(algo, agents, agents[-1], heading_controller(config.get("heading", "contour")),
-                   ResidualSpeeds(cfg.base, cfg.residual_scale, agents), name=Path(folder).name)
+                   ResidualActions(cfg.base, cfg.residual_scale, agents), name=Path(folder).name)
 
     def reset(self, env: Any) -> None:
         self.heading.reset(env)

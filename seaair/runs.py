@@ -91,10 +91,12 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
     if info.folder is None:
         return
     config, where = info.config, f"policy {info.spec!r} (trained on {info.trained_on})"
+    # a residual policy also observes its base controller's action: one entry more per agent
+    extra = 0 if config.get("base", config["hyperparameters"].get("base", "none")) == "none" else 1
     if info.config["algo"] == "ddpg":
         want = config.get("obs_dim")
         for agent in env.possible_agents:
-            got = env.observation_space(agent).shape[0]
+            got = env.observation_space(agent).shape[0] + extra
             if got != want:
                 raise PolicyMismatch(f"{where} observes {want} values per USV, but {agent} of scenario "
                                      f"{scenario.name!r} gives {got} with the policy's mission settings")
@@ -110,8 +112,6 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
     if agents != list(env.possible_agents):
         raise PolicyMismatch(f"{where} acts for agents {', '.join(agents)}, but scenario {scenario.name!r} has "
                              f"{', '.join(env.possible_agents)}")
-    # a residual policy also observes its base controller's action: one entry more per agent
-    extra = 0 if config.get("base", config["hyperparameters"].get("base", "none")) == "none" else 1
     for agent, want in zip(agents, config.get("obs_dims") or []):
         got = env.observation_space(agent).shape[0] + extra
         if got != want:

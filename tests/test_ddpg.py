@@ -251,3 +251,82 @@ def test_creating_a_learner_leaves_the_global_torch_rng_alone():
     torch.manual_seed(5)
     DDPG(3, 1, small_config(seed=123))
     assert torch.equal(torch.rand(3), expected)
+
+
+# ---- residual headings over the contour tracker ----
+
+def isotherm_env(config: DDPGConfig, duration: float = 1200.0):
+    from seaair.orchestrator.envs import make
+    from seaair.orchestrator.scenario import load_scenario
+
+    return make(load_scenario("isotherm-eddy", {"duration": duration}), **config.env)
+
+
+def test_a_fresh_residual_policy_acts_as_the_contour_tracker():
+    from seaair.agents.baselines.contour import ContourTracker
+
+    cfg = preset("residual")
+    env, twin = isotherm_env(cfg), isotherm_env(cfg)
+    learner = DDPGLearner(env, cfg)
+    assert learner.obs_dim == env.observation_space("usv_0").shape[0] + 1  # the tracker's action observed
+    policy, tracker = learner.policy(), ContourTracker()
+    obs, infos = env.reset(seed=4)
+    obs2, infos2 = twin.reset(seed=4)
+    policy.reset(env)
+    tracker.reset(twin)
+    moved = 0.0
+    while env.agents:  # the actor starts with a zero last layer: no correction, the tracker's headings exactly
+        a, b = policy.act(obs, infos), tracker.act(obs2, infos2)
+        assert a.keys() == b.keys()
+        for agent in a:
+            np.testing.assert_array_equal(a[agent], b[agent])
+            moved = max(moved, abs(float(b[agent][0])))
+        obs, _, _, _, infos = env.step(a)
+        obs2, _, _, _, infos2 = twin.step(b)
+    assert moved > 0.0  # the tracker did steer
+    env.close()
+    twin.close()
+
+
+def test_the_residual_learner_stores_its_correction_beside_the_trackers_action():
+    cfg = preset("residual", warmup_steps=0, residual_scale=0.5)
+    env = isotherm_env(cfg)
+    learner = DDPGLearner(env, cfg)
+    calls = []
+    act = learner.residual.controller.act
+    learner.residual.controller.act = lambda o, i: calls.append(env.master.time) or act(o, i)
+    learner.start_episode(0)
+    next_obs, infos = env.reset(seed=1)
+    for _ in range(4):  # past the tracker's warm-up, so its actions are not all zero
+        obs = next_obs
+        actions = learner.act(obs, infos, explore=True)
+        next_obs, rewards, terms, truncs, infos = env.step(actions)
+        learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+    assert calls == [0.0, 60.0, 120.0, 180.0, 240.0]  # once a decision: observe() and the next act() share it
+    data, d, n = learner.algo.buffer.data, env.observation_space("usv_0").shape[0], len(env.possible_agents)
+    last = slice(3 * n, 4 * n)  # the fourth decision's transitions, one per USV
+    base, net = data["obs"][last, d], data["act"][last, 0]
+    assert np.any(base != 0.0)
+    for k, agent in enumerate(env.possible_agents):  # heading action = clip(tracker + scale * net)
+        assert actions[agent][0] == pytest.approx(np.clip(base[k] + 0.5 * net[k], -1, 1), abs=1e-6)
+        np.testing.assert_array_equal(data["obs"][3 * n + k, :d], obs[agent])
+    env.close()
+
+
+def test_a_residual_checkpoint_loads_with_its_tracker(tmp_path):
+    from seaair import cli
+    from seaair.orchestrator.scenario import load_scenario
+    from seaair.runs import build
+
+    out = tmp_path / "res"
+    assert cli.main(["train", "isotherm-eddy", "--algo", "ddpg", "--preset", "residual", "--episodes", "1",
+                     "--set", "duration=600", "--out", str(out), "-q"]) == 0
+    env, policy = build(load_scenario("isotherm-eddy", {"duration": 600.0}), str(out))
+    assert (policy.base, policy.residual_scale) == ("contour", 0.1)
+    with pytest.raises(RuntimeError, match="call reset"):
+        type(policy)(policy.actor, policy.norm, "p", {}, "contour").act({}, {})
+    obs, infos = env.reset(seed=0)
+    policy.reset(env)
+    actions = policy.act(obs, infos)
+    assert set(actions) == set(obs) and all(-1.0 <= float(a[0]) <= 1.0 for a in actions.values())
+    env.close()
