@@ -5,6 +5,11 @@ The keys are an interface (`seaair eval --json`): `episodes` and, for mission 1,
 `usvs_read_mean`, `uav_energy_wh_mean`, `uav_distance_km_mean` (and for the fleet mission `fraction_read_mean`,
 `fraction_read_min`, `all_read_rate`, `usvs_read_per_wh_mean`, `time_to_read_all_s_mean`, `uav_near_misses_mean`,
 `uavs_battery_empty_mean`). More keys may follow them.
+
+Mission 1's cross-track statistics count every USV of every episode: from acquisition on, or over the whole
+episode for one that never acquired its isotherm (orchestrator/envs/metrics.py). Beside them stand
+`acquired_frac`, `lost_frac` (the USVs whose mean exceeded the mission's `lost_mean_m`) and the worst episode's
+mean, `cross_track_mean_worst_m`.
 """
 from __future__ import annotations
 
@@ -47,7 +52,10 @@ def run_episode(env: Any, policy: Any, seed: int, step_rewards: list[float] | No
 
 
 def acquired_fraction(runs: list[dict[str, Any]]) -> float:
-    """The fraction of episodes that acquired the isotherm (an acquire time; None or NaN: never)."""
+    """The fraction of the USVs that acquired their isotherm, over the episodes (each episode's `acquired`, the
+    fraction of its USVs; without it, an episode with an acquire time counts as acquired)."""
+    if all(r.get("acquired") is not None for r in runs):
+        return float(np.mean([r["acquired"] for r in runs]))
     return float(np.mean([r.get("acquire_time_s") is not None and math.isfinite(r["acquire_time_s"])
                           for r in runs]))
 
@@ -94,7 +102,10 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
                     "cross_track_var_m2", "energy_wh"):
             out[key] = _agg([r.get(key) for r in runs])
         out["cross_track_max_m"] = _agg([r.get("cross_track_max_m") for r in runs], "max")
+        out["cross_track_mean_worst_m"] = _agg([r.get("cross_track_mean_m") for r in runs], "max")  # worst episode
         out["acquired_frac"] = acquired_fraction(runs)
+        if "lost" in runs[0]:  # the USVs whose mean cross-track exceeded the mission's lost_mean_m
+            out["lost_frac"] = _agg([r.get("lost") for r in runs])
     elif runs and "usvs_read" in runs[0]:
         out["success_rate"] = float(np.mean([bool(r["success"]) for r in runs]))
         out["usvs_read_mean"] = _agg([r["usvs_read"] for r in runs])

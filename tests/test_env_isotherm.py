@@ -159,6 +159,34 @@ def test_contour_baseline_acquires_and_laps_the_isotherm():
     env.close()
 
 
+# ---- every episode counts ----------------------------------------------------------------------------
+
+
+def test_a_usv_that_never_acquires_counts_with_its_whole_episode_and_as_lost():
+    """Holding a heading away from the isotherm never acquires it: the episode's cross-track mean is its mean
+    over the whole episode (not left out), and the evaluation counts it as not acquired and lost."""
+    from seaair.agents.evaluate import aggregate, run_episode
+
+    class Hold:
+        def reset(self, env):
+            pass
+
+        def act(self, observations, infos):
+            return {a: np.zeros(1, dtype=np.float32) for a in observations}
+
+    env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0, "usv_0.psi0": math.pi, "duration": 60.0}))
+    run = run_episode(env, Hold(), seed=0)
+    env.close()
+    assert run["acquired"] == 0.0 and run["acquire_time_s"] is None and run["lost"] == 1.0
+    assert run["cross_track_mean_m"] > env.settings.tolerance_m  # the mean over all 60 decisions
+    assert run["within_tolerance_frac"] == 0.0
+    good = {**run, "acquired": 1.0, "acquire_time_s": 5.0, "lost": 0.0, "cross_track_mean_m": 1.0}
+    summary = aggregate([run, good])
+    assert summary["cross_track_mean_m"] == pytest.approx((run["cross_track_mean_m"] + 1.0) / 2)
+    assert summary["cross_track_mean_worst_m"] == run["cross_track_mean_m"]
+    assert (summary["acquired_frac"], summary["lost_frac"]) == (0.5, 0.5)
+
+
 # ---- termination and truncation ---------------------------------------------------------------------
 
 

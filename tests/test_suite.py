@@ -127,7 +127,9 @@ def test_policy_and_baseline_run_on_identical_seeds_and_draws(tmp_path):
     first, second = (e["episode_parameters"] for e in result["variants"][1]["policy"]["episodes"])
     assert first != second and first["eddy.a"] == load_scenario("isotherm-paper-random").draw(1_000_000)["eddy.a"]
     json.dumps(result, allow_nan=False)  # None, never NaN
-    assert result["variants"][0]["policy"]["metrics"]["cross_track_mean_m"] is None  # random never acquires
+    m = result["variants"][0]["policy"]["metrics"]
+    assert m["acquired_frac"] == 0.0 and m["lost_frac"] == 1.0  # random never acquires: lost, and still counted,
+    assert m["cross_track_mean_m"] > 10.0  # with its mean over the whole episode, not left out of the mean
 
 
 def test_seaair_eval_suite_prints_one_table_per_variant(tmp_path, capsys):

@@ -204,6 +204,8 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
         """One USV's episode metrics; one its FMU gives no data for is None, with the reason under
         `metrics_unavailable`."""
         m: dict[str, Any] = v.metrics.result()
+        e = m.get("cross_track_mean_m")
+        m["lost"] = 0.0 if e is not None and math.isfinite(e) and e <= self.settings.lost_mean_m else 1.0
         missing = self.unavailable[v.name]
         if "energy_used" in missing:
             m["energy_wh"] = None

@@ -77,6 +77,8 @@ class CommonSettings:
     ekf_q_omega: float = setting(0.03, _pos, "compass filter: process noise of the gradient's turn rate "
                                  "(dimensionless)")
     tolerance_m: float = setting(10.0, _pos, "cross-track distance counted as on the isotherm, in metres")
+    lost_mean_m: float = setting(10.0, _pos, "a USV whose mean cross-track distance over the episode exceeds this has "
+                                 "lost its isotherm (the metric lost_frac), in metres")
     start_jitter_m: float = setting(0.0, _nonneg, "random offset of the USVs' start positions per episode, in metres")
 
 
