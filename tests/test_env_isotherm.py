@@ -159,6 +159,26 @@ def test_contour_baseline_acquires_and_laps_the_isotherm():
     env.close()
 
 
+def test_the_shaped_rewards_cross_track_penalty_is_track_penalty_times_the_error_in_tolerances():
+    """Two runs that differ only in track_penalty differ in reward by exactly the penalty's change times
+    min(|e| / tolerance, 10), e the true cross-track distance after the decision."""
+    runs = []
+    for weight in (0.05, 1.0):
+        env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0, "duration": 20.0}), reward="shaped",
+                   track_penalty=weight)
+        env.reset(seed=0)
+        steps = []
+        while env.agents:
+            _, rew, _, _, infos = env.step(act(0.3))
+            steps.append((rew["usv_0"], infos["usv_0"]["cross_track_m"]))
+        runs.append(steps)
+        tol = env.settings.tolerance_m
+        env.close()
+    for (r_low, e), (r_high, e2) in zip(*runs):
+        assert e == e2
+        assert r_low - r_high == pytest.approx(0.95 * min(abs(e) / tol, 10.0), rel=1e-12)
+
+
 # ---- every episode counts ----------------------------------------------------------------------------
 
 

@@ -13,10 +13,11 @@ autopilot's set-point. Observations (selectable):
   trajectory in [-1, 1] (needs ground truth), and the normalized temperature in [0, 1].
 Rewards (selectable):
 - "shaped" (default): progress along the isotherm in the commanded direction (per nominal distance
-  sailed in a decision), weighted by w(e) = exp(-(e / tolerance)^2), minus 0.05 * min(|e| / tolerance, 10);
-  e is the true cross-track distance. Two optional terms (off by default, on in the DDPG default preset):
-  `precision` < 1 makes w(e) the mean of that Gaussian and a narrower one of width precision * tolerance,
-  so that the last metre still pays (a sub-metre target is invisible in exp(-(0.4 / 5)^2) = 0.994);
+  sailed in a decision), weighted by w(e) = exp(-(e / tolerance)^2), minus track_penalty (default 0.05) times
+  min(|e| / tolerance, 10); e is the true cross-track distance. Two optional terms (off by default, on in the
+  DDPG default preset): `precision` < 1 makes w(e) the mean of that Gaussian and a narrower one of width
+  precision * tolerance, so that the last metre still pays (a sub-metre target is invisible in
+  exp(-(0.4 / 5)^2) = 0.994);
   `approach` > 0 adds approach * (1 - w(e)) * (reduction of |e| in the decision) / nominal distance, a dense
   signal to find the isotherm from afar, where progress along it is worth nothing.
 - "paper": eqs. 18-19 as printed: r_arrive if the decision's mean temperature is within K_goal [degC] of
@@ -256,7 +257,7 @@ class IsothermEnv(MissionEnv[IsothermUsv]):
         weight = math.exp(-((e / e0) ** 2))
         if s.precision < 1.0:
             weight = 0.5 * (weight + math.exp(-((e / (s.precision * e0)) ** 2)))
-        r = along / nominal * weight - 0.05 * min(abs(e) / e0, 10.0)
+        r = along / nominal * weight - s.track_penalty * min(abs(e) / e0, 10.0)
         if s.approach > 0.0:
             closer = (abs(prev.e) - abs(e)) / nominal
             r += s.approach * (1.0 - weight) * closer

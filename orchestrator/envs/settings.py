@@ -103,6 +103,8 @@ class IsothermSettings(CommonSettings):
     precision: float = setting(1.0, lambda v: _num(v) and 0 < v <= 1,
                                "shaped reward: the fine cross-track scale as a fraction of tolerance_m, in (0, 1] "
                                "(1: one scale, tolerance_m)")
+    track_penalty: float = setting(0.05, _nonneg, "shaped reward: weight of the cross-track penalty "
+                                   "min(|e| / tolerance_m, 10) per decision")
     approach: float = setting(0.0, _nonneg, "shaped reward: weight of the approach term (the decision's reduction of "
                               "the cross-track distance per nominal distance sailed) away from the isotherm (0: none)")
     fine_T: float = setting(0.05, lambda v: _num(v) and 0 < v <= 1,
