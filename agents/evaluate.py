@@ -51,15 +51,6 @@ def run_episode(env: Any, policy: Any, seed: int, step_rewards: list[float] | No
     return {**metrics, "return": ret}
 
 
-def acquired_fraction(runs: list[dict[str, Any]]) -> float:
-    """The fraction of the USVs that acquired their isotherm, over the episodes (each episode's `acquired`, the
-    fraction of its USVs; without it, an episode with an acquire time counts as acquired)."""
-    if all(r.get("acquired") is not None for r in runs):
-        return float(np.mean([r["acquired"] for r in runs]))
-    return float(np.mean([r.get("acquire_time_s") is not None and math.isfinite(r["acquire_time_s"])
-                          for r in runs]))
-
-
 def _agg(values: list[float], how: str = "mean") -> float:
     v = np.asarray([x for x in values if x is not None], dtype=float)
     v = v[np.isfinite(v)]
@@ -103,9 +94,9 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             out[key] = _agg([r.get(key) for r in runs])
         out["cross_track_max_m"] = _agg([r.get("cross_track_max_m") for r in runs], "max")
         out["cross_track_mean_worst_m"] = _agg([r.get("cross_track_mean_m") for r in runs], "max")  # worst episode
-        out["acquired_frac"] = acquired_fraction(runs)
-        if "lost" in runs[0]:  # the USVs whose mean cross-track exceeded the mission's lost_mean_m
-            out["lost_frac"] = _agg([r.get("lost") for r in runs])
+        # each episode's fraction of its USVs that acquired their isotherm / whose mean exceeded lost_mean_m
+        out["acquired_frac"] = _agg([r.get("acquired") for r in runs])
+        out["lost_frac"] = _agg([r.get("lost") for r in runs])
     elif runs and "usvs_read" in runs[0]:
         out["success_rate"] = float(np.mean([bool(r["success"]) for r in runs]))
         out["usvs_read_mean"] = _agg([r["usvs_read"] for r in runs])
