@@ -1,4 +1,4 @@
-"""Mission-1 learning on the random families (issue 16, items 4 and 7): DDPG policies, one per training seed, beside
+"""Mission-1 learning over training seeds (issue 16, items 4 and 7): DDPG policies, one per training seed, beside
 the contour tracker on the same held-out seeds (from 1000000, which training never uses).
 
 Groups of variants, each with its own policies:
@@ -6,16 +6,21 @@ Groups of variants, each with its own policies:
   tracker's on each, with a smaller spread over the episodes (standard deviation of the episodes' means).
 - paper: isotherm-paper-random at sensor noise 0, 1, 2 and 3 times the paper's (sigma = 0.707 degC). Targets:
   <= 1.0x the tracker's at every level, with a smaller spread.
+- isotherm-paper: the paper replica itself (its fixed start and ellipse) at sensor noise 0, 1 and 2 times the
+  paper's, for the policies trained on it alone (the shipped isotherm-paper-ddpg's command, one per seed).
+  Target: <= 1.0x the tracker's at every level, with a smaller spread.
 
 Per variant and controller: the mean cross-track error over every USV of every episode (one that never acquires
-counts with its whole episode), its spread over the episodes, the worst episode, the acquired and lost fractions.
+counts with its whole episode), its spread over the episodes, the worst episode, the acquired and lost fractions,
+the mean laps in the commanded direction and the worst episode's (negative: it ran the wrong way round).
 Over the training seeds: each seed's mean over the tracker's per variant, the median seed (by its mean ratio over
 the group's variants; the upper median of an even count), the ratios' median, mean, min and max, and the targets
 checked for the median seed. Prints JSON and writes bench/results/mission1_learning.json.
 
     .venv/bin/python bench/mission1_learning.py [--episodes 30] [--workers 1] [--group GROUP[:LABEL]=DIR[,DIR...]] ...
 
-Default: the shipped policies (isotherm-eddy-ddpg for eddy, isotherm-paper-ddpg for paper; one seed each). A group
+Default: the shipped policies (isotherm-eddy-ddpg for eddy, isotherm-paper-ddpg for paper and isotherm-paper; one
+seed each). A group
 may come more than once under labels (eddy:default=..., eddy:residual=...: one preset's seeds each). The README's
 5-seed results ran one such group per preset, each policy trained by the command in its config.json.
 """
@@ -52,8 +57,10 @@ GROUPS: dict[str, tuple[dict[str, tuple[str, dict[str, Any]]], float, str]] = {
               "isotherm-eddy-random": ("isotherm-eddy-random", {})}, 0.8, "isotherm-eddy-ddpg"),
     "paper": ({f"isotherm-paper-random-{k}x-noise": ("isotherm-paper-random", {"eddy.noise_std": k * PAPER_NOISE})
                for k in (0, 1, 2, 3)}, 1.0, "isotherm-paper-ddpg"),
+    "isotherm-paper": ({f"isotherm-paper-{k}x-noise": ("isotherm-paper", {"eddy.noise_std": k * PAPER_NOISE})
+                        for k in (0, 1, 2)}, 1.0, "isotherm-paper-ddpg"),
 }
-KEYS = ("cross_track_mean_m", "cross_track_mean_worst_m", "acquired_frac", "lost_frac", "within_tolerance_frac")
+KEYS = ("cross_track_mean_m", "cross_track_mean_worst_m", "acquired_frac", "lost_frac", "within_tolerance_frac", "laps")
 
 
 def evaluate(scenario_name: str, sets: dict[str, Any], spec: str, seeds: list[int]) -> dict[str, Any]:
@@ -63,8 +70,10 @@ def evaluate(scenario_name: str, sets: dict[str, Any], spec: str, seeds: list[in
     finally:
         env.close()
     means = [r["cross_track_mean_m"] for r in runs if r.get("cross_track_mean_m") is not None]
+    laps = [r["laps"] for r in runs if r.get("laps") is not None]
     return {"metrics": {**{k: summary.get(k) for k in KEYS},
-                        "cross_track_mean_std_m": statistics.pstdev(means) if len(means) > 1 else None}}
+                        "cross_track_mean_std_m": statistics.pstdev(means) if len(means) > 1 else None,
+                        "laps_min": min(laps, default=None)}}  # < 0: the worst episode ran the wrong way round
 
 
 def over_seeds(rows: dict[str, dict[str, Any]], policies: list[str], target: float) -> dict[str, Any]:
@@ -97,9 +106,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=30, help="held-out seeds per variant (default 30)")
     ap.add_argument("--group", action="append", default=None, metavar="GROUP[:LABEL]=DIR[,DIR...]",
-                    help="a group (eddy, paper), a label and its policies, one per training seed (repeatable; "
-                         "default: "
-                         + ", ".join(f"{g}={v[2]}" for g, v in GROUPS.items()) + ")")
+                    help="a group (" + ", ".join(GROUPS) + "), a label and its policies, one per training seed "
+                         "(repeatable; default: " + ", ".join(f"{g}={v[2]}" for g, v in GROUPS.items()) + ")")
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating controllers side by side")
     ap.add_argument("--out", type=Path, default=RESULT, help="where to write the JSON")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

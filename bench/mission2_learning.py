@@ -16,6 +16,9 @@ and writes bench/results/mission2_learning.json.
 Default: the shipped policies (one seed each). The README's 5-seed result ran
 --family rendezvous-paper-random=OUT/paper-s0,...,OUT/paper-s4 (and eddy), each trained by
 seaair train SCENARIO --algo maddpg --seed S --set 'mission.observation="mission"' --out OUT/...-sS.
+A fixed scenario is a family of one: --family rendezvous-paper=DIR,... evaluates the shipped fixed-scenario
+policies' seeds the same way (bench/results/mission2_learning_fixed.json; --preset scratch's seeds on
+rendezvous-paper-random: mission2_learning_scratch.json).
 """
 from __future__ import annotations
 
