@@ -39,7 +39,7 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from publish import machine, publish  # noqa: E402
+from publish import invocation, machine, publish  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.evaluate import evaluate_seeds, json_safe  # noqa: E402
@@ -137,9 +137,7 @@ def main() -> None:
         out[group] = {"variants": {v: {"sets": variants[v][1], "scenario": variants[v][0], "controllers": rows[v]}
                                    for v in rows},
                       "learned": over_seeds(rows, policies, target)}
-    command = f"python bench/mission1_learning.py --episodes {args.episodes} --workers {args.workers}" + "".join(
-        f" --group {g}" for g in args.group or ())
-    publish(json_safe({"benchmark": "mission1_learning", "command": command, "machine": machine(),
+    publish(json_safe({"benchmark": "mission1_learning", "command": invocation(), "machine": machine(),
                        "seeds": [seeds[0], seeds[-1]], "groups": out,
                        "elapsed_s": round(time.perf_counter() - t0, 1)}), args.out)
 

@@ -33,7 +33,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from publish import machine, publish  # noqa: E402
+from publish import invocation, machine, publish  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.evaluate import evaluate_seeds, json_safe  # noqa: E402
@@ -114,9 +114,7 @@ def main() -> None:
         out[scenario_name] = {"controllers": rows,
                               "learned": over_seeds({p: rows[p] for p in policies}, baselines)}
     bar.close()
-    command = f"python bench/mission2_learning.py --episodes {args.episodes}" + "".join(
-        f" --family {f}" for f in args.family or ())
-    publish(json_safe({"benchmark": "mission2_learning", "command": command, "machine": machine(),
+    publish(json_safe({"benchmark": "mission2_learning", "command": invocation(), "machine": machine(),
                        "seeds": [seeds[0], seeds[-1]], "families": out,
                        "elapsed_s": round(time.perf_counter() - t0, 1)}), args.out)
 

@@ -24,7 +24,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from publish import machine, publish  # noqa: E402
+from publish import invocation, machine, publish  # noqa: E402
 
 from seaair.suites import SPREAD, load_suite, run_suite  # noqa: E402
 
@@ -71,11 +71,9 @@ def main() -> None:
         suites[name] = {"seeds": result["seeds"], "baseline": result["baseline"],
                         "variants": [compact(v) for v in result["variants"]],
                         "elapsed_s": round(time.perf_counter() - t, 1)}
-    command = "python bench/suite.py" + "".join(f" --suite {s}" for s in args.suite or ()) + (
-        f" --policy {args.policy}" if args.policy else "") + (f" --episodes {args.episodes}" if args.episodes else "")
     out = {
         "benchmark": "suite",
-        "command": command,
+        "command": invocation(),
         "machine": machine(),
         "headline": {name: {v["name"]: v.get("headline") for v in s["variants"]} for name, s in suites.items()},
         "suites": suites,
