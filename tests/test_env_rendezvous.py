@@ -401,6 +401,50 @@ def test_the_bound_counts_the_launch_when_the_take_off_cannot_wait():
                          t_out_earliest=60.0, t_out_latest=60.0, reserve=None).distance_m == pytest.approx(200_000.0)
 
 
+def _band_bounds(curve: np.ndarray, radius: float = 5000.0):
+    """The bounds of one USV that may be anywhere on `curve` (x, y rows) at every time."""
+    from seaair.orchestrator.envs.bounds import Aircraft, Course, band_reach, flight_bounds
+
+    ac = Aircraft(12.0, 28.0, 1.0, 15.0, 0.7, 0.01125, 1800.0, 20.0, 600.0)
+    course = Course((0.0, 0.0), 0.0, 100_000.0, (0.0, 0.0))
+    times = np.arange(0.0, 20_000.0, 120.0)
+    reach = band_reach(times, [[curve]] * times.size, course, radius)
+    return flight_bounds({"u": reach}, course=course, aircraft=ac, d_max=radius, link_time=200.0,
+                         t_out_earliest=60.0, t_out_latest=1e9, reserve=0.1)
+
+
+def test_a_usv_anywhere_on_a_line_across_the_course_is_reached_first_at_the_radio_circle_round_the_crossing():
+    across = np.column_stack([np.full(401, 30_000.0), np.linspace(-20_000.0, 20_000.0, 401)])  # 100 m apart
+    b = _band_bounds(across)
+    # as a still USV at the crossing (above), the radius widened by half a segment: 50 m
+    assert b.turn_m == pytest.approx(30_000.0 - 5050.0 + 2400.0)
+
+
+def test_a_usv_anywhere_on_a_slanted_line_is_reached_earlier_than_at_the_crossing():
+    t = np.linspace(-20_000.0, 20_000.0, 401)
+    slant = np.column_stack([30_000.0 + t * math.cos(math.radians(30)), t * math.sin(math.radians(30))])
+    b = _band_bounds(slant)
+    # the course is within 5 km of a line crossing it at 30 degrees over 5 km / sin 30 = 10 km either side
+    assert b.turn_m == pytest.approx(30_000.0 - 5050.0 / math.sin(math.radians(30)) + 2400.0, abs=1.0)
+    assert b.energy_wh < _band_bounds(np.array([[30_000.0, 0.0]])).energy_wh
+
+
+def test_a_band_bound_is_below_the_bound_of_any_track_on_the_band():
+    from seaair.orchestrator.envs.bounds import Aircraft, Course, Track, flight_bounds
+
+    ac = Aircraft(12.0, 28.0, 1.0, 15.0, 0.7, 0.01125, 1800.0, 20.0, 600.0)
+    course = Course((0.0, 0.0), 0.0, 100_000.0, (0.0, 0.0))
+    ring = np.linspace(0, 2 * np.pi, 721)
+    band = _band_bounds(np.column_stack([40_000.0 + 8000.0 * np.cos(ring), 8000.0 * np.sin(ring)]))
+    t = np.arange(0.0, 20_000.0, 1.0)
+    for phase in (0.5, 2.0, 3.0):  # a USV going round the circle at 2 m/s from three places
+        a = phase + 2.0 * t / 8000.0
+        track = Track(t, 40_000.0 + 8000.0 * np.cos(a), 8000.0 * np.sin(a), 7.5)
+        own = flight_bounds({"u": track}, course=course, aircraft=ac, d_max=5000.0, link_time=200.0,
+                            t_out_earliest=60.0, t_out_latest=1e9, reserve=0.1)
+        assert band.energy_wh <= own.energy_wh and band.distance_m <= own.distance_m
+
+
 @pytest.mark.parametrize("scenario,mission", [("rendezvous-paper", {}), ("rendezvous-paper", {"d_max": 2000.0}),
                                               ("rendezvous-paper", {"launch_time": 7200.0}),
                                               ("rendezvous-eddy", {}), ("rendezvous-eddy", {"d_max": 3000.0})])

@@ -27,6 +27,10 @@ UAV's part: no flight could have read these USVs, moving as they did, with less)
 5. D >= S + |P(S) - home| for the least S of these cases (it grows with S); and D >= V_min (T_i + link_time
    - t_out_latest) for every USV i, T_i the first time it is within r of the course at all.
 
+Given instead, for a USV, a Reach of everywhere it may have been (`band_reach`: anywhere within a band around
+its isotherm, at whatever speeds), the same argument bounds the flight of every controller whose USVs keep to
+those bands: how much any controller could save (bench/mission2_headroom.py).
+
 Energy: cruise takes at least the best-range P(V*)/V* per metre (V* minimizes P(V)/V) and at least the least
 power P_min per second wing-borne (at least the time to the last read, and D / V_max), plus one take-off and
 one landing (E_vtol each). Acceleration energy is left out (>= 0).
@@ -119,24 +123,61 @@ class Bounds:
     releases_m: dict[str, float | None]  # each USV's release a_i on the way out (None: not readable flying out)
 
 
-def _reach(track: Track, course: Course, d_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per recorded position: the least and greatest course position s within reach of the USV around then
-    (NaN where none), and the time window [t0, t1] it stands for."""
-    t = np.asarray(track.times, dtype=float)
-    dx, dy = np.asarray(track.x, dtype=float) - course.origin[0], np.asarray(track.y, dtype=float) - course.origin[1]
-    c, s = math.cos(course.heading), math.sin(course.heading)
-    along, cross = dx * c + dy * s, -dx * s + dy * c
+@dataclass(frozen=True)
+class Reach:
+    """Where the radio can reach a USV: per sample k, the course positions [lo_k, hi_k] [m] within d_max of
+    where the USV may be during [t0_k, t1_k] (NaN: nowhere on the course)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+
+
+def _windows(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's half-width of time: half the longer gap to its neighbours."""
     gaps = np.diff(t)
-    before = np.concatenate([[0.0], gaps])
-    after = np.concatenate([gaps, [0.0]])
-    half = 0.5 * np.maximum(before, after)
+    return t, 0.5 * np.maximum(np.concatenate([[0.0], gaps]), np.concatenate([gaps, [0.0]]))
+
+
+def _course_frame(course: Course, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    dx, dy = np.asarray(x, dtype=float) - course.origin[0], np.asarray(y, dtype=float) - course.origin[1]
+    c, s = math.cos(course.heading), math.sin(course.heading)
+    return dx * c + dy * s, -dx * s + dy * c
+
+
+def track_reach(track: Track, course: Course, d_max: float) -> Reach:
+    """Per recorded position: the course positions within reach of the USV around then (item 3 above)."""
+    t, half = _windows(np.asarray(track.times, dtype=float))
+    along, cross = _course_frame(course, track.x, track.y)
     r = d_max + track.v_max * half
     with np.errstate(invalid="ignore"):
         chord = np.sqrt(np.maximum(r * r - cross * cross, 0.0))
     ok = np.abs(cross) <= r
-    lo = np.where(ok, along - chord, np.nan)
-    hi = np.where(ok, along + chord, np.nan)
-    return lo, hi, t - half, t + half
+    return Reach(np.where(ok, along - chord, np.nan), np.where(ok, along + chord, np.nan), t - half, t + half)
+
+
+def band_reach(times: np.ndarray, curves: list[list[np.ndarray]], course: Course, radius: float) -> Reach:
+    """Where the radio can reach a USV that may be anywhere on a curve: curves[k] is a list of polylines
+    (arrays of (x, y) rows [m]) at times[k]. A course position counts when it is within `radius` of a vertex
+    or of a point between two (radius widened by half the longest segment). The caller's radius is d_max
+    widened by how far the USV may be from its curve and how far the curve moves in half a sample's gap."""
+    t, half = _windows(np.asarray(times, dtype=float))
+    lo, hi = np.full(t.size, np.nan), np.full(t.size, np.nan)
+    for k, lines in enumerate(curves):
+        lines = [np.asarray(pl, dtype=float).reshape(-1, 2) for pl in lines]
+        lines = [pl for pl in lines if len(pl)]
+        if not lines:
+            continue
+        seg = max((float(np.max(np.hypot(*np.diff(pl, axis=0).T))) for pl in lines if len(pl) > 1), default=0.0)
+        r = radius + 0.5 * seg
+        pts = np.concatenate(lines)
+        along, cross = _course_frame(course, pts[:, 0], pts[:, 1])
+        ok = np.abs(cross) <= r
+        if np.any(ok):
+            chord = np.sqrt(r * r - cross[ok] ** 2)
+            lo[k], hi[k] = float(np.min(along[ok] - chord)), float(np.max(along[ok] + chord))
+    return Reach(lo, hi, t - half, t + half)
 
 
 def _makespan(releases: list[float], p: float) -> float:
@@ -146,18 +187,20 @@ def _makespan(releases: list[float], p: float) -> float:
     return end
 
 
-def flight_bounds(tracks: Mapping[str, Track], *, course: Course, aircraft: Aircraft, d_max: float,
+def flight_bounds(tracks: Mapping[str, Track | Reach], *, course: Course, aircraft: Aircraft, d_max: float,
                   link_time: float, t_out_earliest: float, t_out_latest: float,
                   reserve: float | None) -> Bounds:
     """Lower bounds on the distance [m] and energy [Wh] of any flight that reads every USV and lands (module
-    docstring); `reserve` is the battery reserve's margin (None: no reserve rule)."""
+    docstring); each USV's recorded Track, or a Reach of where it may have been (`band_reach`); `reserve`
+    is the battery reserve's margin (None: no reserve rule)."""
     ac, R = aircraft, course.range_out
     p = ac.V_min * link_time
     out_rel: dict[str, float | None] = {}
     any_rel: list[float] = []
     first_time: list[float] = []
     for name, tr in tracks.items():
-        lo, hi, t0, t1 = _reach(tr, course, d_max)
+        reach = tr if isinstance(tr, Reach) else track_reach(tr, course, d_max)
+        lo, hi, t0, t1 = reach.lo, reach.hi, reach.t0, reach.t1
         flying = (t1 >= t_out_earliest) & np.isfinite(lo) & (hi >= 0.0) & (lo <= R)
         if not np.any(flying):
             return Bounds(None, None, None, {**out_rel, name: None})

@@ -42,7 +42,7 @@ its isotherm meets the UAV's path and it is read when the UAV comes by.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
@@ -55,7 +55,7 @@ from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv, UsvState
-from .bounds import CURRENT_MAX, Aircraft, Bounds, Course, Track, flight_bounds
+from .bounds import CURRENT_MAX, Aircraft, Bounds, Course, Reach, Track, flight_bounds
 from .comms import BeidouNetwork, BeidouSchedule, DataLink, Report, decode, encode
 from .geometry import clamp
 from .sensing import SensorSummary, onboard_observation, sensor_info
@@ -589,8 +589,14 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         """The USVs' positions after every step (a watcher: MissionEnv.watch), for the lower bounds."""
         self._tracks.append((times, values))
 
-    def _flight_bounds(self) -> Bounds:
-        """The link-aware lower bounds of this episode's flight (orchestrator.envs.bounds), from the USVs' tracks."""
+    @property
+    def flight_course(self) -> Course:
+        """The UAV's course out (from its start, at its heading, to range_out) and where it lands."""
+        return Course(self.course_origin, self.course, self.range_out, self.home)
+
+    def flight_bounds(self, reaches: Mapping[str, Reach] | None = None) -> Bounds:
+        """The link-aware lower bounds of this episode's flight (orchestrator.envs.bounds): from the USVs' tracks,
+        or, for the USVs in `reaches`, from where the caller says they may have been."""
         s = self.settings
         times = np.concatenate([t for t, _ in self._tracks])
         raw = np.concatenate([v for _, v in self._tracks])
@@ -599,12 +605,13 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             f = np.array([c[0] for c in self._track_conv])
             o = np.array([c[1] for c in self._track_conv])
             xy[1:] = raw[1:] * f + o
-        tracks = {u: Track(times, xy[:, 2 * i], xy[:, 2 * i + 1], v.U_limits[1] + CURRENT_MAX)
-                  for i, (u, v) in enumerate(self.vehicles.items())}
+        tracks: dict[str, Track | Reach] = {
+            u: Track(times, xy[:, 2 * i], xy[:, 2 * i + 1], v.U_limits[1] + CURRENT_MAX)
+            for i, (u, v) in enumerate(self.vehicles.items())}
+        tracks.update(reaches or {})
         t_vtol = self.t_vtol
-        return flight_bounds(tracks, course=Course(self.course_origin, self.course, self.range_out, self.home),
-                             aircraft=self.aircraft_model, d_max=s.d_max, link_time=s.data_volume * 8.0 / s.link_rate,
-                             t_out_earliest=s.launch_time + t_vtol,
+        return flight_bounds(tracks, course=self.flight_course, aircraft=self.aircraft_model, d_max=s.d_max,
+                             link_time=s.data_volume * 8.0 / s.link_rate, t_out_earliest=s.launch_time + t_vtol,
                              t_out_latest=min(s.launch_time + s.launch_hold_max, self.scenario.duration) + t_vtol,
                              reserve=None if s.battery_reserve is False else float(s.battery_reserve))
 
@@ -737,7 +744,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         uav = uav or self.uav_state()
         n_read = sum(v.read_time is not None for v in self.vehicles.values())
         landed = uav["phase"] == LANDED
-        b = self.bounds = self._flight_bounds()
+        b = self.bounds = self.flight_bounds()
         dist_lb, energy_lb = b.distance_m, b.energy_wh
         return {
             "usvs_read": n_read,
