@@ -32,7 +32,8 @@ PRESETS["residual"] learns a correction to the contour tracker's heading change 
 default preset does over the schedule planner): heading action = clip(tracker + residual_scale * net, -1, 1), the
 network observing the tracker's action beside the onboard observation. It keeps the tracker's mission settings
 (the alpha-beta filter the tracker is tuned with, the scenario's heading range), so with a zero correction it is
-the tracker.
+the tracker. PRESETS["residual-gated"] is the residual whose correction acts only near the isotherm (within one
+T_scale of temperature error, fading out by two): the tracker alone approaches from afar.
 """
 from __future__ import annotations
 
@@ -81,6 +82,7 @@ class DDPGConfig:
     # the contour tracker's by up to +-residual_scale (and observes it).
     base: str = "none"
     residual_scale: float = 0.1
+    residual_gate: float | None = None  # the correction only near the isotherm (agents/residual.py); None: everywhere
     env: dict[str, Any] = field(default_factory=dict)  # mission-setting overrides for training
 
     def to_json(self) -> dict[str, Any]:
@@ -111,6 +113,11 @@ PRESETS = {
     # The default's TD3 and reward, learning a correction of the contour tracker's heading (module docstring).
     "residual": DDPGConfig(episodes=100, gamma=0.99, base="contour", residual_scale=0.1,
                            env={"observation": "onboard", "reward": "shaped", "precision": 0.2, "approach": 1.0}),
+    # The residual, gated: the correction acts within |e_n| <= 1 of the isotherm, fading out by 2; beyond, the
+    # tracker alone approaches.
+    "residual-gated": DDPGConfig(episodes=100, gamma=0.99, base="contour", residual_scale=0.1, residual_gate=1.0,
+                                 env={"observation": "onboard", "reward": "shaped", "precision": 0.2,
+                                      "approach": 1.0}),
 }
 
 
@@ -240,7 +247,7 @@ class DDPGLearner(LearnerState):
     def __init__(self, env: Any, config: DDPGConfig):
         agent = env.possible_agents[0]
         self.agents = list(env.possible_agents)
-        self.residual = ResidualActions(config.base, config.residual_scale, self.agents)
+        self.residual = ResidualActions(config.base, config.residual_scale, self.agents, config.residual_gate)
         obs_dim = int(np.prod(env.observation_space(agent).shape)) + self.residual.features
         act_dim = int(np.prod(env.action_space(agent).shape))
         self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
@@ -283,7 +290,7 @@ class DDPGLearner(LearnerState):
                     act = np.clip(act + noise(), -1.0, 1.0)
                 act = act.astype(np.float32)
             self._seen[a] = (o, act)
-            out[a] = res.combine(act[None, :], base[i:i + 1])[0].astype(np.float32)
+            out[a] = res.combine(act[None, :], base[i:i + 1], res.weights[i:i + 1])[0].astype(np.float32)
         return out
 
     def observe(self, obs, actions, rewards, next_obs, terms, truncs, infos) -> list[dict[str, float]]:
@@ -309,7 +316,7 @@ class DDPGLearner(LearnerState):
 
     def policy(self) -> DDPGPolicy:
         return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env, self.config.base,
-                          self.config.residual_scale)
+                          self.config.residual_scale, self.config.residual_gate)
 
 
 # ---- the acting policy: actor and observation normalization, nothing else ----
@@ -338,9 +345,9 @@ class DDPGPolicy:
     base controller where it learned a residual."""
 
     def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any],
-                 base: str = "none", residual_scale: float = 0.1):
+                 base: str = "none", residual_scale: float = 0.1, residual_gate: float | None = None):
         self.actor, self.norm, self.name, self.env_overrides = actor, norm, name, env_overrides
-        self.base, self.residual_scale = base, residual_scale
+        self.base, self.residual_scale, self.residual_gate = base, residual_scale, residual_gate
         self.residual: ResidualActions | None = None if base != "none" else ResidualActions("none", 0.0, [])
         self.actor.eval()
 
@@ -350,13 +357,16 @@ class DDPGPolicy:
         obs_dim, act_dim = int(config["obs_dim"]), int(config["act_dim"])
         actor = load_actor(state, "actor", obs_dim, act_dim, hidden, folder)
         hp = config["hyperparameters"]
+        gate = hp.get("residual_gate")
         return cls(actor, load_norm(state.get("obs_norm", {}), obs_dim), Path(folder).name, hp.get("env", {}),
-                   hp.get("base", "none"), float(hp.get("residual_scale", 0.1)))
+                   hp.get("base", "none"), float(hp.get("residual_scale", 0.1)),
+                   None if gate is None else float(gate))
 
     def reset(self, env: Any) -> None:
         """A new episode: the base controller (if any) starts over on env's agents. The actor is stateless."""
         if self.base != "none":
-            self.residual = ResidualActions(self.base, self.residual_scale, list(env.possible_agents))
+            self.residual = ResidualActions(self.base, self.residual_scale, list(env.possible_agents),
+                                            self.residual_gate)
             self.residual.reset(env)
 
     @torch.no_grad()
@@ -372,5 +382,5 @@ class DDPGPolicy:
             x = torch.as_tensor(res.augment(np.asarray(o, dtype=np.float32), base, i))
             if self.norm is not None:
                 x = self.norm(x)
-            out[a] = res.combine(self.actor(x).numpy()[None, :], base[i:i + 1])[0]
+            out[a] = res.combine(self.actor(x).numpy()[None, :], base[i:i + 1], res.weights[i:i + 1])[0]
         return out

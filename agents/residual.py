@@ -7,6 +7,11 @@ then start from the base's behaviour and learn where it is wrong (currents, sens
 instead of first having to discover the mission from random actions. The corrected action is the base's last
 action entry: mission 2's speed, mission 1's heading change.
 
+A gate (mission 1, over the contour tracker) confines the correction to the water near the isotherm: it acts
+in full where the tracker's normalized temperature error |e_n| is at most `gate`, fades linearly to nothing
+at 2 x gate, and the tracker alone steers the approach from afar. Trained on noisy thermometers, ungated
+corrections steered noise-free approaches away from the isotherm (bench/results/mission1_learning_paper.json).
+
 The base is called exactly once per decision (it may keep state, as the schedule planner does): during
 training the learner asks for the next state's base actions when it stores a transition, and the next
 `act` at the same simulation time reuses them.
@@ -37,11 +42,15 @@ def make_base(name: str) -> Any | None:
 class ResidualActions:
     """The base controller's actions, cached per decision, and their combination with the networks'."""
 
-    def __init__(self, base: str, scale: float, agents: list[str]):
+    def __init__(self, base: str, scale: float, agents: list[str], gate: float | None = None):
         self.controller = make_base(base)
-        self.scale, self.agents = scale, list(agents)
+        if gate is not None and not (base == "contour" and gate > 0):
+            raise ValueError(f"a residual gate is a positive normalized error of the contour tracker, not {gate!r} "
+                             f"over {base!r}")
+        self.scale, self.agents, self.gate = scale, list(agents), gate
         self.features = 1 if self.controller is not None else 0  # observation entries added per agent
-        self._cache: tuple[float, np.ndarray] | None = None
+        self._cache: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.weights = np.ones(len(self.agents), dtype=np.float32)  # of the correction, per agent (the gate)
 
     def reset(self, env: Any) -> None:
         self.env = env
@@ -55,11 +64,18 @@ class ResidualActions:
             return np.zeros(len(self.agents), dtype=np.float32)
         t = float(self.env.master.time)
         if self._cache is not None and self._cache[0] == t:
+            self.weights = self._cache[2]
             return self._cache[1]
         acts = self.controller.act(observations, infos)
         base = np.array([float(np.asarray(acts[a]).reshape(-1)[-1]) if a in acts else 0.0 for a in self.agents],
                         dtype=np.float32)
-        self._cache = (t, base)
+        self.weights = np.ones(len(self.agents), dtype=np.float32)
+        if self.gate is not None:
+            errors = self.controller.errors
+            for i, a in enumerate(self.agents):
+                e = abs(errors.get(a, 0.0))
+                self.weights[i] = float(np.clip(2.0 - e / self.gate, 0.0, 1.0)) if np.isfinite(e) else 0.0
+        self._cache = (t, base, self.weights)
         return base
 
     def augment(self, obs: np.ndarray, base: np.ndarray, i: int) -> np.ndarray:
@@ -68,8 +84,9 @@ class ResidualActions:
             return obs
         return np.append(obs, base[i]).astype(np.float32)
 
-    def combine(self, net: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """[n, 1] network actions and [n] base actions -> [n, 1] actions in [-1, 1]."""
+    def combine(self, net: np.ndarray, base: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        """[n, 1] network actions and [n] base actions (and the gate's [n] weights) -> [n, 1] actions in [-1, 1]."""
         if self.controller is None:
             return net
-        return np.clip(base[:, None] + self.scale * net, -1.0, 1.0)
+        w = 1.0 if weights is None else np.asarray(weights, dtype=np.float32)[:, None]
+        return np.clip(base[:, None] + self.scale * w * net, -1.0, 1.0)

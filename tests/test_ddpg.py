@@ -4,6 +4,7 @@ terminated, and a seed fixes the first updates exactly."""
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -310,6 +311,35 @@ def test_the_residual_learner_stores_its_correction_beside_the_trackers_action()
     for k, agent in enumerate(env.possible_agents):  # heading action = clip(tracker + scale * net)
         assert actions[agent][0] == pytest.approx(np.clip(base[k] + 0.5 * net[k], -1, 1), abs=1e-6)
         np.testing.assert_array_equal(data["obs"][3 * n + k, :d], obs[agent])
+    env.close()
+
+
+@pytest.mark.parametrize("x0,near", [(2600.0, False), (600.0, True)])  # 2 km off the isotherm; on it
+def test_a_gated_residual_corrects_near_the_isotherm_and_leaves_the_approach_from_afar_to_the_tracker(x0, near):
+    from seaair.orchestrator.envs import make
+    from seaair.orchestrator.scenario import load_scenario
+
+    cfg = preset("residual-gated", warmup_steps=0, residual_scale=0.5)
+    env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0, "usv_0.x0": x0, "usv_0.y0": 200.0,
+                                                "usv_0.psi0": math.pi / 2}), **cfg.env)
+    learner = DDPGLearner(env, cfg)
+    with torch.no_grad():  # a trained actor's corrections are not zero
+        torch.nn.init.normal_(learner.algo.actor.net[-1].weight, std=1.0)
+    learner.start_episode(0)
+    obs, infos = env.reset(seed=1)
+    tracker = learner.residual.controller
+    weights = []
+    for _ in range(8):
+        actions = learner.act(obs, infos, explore=False)
+        base, w = learner.residual.base_actions(obs, infos), learner.residual.weights
+        net = learner._seen["usv_0"][1][0]
+        e = abs(tracker.errors["usv_0"])
+        assert w[0] == pytest.approx(np.clip(2.0 - e / cfg.residual_gate, 0.0, 1.0))
+        assert actions["usv_0"][0] == pytest.approx(np.clip(base[0] + 0.5 * w[0] * net, -1, 1), abs=1e-6)
+        weights.append(float(w[0]))
+        obs, _, _, _, infos = env.step(actions)
+    # 2 km out the tracker alone steers (weight 0); on the isotherm the correction acts in full
+    assert all(x == 1.0 for x in weights) if near else all(x == 0.0 for x in weights)
     env.close()
 
 

@@ -65,6 +65,7 @@ class ContourTracker:
     def reset(self, env: Any) -> None:
         self.integral: dict[str, float] = {}
         self.decisions: dict[str, int] = {}
+        self.errors: dict[str, float] = {}  # each agent's last normalized error e_n (a residual's gate reads it)
         self.T_scale = float(env.settings.T_scale)
         self.horizon = float(env.horizon)
         self.warmup = math.ceil(self.gains.warmup_tau * env.settings.filter_tau / env.settings.control_period - 1e-9)
@@ -75,6 +76,7 @@ class ContourTracker:
         e = pol * (sensor["T_filtered"] - sensor["T_target"]) / self.T_scale
         de = pol * sensor["T_trend"] * self.horizon / self.T_scale
         n = self.decisions[agent] = self.decisions.get(agent, 0) + 1
+        self.errors[agent] = e
         if n <= self.warmup or not (math.isfinite(e) and math.isfinite(de)):
             return 0.0  # hold the heading while the filter settles from its first, noisy sample
         integral = self.integral.get(agent, 0.0) + _sat(e, 1.0)
