@@ -88,6 +88,8 @@ class DDPGConfig:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
+        if self.residual_gate is None:  # written only when set: configs from before the gate read as today's
+            del d["residual_gate"]
         return d
 
     @classmethod
