@@ -18,7 +18,8 @@ Default: the shipped policies (one seed each). The README's 5-seed result ran
 seaair train SCENARIO --algo maddpg --seed S --set 'mission.observation="mission"' --out OUT/...-sS.
 A fixed scenario is a family of one: --family rendezvous-paper=DIR,... evaluates the shipped fixed-scenario
 policies' seeds the same way (bench/results/mission2_learning_fixed.json; --preset scratch's seeds on
-rendezvous-paper-random: mission2_learning_scratch.json).
+rendezvous-paper-random: mission2_learning_scratch.json; the default preset's seeds trained with --episodes 600:
+mission2_learning_600.json).
 """
 from __future__ import annotations
 
