@@ -54,30 +54,35 @@ GRID_M = 200.0  # the field's grid along and across the course
 STRIP_M = 8000.0  # its half-width: the families' largest radio range (5 km), the widest band and a margin
 
 
+def eddy_parameters(env: Any) -> dict[str, Any]:
+    """The episode's eddy parameters as its FMU got them: the scenario's, with what the family drew for it."""
+    spec = env.scenario.component(env.eddy)
+    drawn = {k.split(".", 1)[1]: v for k, v in env.episode_parameters.items() if k.startswith(f"{env.eddy}.")}
+    return {**spec.parameters, **drawn}
+
+
 class CourseStrip:
     """The eddy's noise-free field on a grid along the UAV's course, at the decision times, by its FMU (the
     128-probe build of our Eddy model where the run has the 8-probe one: the same equations, 16x fewer calls)."""
 
-    def __init__(self, env: Any, course: Course, half_width: float):
+    def __init__(self, env: Any, parameters: dict[str, Any], course: Course, half_width: float):
         spec = env.scenario.component(env.eddy)
         path = spec.path.with_name("Eddy128.fmu") if spec.path.name == "Eddy.fmu" else spec.path
-        drawn = {k.split(".", 1)[1]: v for k, v in env.episode_parameters.items() if k.startswith(f"{env.eddy}.")}
-        self.key = (tuple(sorted({**spec.parameters, **drawn}.items())), course, half_width)
-        self.field = EddyField(describe(path), env.eddy, {**spec.parameters, **drawn},
-                               step_size=env.scenario.step_size, decimation=spec.decimation)
+        self.field = EddyField(describe(path), env.eddy, parameters, step_size=env.scenario.step_size,
+                               decimation=spec.decimation)
         if path != spec.path:
-            self._check(EddyField(describe(spec.path), env.eddy, {**spec.parameters, **drawn},
-                                  step_size=env.scenario.step_size, decimation=spec.decimation), course)
+            self._check(EddyField(describe(spec.path), env.eddy, parameters, step_size=env.scenario.step_size,
+                                  decimation=spec.decimation), course)
         self.course = course
-        self.s = np.arange(0.0, course.range_out + GRID_M, GRID_M)
-        self.c = np.arange(-half_width, half_width + GRID_M, GRID_M)
+        s = np.arange(0.0, course.range_out + GRID_M, GRID_M)
+        c = np.arange(-half_width, half_width + GRID_M, GRID_M)
         period = float(env.settings.control_period)
         self.times = np.arange(0.0, float(env.scenario.duration) + period, period)
-        S, C = np.meshgrid(self.s, self.c)
+        S, C = np.meshgrid(s, c)
         h = course.heading
         self.x = course.origin[0] + S * math.cos(h) - C * math.sin(h)
         self.y = course.origin[1] + S * math.sin(h) + C * math.cos(h)
-        self._temps: dict[int, np.ndarray] = {}
+        self._contours: dict[int, Any] = {}  # decision index -> contour generator of that time's field
 
     def _check(self, run_field: EddyField, course: Course) -> None:
         s = np.linspace(0.0, course.range_out, 16)
@@ -87,29 +92,24 @@ class CourseStrip:
                 raise SystemExit(f"the grid FMU {self.field.info.path.name} does not give the run FMU's field")
         run_field.close()
 
-    def temperature(self, k: int) -> np.ndarray:
-        if k not in self._temps:
-            self._temps[k] = self.field.temperature(self.x, self.y, float(self.times[k]))
-        return self._temps[k]
+    def _contour(self, k: int) -> Any:
+        if k not in self._contours:
+            temps = self.field.temperature(self.x, self.y, float(self.times[k]))
+            self._contours[k] = contourpy.contour_generator(self.x, self.y, temps)
+        return self._contours[k]
 
     def isotherm(self, target: float) -> list[list[np.ndarray]]:
         """The isotherm T = target at every decision time: polylines of (x, y) rows [m]."""
-        out = []
-        for k in range(self.times.size):
-            gen = contourpy.contour_generator(self.x, self.y, self.temperature(k))
-            out.append([np.asarray(line) for line in gen.lines(target) if len(line)])
-        return out
+        return [[np.asarray(line) for line in self._contour(k).lines(target) if len(line)]
+                for k in range(self.times.size)]
 
 
 def motion(curves: list[list[np.ndarray]], course: Course, radius: float) -> float:
     """The largest distance [m] a vertex within `radius` of the course moved from one decision time to the next,
     to the nearest vertex of the other curve (both ways; a curve that leaves the strip counts as infinite)."""
-    c, s = math.cos(course.heading), math.sin(course.heading)
-
     def near(lines: list[np.ndarray]) -> np.ndarray:
         pts = np.concatenate(lines) if lines else np.empty((0, 2))
-        cross = -(pts[:, 0] - course.origin[0]) * s + (pts[:, 1] - course.origin[1]) * c
-        return pts[np.abs(cross) <= radius]
+        return pts[np.abs(course.frame(pts[:, 0], pts[:, 1])[1]) <= radius]
 
     worst = 0.0
     for a, b in zip(curves, curves[1:]):
@@ -130,8 +130,11 @@ def episode(env: Any, policy: Any, seed: int, widths: tuple[float, ...], strips:
             ) -> dict[str, Any]:
     m = run_episode(env, policy, seed)
     course = env.flight_course
-    strip = CourseStrip(env, course, half_width)
-    strip = strips.setdefault(strip.key, strip)
+    parameters = eddy_parameters(env)
+    key = (tuple(sorted(parameters.items())), course, half_width)
+    if key not in strips:  # one field per eddy and course: a family that draws neither shares it across draws
+        strips[key] = CourseStrip(env, parameters, course, half_width)
+    strip = strips[key]
     d_max = float(env.settings.d_max)
     curves = {u: strip.isotherm(float(v.T_target)) for u, v in env.vehicles.items()}
     moved = max(motion(c, course, d_max + max(widths) + GRID_M) for c in curves.values())
@@ -200,8 +203,13 @@ def main() -> None:
     out: dict[str, Any] = {}
     for name in families:
         bar.set_description(name)
-        scenario = load_scenario(name)
-        env, policy = build(scenario, "planner")
+        try:  # a scenario that is not a one-UAV rendezvous has no such bound: say so, not a traceback
+            env, policy = build(load_scenario(name), "planner")
+        except ValueError as exc:
+            raise SystemExit(f"mission2_headroom: {name}: {exc}") from None
+        if not hasattr(env, "flight_bounds"):
+            env.close()
+            raise SystemExit(f"mission2_headroom: {name}: a fleet scenario; the bound is of one UAV's round trip")
         strips: dict = {}
         rows = []
         try:

@@ -95,6 +95,12 @@ class Course:
     def point(self, s: float) -> tuple[float, float]:
         return self.origin[0] + s * math.cos(self.heading), self.origin[1] + s * math.sin(self.heading)
 
+    def frame(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions [m] in the course's frame: (along the course from its origin, across it, to the left)."""
+        dx, dy = np.asarray(x, dtype=float) - self.origin[0], np.asarray(y, dtype=float) - self.origin[1]
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return dx * c + dy * s, -dx * s + dy * c
+
     def home_distance(self, s: float) -> float:
         x, y = self.point(s)
         return math.hypot(x - self.home[0], y - self.home[1])
@@ -134,22 +140,17 @@ class Reach:
     t1: np.ndarray
 
 
-def _windows(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _half_windows(t: np.ndarray) -> np.ndarray:
     """Each sample's half-width of time: half the longer gap to its neighbours."""
     gaps = np.diff(t)
-    return t, 0.5 * np.maximum(np.concatenate([[0.0], gaps]), np.concatenate([gaps, [0.0]]))
-
-
-def _course_frame(course: Course, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    dx, dy = np.asarray(x, dtype=float) - course.origin[0], np.asarray(y, dtype=float) - course.origin[1]
-    c, s = math.cos(course.heading), math.sin(course.heading)
-    return dx * c + dy * s, -dx * s + dy * c
+    return 0.5 * np.maximum(np.concatenate([[0.0], gaps]), np.concatenate([gaps, [0.0]]))
 
 
 def track_reach(track: Track, course: Course, d_max: float) -> Reach:
     """Per recorded position: the course positions within reach of the USV around then (item 3 above)."""
-    t, half = _windows(np.asarray(track.times, dtype=float))
-    along, cross = _course_frame(course, track.x, track.y)
+    t = np.asarray(track.times, dtype=float)
+    half = _half_windows(t)
+    along, cross = course.frame(track.x, track.y)
     r = d_max + track.v_max * half
     with np.errstate(invalid="ignore"):
         chord = np.sqrt(np.maximum(r * r - cross * cross, 0.0))
@@ -162,7 +163,8 @@ def band_reach(times: np.ndarray, curves: list[list[np.ndarray]], course: Course
     (arrays of (x, y) rows [m]) at times[k]. A course position counts when it is within `radius` of a vertex
     or of a point between two (radius widened by half the longest segment). The caller's radius is d_max
     widened by how far the USV may be from its curve and how far the curve moves in half a sample's gap."""
-    t, half = _windows(np.asarray(times, dtype=float))
+    t = np.asarray(times, dtype=float)
+    half = _half_windows(t)
     lo, hi = np.full(t.size, np.nan), np.full(t.size, np.nan)
     for k, lines in enumerate(curves):
         lines = [np.asarray(pl, dtype=float).reshape(-1, 2) for pl in lines]
@@ -172,7 +174,7 @@ def band_reach(times: np.ndarray, curves: list[list[np.ndarray]], course: Course
         seg = max((float(np.max(np.hypot(*np.diff(pl, axis=0).T))) for pl in lines if len(pl) > 1), default=0.0)
         r = radius + 0.5 * seg
         pts = np.concatenate(lines)
-        along, cross = _course_frame(course, pts[:, 0], pts[:, 1])
+        along, cross = course.frame(pts[:, 0], pts[:, 1])
         ok = np.abs(cross) <= r
         if np.any(ok):
             chord = np.sqrt(r * r - cross[ok] ** 2)
