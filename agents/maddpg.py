@@ -38,6 +38,7 @@ from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
 from .residual import ResidualActions
 from .resumable import LearnerState, SubPolicyState
+from .shield import ReadShield
 
 
 @dataclass
@@ -69,6 +70,10 @@ class MADDPGConfig:
     # schedule planner's speed actions by up to +-residual_scale (and observe them).
     base: str = "none"
     residual_scale: float = 0.5
+    # The read shield (agents/shield.py): over the planner, the UAV's correction is dropped in a decision in
+    # which it would outrun a read under way or lose one by the planner's look-ahead, and a USV at its meeting
+    # point waits as the planner's; in training too, so the critics learn what flew.
+    read_shield: bool = False
     eval_every: int = 25
     eval_episodes: int = 3
     seed: int = 0
@@ -77,6 +82,8 @@ class MADDPGConfig:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
+        if not self.read_shield:  # written only when set: configs from before the shield read as today's
+            del d["read_shield"]
         return d
 
 
@@ -97,6 +104,8 @@ PRESETS = {
     # its speeds by up to +-0.25 of the action range (+-0.5 learned to keep the planner's schedule but
     # spent 3-4 % more energy than the planner; +-0.25 spends less on the paper replica)
     "default": replace(_TUNED, base="planner", residual_scale=0.25),
+    # "shielded": the default with the read shield round the UAV's speed (agents/shield.py)
+    "shielded": replace(_TUNED, base="planner", residual_scale=0.25, read_shield=True),
 }
 
 
@@ -280,6 +289,7 @@ class MADDPGLearner(LearnerState):
         self.config, self.agents = config, list(env.possible_agents)
         self.uav = env.uav
         self.residual = ResidualActions(config.base, config.residual_scale, self.agents)
+        self.shield = make_shield(config, self.residual, self.agents, self.uav)
         self.obs_dims = [int(np.prod(env.observation_space(a).shape)) + self.residual.features for a in self.agents]
         self.algo = MADDPG(self.obs_dims, 1, config)
         self.heading = heading_controller(config.heading)
@@ -316,6 +326,8 @@ class MADDPGLearner(LearnerState):
         if not self._episode_ready:
             self.heading.reset(self.env)
             self.residual.reset(self.env)
+            if self.shield is not None:
+                self.shield.reset()
             self._episode_ready = True
         base = self.residual.base_actions(obs, infos)
         if explore and self.episode < self.config.warmup_episodes:
@@ -326,6 +338,8 @@ class MADDPGLearner(LearnerState):
                 net = np.clip(net + self.noise().reshape(net.shape), -1.0, 1.0)
         self._net_action, self._base = np.asarray(net, dtype=np.float32), base
         speeds = self.residual.combine(self._net_action, base)
+        if self.shield is not None:
+            self.shield.apply(speeds, base, obs, self._net_action)
         usvs = {a: infos[a]["heading_obs"] for a in obs if a != self.uav}
         heads = self.heading.act(usvs, infos) if usvs else {}
         out = {}
@@ -359,8 +373,13 @@ class MADDPGLearner(LearnerState):
         return self.algo.updates
 
     def policy(self) -> MADDPGPolicy:
-        return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading,
-                            ResidualActions(self.config.base, self.config.residual_scale, self.agents), k=0)
+        residual = ResidualActions(self.config.base, self.config.residual_scale, self.agents)
+        return MADDPGPolicy(self.algo, self.agents, self.uav, self.heading, residual, k=0,
+                            shield=make_shield(self.config, residual, self.agents, self.uav))
+
+
+def make_shield(config: MADDPGConfig, residual: ResidualActions, agents: list[str], uav: str) -> ReadShield | None:
+    return ReadShield(residual.controller, agents, uav) if config.read_shield else None
 
 
 def heading_controller(spec: str) -> Any:
@@ -384,9 +403,9 @@ class MADDPGPolicy:
     """MADDPG speeds (sub-policy k) with each USV's heading from its mission-1 controller."""
 
     def __init__(self, algo: Any, agents: list[str], uav: str, heading: Any, residual: ResidualActions, k: int = 0,
-                 name: str = "maddpg"):
+                 name: str = "maddpg", shield: ReadShield | None = None):
         self.algo, self.agents, self.uav, self.heading, self.k, self.name = algo, agents, uav, heading, k, name
-        self.residual = residual
+        self.residual, self.shield = residual, shield
 
     @classmethod
     def from_checkpoint(cls, state: dict, config: dict, env: Any, folder: Path) -> MADDPGPolicy:
@@ -402,17 +421,22 @@ class MADDPGPolicy:
                 m.load_state_dict(ms)
         except (KeyError, RuntimeError) as exc:
             raise CheckpointError(f"{folder}: stored networks do not fit: {str(exc).splitlines()[0][:200]}") from None
-        return cls(algo, agents, agents[-1], heading_controller(config.get("heading", "contour")),
-                   ResidualActions(cfg.base, cfg.residual_scale, agents), name=Path(folder).name)
+        residual = ResidualActions(cfg.base, cfg.residual_scale, agents)
+        return cls(algo, agents, agents[-1], heading_controller(config.get("heading", "contour")), residual,
+                   name=Path(folder).name, shield=make_shield(cfg, residual, agents, agents[-1]))
 
     def reset(self, env: Any) -> None:
         self.heading.reset(env)
         self.residual.reset(env)
+        if self.shield is not None:
+            self.shield.reset()
 
     def act(self, observations, infos):
         base = self.residual.base_actions(observations, infos)
         net = self.algo.act(self.k, stack(observations, self.agents, self.algo.obs_dim, self.residual, base))
         speeds = self.residual.combine(net, base)
+        if self.shield is not None:
+            self.shield.apply(speeds, base, observations)
         usvs = {a: infos[a]["heading_obs"] for a in observations if a != self.uav}
         heads = self.heading.act(usvs, infos) if usvs else {}
         out = {}

@@ -19,7 +19,9 @@ seaair train SCENARIO --algo maddpg --seed S --set 'mission.observation="mission
 A fixed scenario is a family of one: --family rendezvous-paper=DIR,... evaluates the shipped fixed-scenario
 policies' seeds the same way (bench/results/mission2_learning_fixed.json; --preset scratch's seeds on
 rendezvous-paper-random: mission2_learning_scratch.json; the default preset's seeds trained with --episodes 600:
-mission2_learning_600.json).
+mission2_learning_600.json; the default preset's seeds with the read shield put round them at evaluation,
+--shield: mission2_learning_shield_{eddy,paper}.json; --preset shielded's seeds, trained with the shield:
+mission2_learning_shielded_{eddy,paper}.json).
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ from publish import invocation, machine, publish  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.evaluate import evaluate_seeds, json_safe  # noqa: E402
+from seaair.agents.shield import ReadShield  # noqa: E402
 from seaair.orchestrator.families import HELDOUT_SEED_MIN  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 from seaair.runs import build  # noqa: E402
@@ -55,8 +58,10 @@ def ratio(a: float | None, b: float | None) -> float | None:
     return a / b if a is not None and b else None
 
 
-def evaluate(scenario: Any, spec: str, seeds: list[int], bar: Any) -> dict[str, Any]:
+def evaluate(scenario: Any, spec: str, seeds: list[int], bar: Any, shield: bool = False) -> dict[str, Any]:
     env, acting = build(scenario, spec)
+    if shield:  # a trained MADDPG residual, shielded at evaluation whatever its preset
+        acting.shield = ReadShield(acting.residual.controller, acting.agents, acting.uav)
     try:
         summary, runs = evaluate_seeds(env, acting, seeds, on_episode=lambda *_: bar.update())
     finally:
@@ -96,6 +101,9 @@ def main() -> None:
                     help="a family and its policies, one per training seed (repeatable; default: "
                          + ", ".join(f"{k}={v}" for k, v in FAMILIES.items()) + ")")
     ap.add_argument("--out", type=Path, default=RESULT, help="where to write the JSON")
+    ap.add_argument("--shield", action="store_true",
+                    help="evaluate the learned policies inside the read shield (agents/shield.py) "
+                         "whatever preset trained them (the baselines as they are); the JSON's \"shielded\" records it")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args()
     families = ({k: v.split(",") for k, v in (f.split("=", 1) for f in args.family)} if args.family
@@ -110,13 +118,13 @@ def main() -> None:
         rows: dict[str, Any] = {}
         for spec in (*BASELINES, *policies):
             bar.set_description(f"{scenario_name}: {Path(spec).name}")
-            rows[spec] = evaluate(scenario, spec, seeds, bar)
+            rows[spec] = evaluate(scenario, spec, seeds, bar, shield=args.shield and spec not in BASELINES)
         baselines = {b: rows[b] for b in BASELINES}
         out[scenario_name] = {"controllers": rows,
                               "learned": over_seeds({p: rows[p] for p in policies}, baselines)}
     bar.close()
     publish(json_safe({"benchmark": "mission2_learning", "command": invocation(), "machine": machine(),
-                       "seeds": [seeds[0], seeds[-1]], "families": out,
+                       "seeds": [seeds[0], seeds[-1]], "shielded": args.shield, "families": out,
                        "elapsed_s": round(time.perf_counter() - t0, 1)}), args.out)
 
 

@@ -368,10 +368,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "per role, mean-field critics: agents/shared.py)")
     p.add_argument("--episodes", type=count(1), default=None, help="training episodes (default: the preset's)")
     p.add_argument("--seed", type=seed, default=0, help="seed of networks, exploration and episodes (default 0)")
-    p.add_argument("--preset", choices=("default", "paper", "scratch", "residual", "residual-gated"), default="default",
+    p.add_argument("--preset", choices=("default", "paper", "scratch", "shielded", "residual", "residual-gated"),
+                   default="default",
                    help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
                         "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
                         "scratch (maddpg) = the tuned settings with MADDPG alone setting the speeds; "
+                        "shielded (maddpg) = default inside the read shield (agents/shield.py): the UAV flies the "
+                        "planner's speed where the learned one would outrun a read, a USV at its meeting point "
+                        "waits at its slowest; "
                         "residual (ddpg) = a learned correction of the contour tracker's heading changes; "
                         "residual-gated (ddpg) = the same, acting only near the isotherm (the tracker approaches)")
     p.add_argument("--heading", default=None, metavar="POLICY",

@@ -428,3 +428,78 @@ def test_a_learner_built_on_a_probe_env_plans_on_the_env_it_trains_in(tmp_path):
           progress=False)
     assert len(times) > 3 and times == sorted(set(times))  # the base asked anew at each decision's time
     assert learner.env is envs[0]
+
+
+# ---- the read shield round the UAV's learned speed ----
+
+# A draw of rendezvous-eddy-random with a 2 km radio range: the UAV slows down to finish reading usv_2.
+def short_range():
+    return make(load_scenario("rendezvous-eddy-random")), 1000058
+
+
+def test_the_planners_shield_keeps_a_speed_unless_it_outruns_a_read_or_leaves_a_meeting_point():
+    env, seed = short_range()
+    hybrid = load_policy("planner", env)  # HybridPolicy(ContourTracker(), SchedulePlanner())
+    planner = hybrid.speed
+    obs, infos = env.reset(seed=seed)
+    assert env.settings.d_max < 2100.0
+    hybrid.reset(env)
+    seen = {"reading": 0, "no look-ahead": 0, "USV waiting": 0, "USV on its way": 0}
+    fast, slow = planner.V_max, planner.V_min
+    while env.agents:
+        actions = hybrid.act({a: obs[a] for a in env.agents}, infos)
+        for u in set(actions) - {env.uav}:  # a USV at its meeting point waits, at the slowest; else any speed
+            lo, hi = planner.plan["usv_limits"][u]
+            waiting = planner.waiting[u]
+            seen["USV waiting" if waiting else "USV on its way"] += 1
+            assert planner.shield_usv(u, hi) == (lo if waiting else hi) and planner.shield_usv(u, lo) == lo
+        if env.uav in actions:
+            if planner.lookahead is None:  # nobody within reach, or nobody left: any speed stands
+                seen["no look-ahead"] += 1
+                assert planner.shield(fast) == fast and planner.shield(slow) == slow
+            elif env.link.active is not None and planner.last_V < fast:
+                seen["reading"] += 1
+                assert planner.shield(fast) == planner.last_V  # faster than the planner mid-read: the planner's
+                assert planner.shield(planner.last_V) == planner.last_V
+        obs, _, _, _, infos = env.step({a: actions[a] for a in env.agents})
+    assert all(seen.values()), seen
+    env.close()
+
+
+def test_a_shielded_learner_flies_and_stores_the_planners_speed_where_the_shield_fires():
+    env, seed = short_range()
+    learner = MADDPGLearner(env, config(base="planner", residual_scale=0.5, read_shield=True, env={}))
+    with torch.no_grad():  # every network asks for full speed: +0.5 over the planner's action
+        learner.algo.nets[0].actor.biases[-1].fill_(10.0)
+    learner.start_episode(1)  # past the warm-up: the networks act
+    obs, infos = env.reset(seed=seed)
+    shielded = {"uav": 0, "usv": 0}
+    while env.agents:
+        actions = learner.act(obs, infos, explore=False)
+        net, base, fired = learner._net_action, learner._base, learner.shield.fired
+        for i, a in enumerate(env.possible_agents):
+            if a not in actions:
+                continue
+            if net[i, 0] == 0.0:  # shielded: the planner's speed, no correction
+                assert actions[a][-1] == base[i]
+                shielded["uav" if a == env.uav else "usv"] += 1
+            else:
+                assert actions[a][-1] == pytest.approx(min(base[i] + 0.5 * net[i, 0], 1.0), abs=1e-6)
+        assert learner.shield.fired == fired == sum(shielded.values())
+        next_obs, rewards, terms, truncs, infos = env.step(actions)
+        learner.observe(obs, actions, rewards, next_obs, terms, truncs, infos)
+        obs = {a: next_obs[a] for a in env.agents}
+    assert shielded["uav"] > 0 and shielded["usv"] > 0, shielded  # the UAV mid-read, USVs waiting for it
+    data = learner.algo.buffers[0].data
+    stored = data["act"][: learner.steps, :, 0][data["alive"][: learner.steps] > 0]
+    assert np.count_nonzero(stored == 0.0) == sum(shielded.values())  # the buffer holds what was flown
+    assert learner.policy().shield is not None and learner.config.to_json()["read_shield"] is True
+    assert "read_shield" not in config(base="planner").to_json()  # configs from before the shield read the same
+    env.close()
+
+
+def test_the_read_shield_needs_the_planner_as_base():
+    env = rendezvous()
+    with pytest.raises(ValueError, match="planner"):
+        MADDPGLearner(env, config(read_shield=True))
+    env.close()

@@ -47,7 +47,8 @@ fastest of a few speeds between V_min and V* (and the plan's), each followed by 
 on: `sustain`), whose predicted energy to finish the mission - home at V* from where the last USV is read,
 or on to range_out and back when one would be missed (and a failure's worth for the data left) - is within
 0.5 Wh of the least: it slows down when that keeps a USV in radio range long enough to be read. Home at V*.
-The battery reserve is the env's (RendezvousEnv: it turns the UAV home whatever the controller).
+The battery reserve is the env's (RendezvousEnv: it turns the UAV home whatever the controller). The same
+look-ahead judges another controller's UAV speed for the read shield (`shield`, `shield_usv`: agents/shield.py).
 """
 from __future__ import annotations
 
@@ -195,6 +196,8 @@ class SchedulePlanner:
         self.prev: dict[str, tuple[float, float, float, str]] = {}  # USV: (t, arc, U, meeting key)
         self.current: dict[str, float] = {}
         self.last_V: float | None = None
+        self.lookahead: tuple | None = None  # this decision's look-ahead, while it looks ahead (uav_speed)
+        self.waiting: dict[str, bool] = {}  # USV: at or past its meeting point this decision (usv_speed)
 
     # ---- the UAV's flight as planned ----
 
@@ -282,6 +285,7 @@ class SchedulePlanner:
         self.prev[u] = (t, mt.arc, state["U"], key)
         c = self.current.get(u, 0.0)
         left = self.arrive_by(mt, V, t_out) - t
+        self.waiting[u] = mt.arc <= 0.0
         if mt.arc <= 0.0:
             return lo  # at or past the meeting point: wait as slowly as we can
         if left <= 0.0:
@@ -404,8 +408,9 @@ class SchedulePlanner:
         return self.plan["c1"] * V**3 + self.plan["c2"] / V
 
     def _simulate(self, times: np.ndarray, along0: float, V_now: float, V_after: float, tracks: dict,
-                  bits: dict, s_last: float, t_switch: float) -> float:
-        """Predicted energy [Wh] to finish the mission: this decision (to t_switch) at V_now, then V_after,
+                  bits: dict, s_last: float, t_switch: float) -> tuple[float, int]:
+        """Predicted energy [Wh] to finish the mission, and how many USVs stay unread: this decision (to
+        t_switch) at V_now, then V_after,
         reading the USVs on their predicted tracks one at a time (the nearest in range first, as the radio
         does), with range_margin of the radio range and read_margin of the data in hand for the tracks'
         errors; home at V* from where the last one is read. A USV still unread once the UAV is past every
@@ -442,9 +447,10 @@ class SchedulePlanner:
         E += along[k_end] * e_star  # home from here
         if unread:  # (a failure's worth for each USV, in proportion to the data it would still hold)
             E += 2.0 * max(p["range_out"] - along[k_end], 0.0) * e_star + 100.0 * float(np.sum(left / need))
-        return E
+        return E, unread
 
     def uav_speed(self, t: float, info: dict, live: set[str]) -> float:
+        self.lookahead = None
         st = info["state"]
         knowledge = info["knowledge"]
         on_deck = st["phase"] == ON_DECK and not self.env.aircraft.launched  # (its own launch command not given)
@@ -494,13 +500,38 @@ class SchedulePlanner:
         bits = {u: self.env.link.bits_left[u] for u in reports}  # what the UAV's own radio has yet to receive
         candidates = sorted({V_plan, self.V_star, *np.linspace(self.V_min, V_plan, 5).tolist()}, reverse=True)
         # each speed for this decision, then back to the plan's (or, sustain, on at the same: slowing for longer)
-        costs = [min(self._simulate(times, along, V, V_after, tracks, bits, s_last, t_switch)
-                     for V_after in ({V_plan, V} if self.sustain else {V_plan})) for V in candidates]
-        best = min(costs)
+        self.lookahead = (times, along, tracks, bits, s_last, t_switch, V_plan)
+        costs = [self._finish(V) for V in candidates]
+        best = min(c[0] for c in costs)
         for V, c in zip(candidates, costs):  # the fastest candidate within 0.5 Wh of the best
-            if c <= best + self.tolerance:
+            if c[0] <= best + self.tolerance:
                 return float(V)
         return V_plan
+
+    def _finish(self, V: float) -> tuple[float, int]:
+        """The look-ahead's (energy, USVs unread) for V this decision, then the plan's speed (or held on)."""
+        times, along, tracks, bits, s_last, t_switch, V_plan = self.lookahead
+        return min(self._simulate(times, along, V, V_after, tracks, bits, s_last, t_switch)
+                   for V_after in ({V_plan, V} if self.sustain else {V_plan}))
+
+    def shield(self, V: float) -> float:
+        """A read shield round another controller's UAV speed V for this decision (agents/shield.py): the
+        planner's own speed instead when V is faster while the UAV's radio is reading a USV (the predicted
+        tracks are off by hundreds of metres with BeiDou reports many minutes old, and a read that runs out of
+        range a few seconds short is lost), or when this decision's look-ahead predicts that V leaves more USVs
+        unread than the planner's speed. Outside the look-ahead (nobody within reach yet, or all read), V."""
+        if self.lookahead is None or self.last_V is None:
+            return V
+        if V > self.last_V and self.env.link.active is not None:
+            return self.last_V
+        return V if self._finish(V)[1] <= self._finish(self.last_V)[1] else self.last_V
+
+    def shield_usv(self, u: str, U: float) -> float:
+        """The read shield round another controller's speed U for USV u this decision: a USV at or past its
+        meeting point waits as slowly as it can, as the planner's does (faster, it leaves the UAV's course
+        before the UAV comes: "planner + 0.25" on rendezvous-eddy-random lost 5 of 100 draws so); else U."""
+        lo = self.plan["usv_limits"][u][0]
+        return lo if self.waiting.get(u, False) and U > lo else U
 
     # ---- the policy ----
 
