@@ -9,7 +9,7 @@ Then the agent flies the planner's speed: its learned correction is zero for thi
 
 Why: MADDPG's corrections saturate (+-residual_scale). A saturated "faster" in the few decisions in which the
 UAV slows down to finish a read over a short radio range loses that USV for the whole mission
-(rendezvous-eddy-random with a 2 km radio: reads 2-5 % of the data short, and the USV had drifted off the
+(rendezvous-eddy-random with a 2 km radio: reads 2.5-5.5 % of the data short, and the USV had drifted off the
 course before the UAV came back). A constant +0.25 on every USV ("planner + offset") keeps them from waiting,
 so they leave the course before the UAV comes (5 of 100 draws)."""
 from __future__ import annotations

@@ -47,8 +47,9 @@ fastest of a few speeds between V_min and V* (and the plan's), each followed by 
 on: `sustain`), whose predicted energy to finish the mission - home at V* from where the last USV is read,
 or on to range_out and back when one would be missed (and a failure's worth for the data left) - is within
 0.5 Wh of the least: it slows down when that keeps a USV in radio range long enough to be read. Home at V*.
-The battery reserve is the env's (RendezvousEnv: it turns the UAV home whatever the controller). The same
-look-ahead judges another controller's UAV speed for the read shield (`shield`, `shield_usv`: agents/shield.py).
+The battery reserve is the env's (RendezvousEnv: it turns the UAV home whatever the controller). The read
+shield (agents/shield.py) asks it about another controller's speeds: the UAV's against its radio and this
+look-ahead (`shield`), a USV's against its meeting point (`shield_usv`).
 """
 from __future__ import annotations
 
