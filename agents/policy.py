@@ -6,7 +6,8 @@ known before the mission (e.g. the rendezvous plan); it never steps or changes t
 
 A policy spec is a built-in controller (`contour`, `planner`, `planner-offset`, `random`) or a trained policy: a
 folder or the name of a shipped one in agents/pretrained/. `planner-offset` is the planner plus the constant
-speed offsets that do best on training seeds (agents/baselines/offset.py); `planner-offset:USV,UAV` gives them.
+speed offsets that do best on training seeds (agents/baselines/offset.py); `planner-offset:USV,UAV` gives them;
+`planner-offset-shielded[:USV,UAV]` is the same inside the read shield (agents/shield.py).
 In the fleet mission (kind "fleet") `planner` and `fleet-planner` are the fleet planner
 (agents/baselines/fleet_planner.py) and `contour` its contour headings with nominal speeds.
 The schedule planner also holds the UAV's take-off (RendezvousEnv.hold_launch) when the USVs need the time:
@@ -25,9 +26,9 @@ from seaair.orchestrator.envs.isotherm import IsothermEnv
 
 from .checkpoint import PRETRAINED, CheckpointError, load_policy_files, policy_folder, pretrained_names, read_config
 
-BUILTIN = ("contour", "planner", "planner-offset", "random", "fleet-planner")
+BUILTIN = ("contour", "planner", "planner-offset", "planner-offset-shielded", "random", "fleet-planner")
 FLEET_BUILTIN = ("contour", "planner", "random", "fleet-planner")  # built-ins that act in the fleet mission
-MISSION2_ONLY = ("planner", "planner-offset")
+MISSION2_ONLY = ("planner", "planner-offset", "planner-offset-shielded")
 MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous", "shared": "rendezvous"}
 
 __all__ = ["BUILTIN", "PRETRAINED", "Policy", "PolicyInfo", "RandomPolicy", "load_policy", "policy_env_overrides",
@@ -77,12 +78,12 @@ class PolicyInfo:
 
 def policy_info(spec: str) -> PolicyInfo:
     """Describe a policy spec; an unknown one is refused with the list of what exists."""
-    if spec in BUILTIN or spec.startswith("planner-offset:"):
-        if spec.startswith("planner-offset:"):
+    if spec in BUILTIN or _offset_spec(spec):
+        if _offset_spec(spec):
             from .baselines.offset import parse_spec
 
             parse_spec(spec)  # refused here if malformed
-        mission2 = spec in MISSION2_ONLY or spec.startswith("planner-offset:")
+        mission2 = spec in MISSION2_ONLY or _offset_spec(spec)
         missions = ("rendezvous",) if mission2 else ("isotherm", "rendezvous")
         if spec in FLEET_BUILTIN:  # (fleet-planner: the fleet mission's planner, also `planner` on a fleet)
             missions = ("fleet",) if spec == "fleet-planner" else (*missions, "fleet")
@@ -132,18 +133,25 @@ def load_policy(spec: str, env: Any) -> Policy:
         from .baselines.planner import SchedulePlanner
 
         return HybridPolicy(ContourTracker(), SchedulePlanner())
-    if spec == "planner-offset" or spec.startswith("planner-offset:"):
+    if spec in ("planner-offset", "planner-offset-shielded") or _offset_spec(spec):
         if mission1:
             raise ValueError(f"--policy {spec} is a mission-2 baseline (the schedule planner plus speed offsets)")
         from .baselines.offset import OffsetSpeeds, fit_offsets, parse_spec
 
-        def policy_for(usv: float, uav: float) -> HybridPolicy:
-            return HybridPolicy(ContourTracker(), OffsetSpeeds(usv, uav))
+        shield = spec.startswith("planner-offset-shielded")
 
-        offsets = parse_spec(spec) or fit_offsets(env, policy_for)
+        def policy_for(usv: float, uav: float) -> HybridPolicy:
+            return HybridPolicy(ContourTracker(), OffsetSpeeds(usv, uav, shield=shield))
+
+        offsets = parse_spec(spec) or fit_offsets(env, policy_for, variant="shielded" if shield else "")
         return policy_for(*offsets)
     info = policy_info(spec)
     return load_trained_policy(info.folder, env)
+
+
+def _offset_spec(spec: str) -> bool:
+    """`planner-offset:USV,UAV` or `planner-offset-shielded:USV,UAV`."""
+    return spec.startswith(("planner-offset:", "planner-offset-shielded:"))
 
 
 def _fleet(env: Any) -> bool:

@@ -8,7 +8,8 @@ Per family and controller: success (all read, landed), UAV distance and energy o
 bounds (orchestrator/envs/bounds.py), UAV energy, crashes (battery empty) and reserve returns. Over the
 training seeds: each seed's energy over each baseline's on the same seeds, their median, mean, spread and
 worst seed, which seed is the median one, and the issue's targets (success >= 0.98, distance <= 1.10x the
-bound, energy <= 0.95x the planner's and below planner-offset's) checked for the median seed. Prints JSON
+bound, energy <= 0.95x the planner's and below planner-offset's, and planner-offset-shielded's: the same
+inside the read shield, the baseline of a shielded residual) checked for the median seed. Prints JSON
 and writes bench/results/mission2_learning.json.
 
     .venv/bin/python bench/mission2_learning.py [--episodes 100] [--family SCENARIO=DIR[,DIR...] ...] [--out FILE]
@@ -49,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "bench" / "results" / "mission2_learning.json"
 FAMILIES = {"rendezvous-paper-random": "rendezvous-paper-random-maddpg",
             "rendezvous-eddy-random": "rendezvous-eddy-random-maddpg"}
-BASELINES = ("planner", "planner-offset")
+BASELINES = ("planner", "planner-offset", "planner-offset-shielded")
 KEYS = ("success_rate", "usvs_read_mean", "uav_energy_wh_mean", "uav_distance_km_mean", "uav_distance_ratio_mean",
         "uav_energy_ratio_mean", "uav_battery_empty_rate", "uav_reserve_return_rate")
 
@@ -90,7 +91,8 @@ def over_seeds(per_seed: dict[str, dict[str, Any]], baselines: dict[str, Any]) -
         "success_at_least_0_98": (m["success_rate"] or 0.0) >= 0.98,
         "distance_at_most_1_10_bound": (m["uav_distance_ratio_mean"] or 99.0) <= 1.10,
         "energy_at_most_0_95_planner": (out["energy_over_planner"]["median"] or 99.0) <= 0.95,
-        "energy_below_planner_offset": (out["energy_over_planner-offset"]["median"] or 99.0) < 1.0}
+        "energy_below_planner_offset": (out["energy_over_planner-offset"]["median"] or 99.0) < 1.0,
+        "energy_below_planner_offset_shielded": (out["energy_over_planner-offset-shielded"]["median"] or 99.0) < 1.0}
     return out
 
 

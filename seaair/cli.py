@@ -347,8 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
                    help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
-                        "headings by contour), planner-offset (the planner plus its best constant speed offsets), "
-                        "random, or a trained policy folder or name in agents/pretrained/; "
+                        "headings by contour), planner-offset (the planner plus its best constant speed offsets; "
+                        "planner-offset-shielded: the same inside the read shield), random, or a trained policy "
+                        "folder or name in agents/pretrained/; "
                         "without it the FMUs run with inputs at their start values")
     p.add_argument("--in-process", action="store_true",
                    help="run the FMUs in this process (for a debugger); by default they run in a child process, so "
@@ -404,7 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "suite .toml file")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
                    help="contour, planner, planner-offset (the planner plus the constant speed offsets best on "
-                        "training seeds 0-4; planner-offset:USV,UAV gives them), random, or a trained policy "
+                        "training seeds 0-4; planner-offset:USV,UAV gives them; planner-offset-shielded[:USV,UAV]: the "
+                        "same inside the read shield), random, or a trained policy "
                         "folder / name in agents/pretrained/ "
                         "(required, except with a --suite whose variants name their policies)")
     p.add_argument("--episodes", type=count(1), default=None,

@@ -163,6 +163,32 @@ def test_planner_offset_adds_its_offsets_to_the_planners_speed_actions():
         load_policy("planner-offset:0,0", make(load_scenario("isotherm-paper")))
 
 
+def test_shielded_planner_offset_flies_the_planners_speed_where_the_read_shield_fires():
+    from seaair.agents.baselines.offset import parse_spec
+
+    assert parse_spec("planner-offset-shielded") is None
+    assert parse_spec("planner-offset-shielded:0.25,0") == (0.25, 0.0)
+    env = make(load_scenario("rendezvous-eddy-random"))  # this draw: a 2 km radio, the planner slows to read
+    policy = load_policy("planner-offset-shielded:0.25,0.25", env)
+    speeds = policy.speed
+    assert speeds.shielded and (speeds.usv_offset, speeds.uav_offset) == (0.25, 0.25)
+    obs, infos = env.reset(seed=1000058)
+    policy.reset(env)
+    fired = {"uav": 0, "usv": 0}
+    while env.agents:
+        actions = policy.act({a: obs[a] for a in env.agents}, infos)
+        before = speeds.shield.fired
+        for a in actions:  # either the planner's speed plus the offset, or (shielded) the planner's
+            base = speeds.planned[a][-1]
+            if actions[a][-1] != pytest.approx(min(base + 0.25, 1.0)):
+                assert actions[a][-1] == base
+                fired["uav" if a == env.uav else "usv"] += 1
+        assert sum(fired.values()) == speeds.shield.fired >= before
+        obs, _, _, _, infos = env.step(actions)
+    assert fired["uav"] > 0 and fired["usv"] > 0, fired
+    env.close()
+
+
 def test_planner_offset_is_fitted_on_training_seeds():
     from seaair.agents.baselines import offset
     from seaair.agents.baselines.contour import ContourTracker

@@ -6,6 +6,8 @@ every USV and land in every training episode. It is what a learned residual over
 residual that only learned a constant bias is this baseline.
 
 `planner-offset:USV,UAV` (e.g. `planner-offset:0.25,-0.1`) takes the offsets as given, with no search.
+`planner-offset-shielded` (and `planner-offset-shielded:USV,UAV`) is the same inside the read shield of
+agents/shield.py, fitted inside it: the baseline for a shielded learned residual (MADDPG's `--preset shielded`).
 """
 from __future__ import annotations
 
@@ -16,8 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from ..shield import ReadShield
 from .planner import SchedulePlanner
 
+NAMES = ("planner-offset", "planner-offset-shielded")
 GRID = (-0.25, -0.125, 0.0, 0.125, 0.25)  # offsets tried, in units of the speed action ([-1, 1])
 FIT_SEEDS = tuple(range(5))
 
@@ -27,26 +31,36 @@ _fitted: dict[tuple, tuple[float, float]] = {}  # (scenario, settings, grid, see
 class OffsetSpeeds:
     """A speed policy: the planner's speed actions plus constant offsets (USVs', UAV's), clipped to [-1, 1]."""
 
-    def __init__(self, usv_offset: float, uav_offset: float, base: Any | None = None):
+    def __init__(self, usv_offset: float, uav_offset: float, base: Any | None = None, shield: bool = False):
         self.usv_offset, self.uav_offset = float(usv_offset), float(uav_offset)
         self.base = base if base is not None else SchedulePlanner()
-        self.name = f"planner{self.usv_offset:+.3g}/{self.uav_offset:+.3g}"
+        self.shielded = shield
+        self.name = f"planner{self.usv_offset:+.3g}/{self.uav_offset:+.3g}" + (" shielded" if shield else "")
 
     def reset(self, env: Any) -> None:
         self.env = env
         self.base.reset(env)
+        agents = list(env.possible_agents)
+        self.shield = ReadShield(self.base, agents, env.uav) if self.shielded else None
 
     def act(self, observations, infos):
-        out = {}
-        for a, act in self.base.act(observations, infos).items():
-            offset = self.uav_offset if a == self.env.uav else self.usv_offset
-            out[a] = np.clip(np.asarray(act, dtype=np.float32) + np.float32(offset), -1.0, 1.0).astype(np.float32)
-        return out
+        base = self.planned = self.base.act(observations, infos)  # (the planner's actions, kept to be seen)
+        out = {a: np.clip(np.asarray(act, dtype=np.float32) + np.float32(self.uav_offset if a == self.env.uav
+                                                                           else self.usv_offset), -1.0, 1.0)
+               for a, act in base.items()}
+        if self.shield is not None:
+            agents = self.shield.agents
+            speeds = np.array([[out[a][-1] if a in out else 0.0] for a in agents], dtype=np.float32)
+            self.shield.apply(speeds, np.array([base[a][-1] if a in base else 0.0 for a in agents]), out)
+            for i, a in enumerate(agents):
+                if a in out:
+                    out[a][-1] = speeds[i, 0]
+        return {a: v.astype(np.float32) for a, v in out.items()}
 
 
 def parse_spec(spec: str) -> tuple[float, float] | None:
-    """The offsets of `planner-offset:USV,UAV`; None for plain `planner-offset` (fit them)."""
-    if spec == "planner-offset":
+    """The offsets of `planner-offset[-shielded]:USV,UAV`; None for plain `planner-offset[-shielded]` (fit them)."""
+    if spec in NAMES:
         return None
     head, _, rest = spec.partition(":")
     parts = rest.split(",")
@@ -55,7 +69,7 @@ def parse_spec(spec: str) -> tuple[float, float] | None:
     except ValueError:
         raise ValueError(f"policy {spec!r}: expected planner-offset or planner-offset:USV,UAV with two numbers "
                          f"(speed-action offsets in [-1, 1]), e.g. planner-offset:0.25,-0.1") from None
-    if head != "planner-offset" or not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in (usv, uav)):
+    if head not in NAMES or not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in (usv, uav)):
         raise ValueError(f"policy {spec!r}: the offsets must be numbers in [-1, 1]")
     return usv, uav
 
@@ -70,17 +84,18 @@ def _setting_overrides(env: Any) -> dict[str, Any]:
 
 
 def fit_offsets(env: Any, policy_for: Callable[[float, float], Any], grid: tuple[float, ...] = GRID,
-                seeds: tuple[int, ...] = FIT_SEEDS) -> tuple[float, float]:
+                seeds: tuple[int, ...] = FIT_SEEDS, variant: str = "") -> tuple[float, float]:
     """The best (USV, UAV) offsets on the training seeds of `env`'s scenario and settings, in a fresh env of
     its own (`policy_for(usv, uav)` the acting policy, e.g. the hybrid with the contour tracker's headings):
     each pair scored by the mean UAV energy plus 1000 Wh for each training episode that did not read every
     USV and land (as a share of the episodes); searched along the grid one offset at a time (the UAV's with
-    the USVs' at 0, the USVs' at the best of those, the UAV's again) until neither moves; ties to the smaller."""
+    the USVs' at 0, the USVs' at the best of those, the UAV's again) until neither moves; ties to the smaller.
+    `variant` tells fits of different kinds of policy_for apart (e.g. "shielded") in the per-process cache."""
     from seaair.agents.evaluate import run_episode
     from seaair.orchestrator.envs import make
 
     overrides = _setting_overrides(env)
-    key = (repr(env.scenario), repr(sorted(overrides.items())), grid, seeds)
+    key = (repr(env.scenario), repr(sorted(overrides.items())), grid, seeds, variant)
     if key in _fitted:
         return _fitted[key]
     trial = make(env.scenario, **overrides)
