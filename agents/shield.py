@@ -33,18 +33,21 @@ class ReadShield:
     def reset(self) -> None:
         self.fired = 0
 
+    def fires(self, agent: str, action: float) -> bool:
+        """Whether the shield takes `agent`'s speed action (in [-1, 1]) this decision (and counts it)."""
+        p = self.planner
+        lo, hi = (p.V_min, p.V_max) if agent == self.uav else p.plan["usv_limits"][agent]
+        v = action_speed(float(action), lo, hi)
+        fired = (p.shield(v) if agent == self.uav else p.shield_usv(agent, v)) != v
+        self.fired += fired
+        return fired
+
     def apply(self, speeds: np.ndarray, base: np.ndarray, live: Any, net: np.ndarray | None = None) -> None:
         """[n, 1] combined speed actions (and [n, 1] network corrections) of the agents, in place, for the
         `live` ones: a shielded agent's speed is the base's [n] and its correction zero (so that a learner
         stores what was flown)."""
-        p = self.planner
         for i, a in enumerate(self.agents):
-            if a not in live:
-                continue
-            lo, hi = (p.V_min, p.V_max) if a == self.uav else p.plan["usv_limits"][a]
-            v = action_speed(float(speeds[i, 0]), lo, hi)
-            if (p.shield(v) if a == self.uav else p.shield_usv(a, v)) != v:
+            if a in live and self.fires(a, speeds[i, 0]):
                 speeds[i, 0] = base[i]
                 if net is not None:
                     net[i, 0] = 0.0
-                self.fired += 1

@@ -40,22 +40,17 @@ class OffsetSpeeds:
     def reset(self, env: Any) -> None:
         self.env = env
         self.base.reset(env)
-        agents = list(env.possible_agents)
-        self.shield = ReadShield(self.base, agents, env.uav) if self.shielded else None
+        self.shield = ReadShield(self.base, list(env.possible_agents), env.uav) if self.shielded else None
 
     def act(self, observations, infos):
-        base = self.planned = self.base.act(observations, infos)  # (the planner's actions, kept to be seen)
-        out = {a: np.clip(np.asarray(act, dtype=np.float32) + np.float32(self.uav_offset if a == self.env.uav
-                                                                           else self.usv_offset), -1.0, 1.0)
-               for a, act in base.items()}
-        if self.shield is not None:
-            agents = self.shield.agents
-            speeds = np.array([[out[a][-1] if a in out else 0.0] for a in agents], dtype=np.float32)
-            self.shield.apply(speeds, np.array([base[a][-1] if a in base else 0.0 for a in agents]), out)
-            for i, a in enumerate(agents):
-                if a in out:
-                    out[a][-1] = speeds[i, 0]
-        return {a: v.astype(np.float32) for a, v in out.items()}
+        out = {}
+        self.planned = self.base.act(observations, infos)  # (the planner's actions, kept to be seen)
+        for a, act in self.planned.items():
+            offset = self.uav_offset if a == self.env.uav else self.usv_offset
+            out[a] = np.clip(np.asarray(act, dtype=np.float32) + np.float32(offset), -1.0, 1.0).astype(np.float32)
+            if self.shield is not None and self.shield.fires(a, out[a][-1]):
+                out[a] = np.asarray(act, dtype=np.float32)  # the planner's own speed
+        return out
 
 
 def parse_spec(spec: str) -> tuple[float, float] | None:

@@ -198,6 +198,7 @@ class SchedulePlanner:
         self.current: dict[str, float] = {}
         self.last_V: float | None = None
         self.lookahead: tuple | None = None  # this decision's look-ahead, while it looks ahead (uav_speed)
+        self.costs: dict[float, tuple[float, int]] = {}  # its (energy, USVs unread) per candidate speed
         self.waiting: dict[str, bool] = {}  # USV: at or past its meeting point this decision (usv_speed)
 
     # ---- the UAV's flight as planned ----
@@ -502,9 +503,9 @@ class SchedulePlanner:
         candidates = sorted({V_plan, self.V_star, *np.linspace(self.V_min, V_plan, 5).tolist()}, reverse=True)
         # each speed for this decision, then back to the plan's (or, sustain, on at the same: slowing for longer)
         self.lookahead = (times, along, tracks, bits, s_last, t_switch, V_plan)
-        costs = [self._finish(V) for V in candidates]
-        best = min(c[0] for c in costs)
-        for V, c in zip(candidates, costs):  # the fastest candidate within 0.5 Wh of the best
+        self.costs = {V: self._finish(V) for V in candidates}  # (the shield reuses the chosen speed's)
+        best = min(c[0] for c in self.costs.values())
+        for V, c in self.costs.items():  # the fastest candidate within 0.5 Wh of the best
             if c[0] <= best + self.tolerance:
                 return float(V)
         return V_plan
@@ -525,7 +526,8 @@ class SchedulePlanner:
             return V
         if V > self.last_V and self.env.link.active is not None:
             return self.last_V
-        return V if self._finish(V)[1] <= self._finish(self.last_V)[1] else self.last_V
+        mine = self.costs.get(self.last_V) or self._finish(self.last_V)
+        return V if self._finish(V)[1] <= mine[1] else self.last_V
 
     def shield_usv(self, u: str, U: float) -> float:
         """The read shield round another controller's speed U for USV u this decision: a USV at or past its
