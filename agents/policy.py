@@ -7,7 +7,8 @@ known before the mission (e.g. the rendezvous plan); it never steps or changes t
 A policy spec is a built-in controller (`contour`, `planner`, `planner-offset`, `random`) or a trained policy: a
 folder or the name of a shipped one in agents/pretrained/. `planner-offset` is the planner plus the constant
 speed offsets that do best on training seeds (agents/baselines/offset.py); `planner-offset:USV,UAV` gives them;
-`planner-offset-shielded[:USV,UAV]` is the same inside the read shield (agents/shield.py).
+`planner-offset-shielded[:USV,UAV]` is the same inside the read shield (agents/shield.py), and `NAME+shield` puts
+that shield round a trained MADDPG policy over the planner whatever preset trained it.
 In the fleet mission (kind "fleet") `planner` and `fleet-planner` are the fleet planner
 (agents/baselines/fleet_planner.py) and `contour` its contour headings with nominal speeds.
 The schedule planner also holds the UAV's take-off (RendezvousEnv.hold_launch) when the USVs need the time:
@@ -30,6 +31,7 @@ BUILTIN = ("contour", "planner", "planner-offset", "planner-offset-shielded", "r
 FLEET_BUILTIN = ("contour", "planner", "random", "fleet-planner")  # built-ins that act in the fleet mission
 MISSION2_ONLY = ("planner", "planner-offset", "planner-offset-shielded")
 MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous", "shared": "rendezvous"}
+SHIELD_SUFFIX = "+shield"  # NAME+shield: a MADDPG policy over the planner, acting inside the read shield
 
 __all__ = ["BUILTIN", "PRETRAINED", "Policy", "PolicyInfo", "RandomPolicy", "load_policy", "policy_env_overrides",
            "policy_info"]
@@ -78,6 +80,15 @@ class PolicyInfo:
 
 def policy_info(spec: str) -> PolicyInfo:
     """Describe a policy spec; an unknown one is refused with the list of what exists."""
+    base = _shielded(spec)
+    if base is not None:
+        info = policy_info(base)
+        over = info.config.get("base", info.config.get("hyperparameters", {}).get("base", "none"))
+        if info.config.get("algo") != "maddpg" or over != "planner":
+            what = f"a {info.config['algo']} policy over {over!r}" if info.folder else "a built-in controller"
+            raise ValueError(f"policy {spec!r}: {SHIELD_SUFFIX} puts the read shield round a trained MADDPG policy "
+                             f"over the schedule planner (base \"planner\"); {base!r} is {what}")
+        return PolicyInfo(spec, info.missions, info.env, info.folder, info.config)
     if spec in BUILTIN or _offset_spec(spec):
         if _offset_spec(spec):
             from .baselines.offset import parse_spec
@@ -146,7 +157,20 @@ def load_policy(spec: str, env: Any) -> Policy:
         offsets = parse_spec(spec) or fit_offsets(env, policy_for, variant="shielded" if shield else "")
         return policy_for(*offsets)
     info = policy_info(spec)
-    return load_trained_policy(info.folder, env)
+    acting = load_trained_policy(info.folder, env)
+    if _shielded(spec) is not None and acting.shield is None:
+        from .shield import ReadShield
+
+        acting.shield = ReadShield(acting.residual.controller, acting.agents, acting.uav)
+        acting.name += SHIELD_SUFFIX
+    return acting
+
+
+def _shielded(spec: str) -> str | None:
+    """The policy under `NAME+shield` (None for any other spec, and for a folder of that very name)."""
+    if not spec.endswith(SHIELD_SUFFIX) or policy_folder(spec) is not None:
+        return None
+    return spec[: -len(SHIELD_SUFFIX)]
 
 
 def _offset_spec(spec: str) -> bool:

@@ -41,7 +41,7 @@ from publish import invocation, machine, publish  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.evaluate import evaluate_seeds, json_safe  # noqa: E402
-from seaair.agents.shield import ReadShield  # noqa: E402
+from seaair.agents.policy import SHIELD_SUFFIX  # noqa: E402
 from seaair.orchestrator.families import HELDOUT_SEED_MIN  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 from seaair.runs import build  # noqa: E402
@@ -60,9 +60,8 @@ def ratio(a: float | None, b: float | None) -> float | None:
 
 
 def evaluate(scenario: Any, spec: str, seeds: list[int], bar: Any, shield: bool = False) -> dict[str, Any]:
-    env, acting = build(scenario, spec)
-    if shield:  # a trained MADDPG residual, shielded at evaluation whatever its preset
-        acting.shield = ReadShield(acting.residual.controller, acting.agents, acting.uav)
+    # shield: a trained MADDPG residual, shielded at evaluation whatever its preset (`NAME+shield`)
+    env, acting = build(scenario, spec + SHIELD_SUFFIX if shield else spec)
     try:
         summary, runs = evaluate_seeds(env, acting, seeds, on_episode=lambda *_: bar.update())
     finally:

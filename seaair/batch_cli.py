@@ -51,7 +51,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
     swap_options(p)  # a partner swap for every run, as in `seaair run --swap`
     p.add_argument("--policy", metavar="P", default=None,
-                   help="who acts: contour, planner, random, or a trained policy folder / name in agents/pretrained/; "
+                   help="who acts: contour, planner, planner-offset[-shielded][:USV,UAV], random, or a trained policy "
+                        "folder / name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
+                        "the read shield); "
                         "without it every run is a plain co-simulation with inputs at their start values")
     p.add_argument("--workers", type=count(1), default=None, metavar="N",
                    help="runs at a time on this machine (default: the number of CPU cores); ignored with "

@@ -349,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
                         "headings by contour), planner-offset (the planner plus its best constant speed offsets; "
                         "planner-offset-shielded: the same inside the read shield), random, or a trained policy "
-                        "folder or name in agents/pretrained/; "
+                        "folder or name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
+                        "the read shield); "
                         "without it the FMUs run with inputs at their start values")
     p.add_argument("--in-process", action="store_true",
                    help="run the FMUs in this process (for a debugger); by default they run in a child process, so "
@@ -407,7 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="contour, planner, planner-offset (the planner plus the constant speed offsets best on "
                         "training seeds 0-4; planner-offset:USV,UAV gives them; planner-offset-shielded[:USV,UAV]: the "
                         "same inside the read shield), random, or a trained policy "
-                        "folder / name in agents/pretrained/ "
+                        "folder / name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
+                        "the read shield) "
                         "(required, except with a --suite whose variants name their policies)")
     p.add_argument("--episodes", type=count(1), default=None,
                    help="episodes (default 5; with --suite: the first N of the suite's seeds, default all)")

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from seaair.agents.maddpg import MADDPG, AgentNets, MADDPGConfig, MADDPGLearner
-from seaair.agents.policy import load_policy
+from seaair.agents.policy import load_policy, policy_info
 from seaair.agents.train import train
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.scenario import load_scenario
@@ -502,4 +502,24 @@ def test_the_read_shield_needs_the_planner_as_base():
     env = rendezvous()
     with pytest.raises(ValueError, match="planner"):
         MADDPGLearner(env, config(read_shield=True))
+    env.close()
+
+
+def test_a_policy_name_plus_shield_acts_inside_the_read_shield_and_other_policies_are_refused():
+    env, seed = short_range()
+    name = "rendezvous-eddy-random-maddpg"  # shipped: trained inside the shield
+    assert load_policy(name, env).shield is not None
+    plain = "rendezvous-paper-random-maddpg"  # shipped: trained without it, over the planner
+    assert load_policy(plain, env).shield is None
+    shielded = load_policy(plain + "+shield", env)
+    assert shielded.shield is not None and shielded.name.endswith("+shield")
+    assert policy_info(plain + "+shield").missions == ("rendezvous",)
+    obs, infos = env.reset(seed=seed)
+    shielded.reset(env)
+    while env.agents:
+        obs, _, _, _, infos = env.step(shielded.act(obs, infos))
+    assert shielded.shield.fired > 0  # it fires on the 2 km draw
+    for other, why in (("isotherm-eddy-ddpg+shield", "a ddpg policy"), ("planner+shield", "a built-in")):
+        with pytest.raises(ValueError, match=why):
+            policy_info(other)
     env.close()
