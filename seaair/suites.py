@@ -24,14 +24,14 @@ from __future__ import annotations
 import difflib
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .arguments import MAX_SEED
 from .orchestrator.families import HELDOUT_SEED_MIN
-from .orchestrator.scenario import SCENARIO_DIR, load_scenario
+from .orchestrator.scenario import SCENARIO_DIR, Scenario, load_scenario
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -189,8 +189,7 @@ def run_suite(suite: Suite, policy: str | None = None, *, episodes: int | None =
     a metric without a value is None."""
     from tqdm import tqdm
 
-    from .agents.evaluate import evaluate_seeds, json_safe
-    from .runs import build
+    from .agents.evaluate import json_safe
 
     seeds = suite.seeds[:episodes] if episodes else list(suite.seeds)
     jobs = []
@@ -212,17 +211,26 @@ def run_suite(suite: Suite, policy: str | None = None, *, episodes: int | None =
                                    "mission": scenario.mission.get("kind"), "family": sorted(scenario.family)}
             for role, spec in (("policy", chosen), ("baseline", suite.baseline)):
                 bar.set_postfix_str(f"{v.name}: {spec}")
-                env, acting = build(scenario, spec)
-                try:
-                    summary, runs = evaluate_seeds(env, acting, seeds, on_episode=lambda *_: bar.update())
-                finally:
-                    env.close()
-                row[role] = {"name": spec, "metrics": summary, "spread": _spread(runs, row["mission"]),
-                             "episodes": runs}
+                row[role] = evaluate_variant(scenario, spec, seeds, on_episode=lambda *_: bar.update())
             out["variants"].append(row)
     finally:
         bar.close()
     return json_safe(out)
+
+
+def evaluate_variant(scenario: Scenario, spec: str, seeds: list[int],
+                     on_episode: Callable[..., Any] | None = None) -> dict[str, Any]:
+    """One policy on one loaded variant and its seeds, as a suite's result records it: the aggregate
+    (agents.evaluate), the headline metrics' spread and every episode's metrics."""
+    from .agents.evaluate import evaluate_seeds
+    from .runs import build
+
+    env, acting = build(scenario, spec)
+    try:
+        summary, runs = evaluate_seeds(env, acting, seeds, on_episode=on_episode)
+    finally:
+        env.close()
+    return {"name": spec, "metrics": summary, "spread": _spread(runs, scenario.mission.get("kind")), "episodes": runs}
 
 
 def _spread(runs: list[dict[str, Any]], mission: str | None) -> dict[str, Any]:
