@@ -8,6 +8,12 @@ from collections.abc import Callable
 from typing import Any
 
 MAX_SEED = 2**31 - 1  # what every seed parameter of the FMUs and numpy's generators take
+# the policy specs agents.policy.load_policy takes, for every command's --policy help
+POLICY_HELP = ("contour (mission-1 isoline tracker), planner (mission-2 schedule planner, headings by contour), "
+               "planner-offset (the planner plus the constant speed offsets best on training seeds 0-4; "
+               "planner-offset:USV,UAV gives them; planner-offset-shielded[:USV,UAV]: the same inside the read "
+               "shield), random, or a trained policy folder or name in agents/pretrained/ (NAME+shield: a MADDPG "
+               "policy over the planner inside the read shield)")
 
 
 def count(minimum: int, maximum: int | None = None) -> Callable[[str], int]:

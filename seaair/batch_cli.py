@@ -47,14 +47,12 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         "repeat for more axes, the batch runs their cartesian product with every seed")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="a fixed override for every run, as in `seaair run --set` (repeatable)")
-    from .arguments import swap_options
+    from .arguments import POLICY_HELP, swap_options
 
     swap_options(p)  # a partner swap for every run, as in `seaair run --swap`
     p.add_argument("--policy", metavar="P", default=None,
-                   help="who acts: contour, planner, planner-offset[-shielded][:USV,UAV], random, or a trained policy "
-                        "folder / name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
-                        "the read shield); "
-                        "without it every run is a plain co-simulation with inputs at their start values")
+                   help=f"who acts: {POLICY_HELP}; without it every run is a plain co-simulation with inputs at "
+                        "their start values")
     p.add_argument("--workers", type=count(1), default=None, metavar="N",
                    help="runs at a time on this machine (default: the number of CPU cores); ignored with "
                         "--scheduler, where the cluster's worker threads decide")

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .arguments import scenario_overrides, swap_options
+from .arguments import POLICY_HELP, scenario_overrides, swap_options
 
 DEFAULT_OUT = Path("out")
 
@@ -346,12 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=seed, default=None, help="seed of this run (default: the scenario's)")
     p.add_argument("--trace", metavar="PATH", help="where to write the trace (default: out/NAME-seedN.mcap)")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
-                   help="who acts: contour (mission-1 isoline tracker), planner (mission-2 schedule planner, "
-                        "headings by contour), planner-offset (the planner plus its best constant speed offsets; "
-                        "planner-offset-shielded: the same inside the read shield), random, or a trained policy "
-                        "folder or name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
-                        "the read shield); "
-                        "without it the FMUs run with inputs at their start values")
+                   help=f"who acts: {POLICY_HELP}; without it the FMUs run with inputs at their start values")
     p.add_argument("--in-process", action="store_true",
                    help="run the FMUs in this process (for a debugger); by default they run in a child process, so "
                         "that an FMU that crashes it still leaves a finished trace with every step before the crash")
@@ -405,12 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a held-out evaluation suite: a shipped one (mission1-heldout, mission2-heldout, ...) or a "
                         "suite .toml file")
     p.add_argument("--policy", metavar="DIR_OR_NAME", default=None,
-                   help="contour, planner, planner-offset (the planner plus the constant speed offsets best on "
-                        "training seeds 0-4; planner-offset:USV,UAV gives them; planner-offset-shielded[:USV,UAV]: the "
-                        "same inside the read shield), random, or a trained policy "
-                        "folder / name in agents/pretrained/ (NAME+shield: a MADDPG policy over the planner inside "
-                        "the read shield) "
-                        "(required, except with a --suite whose variants name their policies)")
+                   help=f"{POLICY_HELP} (required, except with a --suite whose variants name their policies)")
     p.add_argument("--episodes", type=count(1), default=None,
                    help="episodes (default 5; with --suite: the first N of the suite's seeds, default all)")
     p.add_argument("--seed", type=seed, default=None,
