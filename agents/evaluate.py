@@ -117,5 +117,6 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             out["time_to_read_all_s_mean"] = _agg([r["time_to_read_all_s"] for r in runs])
             out["uav_near_misses_mean"] = _agg([r["uav_near_misses"] for r in runs])
             out["uavs_battery_empty_mean"] = _agg([r["uavs_battery_empty"] for r in runs])
+            out["uavs_reserve_return_mean"] = _agg([r.get("uavs_reserve_return") for r in runs])
     out["return_mean"] = _agg([r["return"] for r in runs])
     return out

@@ -45,7 +45,8 @@ RESULT = ROOT / "bench" / "results" / "fleet_learning.json"
 POLICY = ROOT / "agents" / "pretrained" / "fleet-24-shared"
 SUITE = "fleet-heldout"
 KEYS = ("fraction_read_mean", "fraction_read_min", "all_read_rate", "success_rate", "uav_energy_wh_mean",
-        "usvs_read_per_wh_mean", "time_to_read_all_s_mean", "uavs_battery_empty_mean", "uav_near_misses_mean")
+        "usvs_read_per_wh_mean", "time_to_read_all_s_mean", "uavs_battery_empty_mean", "uavs_reserve_return_mean",
+        "uav_near_misses_mean")
 ROLLING = 20  # training episodes per point of the exploration curve
 
 

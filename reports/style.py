@@ -204,6 +204,7 @@ METRIC_LABELS = {
     "uavs_launched": "UAVs launched",
     "uavs_landed": "UAVs landed",
     "uavs_battery_empty": "UAVs whose battery emptied",
+    "uavs_reserve_return": "UAVs sent home by the battery reserve",
     "uav_near_misses": "UAV near misses",
     "near_miss_separation_m": "near-miss separation",
     "uav_min_separation_m": "least UAV separation (both airborne)",

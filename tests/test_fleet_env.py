@@ -221,6 +221,60 @@ def test_a_uav_held_on_deck_launches_when_released():
     env.close()
 
 
+# ---- the battery reserve ----------------------------------------------------------------------------
+
+
+def full_speed_never_home(env, obs, infos):
+    return {a: np.array([1.0, -1.0] if a in env.aircraft else [0.0, 1.0], np.float32) for a in env.agents}
+
+
+def test_the_battery_reserve_brings_every_uav_home_whatever_its_actions():
+    """Actions that fly out at top speed and never ask for home: without the reserve both batteries empty in
+    flight; with it each UAV turns home, flies at best-range speed, not the top speed it asks for, and lands
+    with about the reserve's margin left."""
+    sc = small(**{"mission.launch_time": 0.0, "uav_0.E_bat": 150.0, "uav_1.E_bat": 150.0})
+    env = make(sc)
+    obs, infos = env.reset(seed=1)
+    fired, inbound_V = {}, {u: [] for u in env.uavs}
+    while env.agents:
+        obs, _, _, _, infos = env.step(full_speed_never_home(env, obs, infos))
+        for e in env.pop_events():
+            if e[1] == "reserve_return":
+                fired[e[3]["agent"]] = e[0]
+        for u in fired:
+            if u in infos and infos[u]["state"]["phase"] == 3:
+                inbound_V[u].append(infos[u]["state"]["V"])
+    m = next(i["episode_metrics"] for i in infos.values())
+    assert sorted(fired) == ["uav_0", "uav_1"]
+    assert m["uav_reserve_return"] == m["uav_landed"] == {"uav_0": True, "uav_1": True}, m
+    assert m["uavs_battery_empty"] == 0 and m["uavs_reserve_return"] == 2
+    for u, air in env.aircraft.items():
+        assert 0.0 < 150.0 - m["uav_energy_wh_per_uav"][u] < 0.15 * 150.0, m
+        cruise = [V for V in inbound_V[u] if V > 0.0]  # (0 once it hovers down onto its ship)
+        assert cruise and cruise[-1] == pytest.approx(air.V_best, abs=0.05) and air.V_best < air.V_limits[1] - 5.0
+    env.close()
+    off = make(sc, battery_reserve=False)
+    _, m = episode(off, full_speed_never_home, seed=1)
+    assert m["uav_battery_empty"] == {"uav_0": True, "uav_1": True} and m["uavs_reserve_return"] == 0, m
+    off.close()
+
+
+@pytest.mark.skipif(native_loop.library() is None, reason="the compiled loop is not built (make fmus)")
+def test_the_battery_reserve_sees_the_episode_of_single_steps():
+    # blocks end no later than the step the rule could fire: the same episode as stepping one step at a time
+    sc = small(**{"mission.launch_time": [0.0, 120.0], "uav_0.E_bat": 150.0, "uav_1.E_bat": 120.0})
+    runs = []
+    for per_step in (False, True):
+        env = make(sc)
+        if per_step:
+            env.observers.append(lambda t: None)
+        out, m = episode(env, seeded_actions(3, home=0.0), seed=4)
+        runs.append(out)
+        env.close()
+    assert runs[0] == runs[1]
+    assert m["uavs_reserve_return"] == 2 and m["uavs_battery_empty"] == 0, m
+
+
 # ---- the [fleet] table ------------------------------------------------------------------------------
 
 

@@ -18,7 +18,9 @@ Agents: `usv_0 .. usv_{N-1}` and `uav_0 .. uav_{M-1}`. Actions in [-1, 1]: a USV
 after its launch_time at which home <= 0; held to the end, it never flies) or heads it home as soon as its
 radio is free (outbound: at once without a link, else at the step its link ends). Nothing else steers a
 UAV: its course is fixed, and which USVs it reads is decided by when it launches, how fast it flies and
-where the USVs go.
+where the USVs go. Round every controller, each UAV's battery reserve (orchestrator.envs.reserve,
+`battery_reserve`) turns it home and flies it there at best-range speed, whatever its actions, once the energy
+left is no more than the way home needs with the margin (event "reserve_return").
 
 Observations have a size independent of N and M (`observation = "fleet"`), for one shared actor per role:
 a USV sees its own state, the k_uavs nearest UAVs known from messages (its position relative to each one's
@@ -40,15 +42,15 @@ UAV is in the air (the ones held on deck never fly); time up truncates. A USV le
 UAV once landed or empty. `infos[agent]["episode_metrics"]` at the end: fraction of
 USVs read, UAV energy in total and per UAV, USVs read per Wh, time to read all, near misses of UAVs closer
 than `separation_m` horizontally while both are airborne (take-off to landing), launched / landed / battery
-empty per UAV; a metric without a value is None, never NaN.
+empty and sent home by the reserve per UAV; a metric without a value is None, never NaN.
 
 Stepping: a decision's steps go through the compiled loop in blocks (MissionEnv.advance) that end at every
 event of a step: a UAV's launch time, a phase change, a UAV coming within radio range of an unread USV
-other than its own link's, that USV leaving the range, the step its data is all read (a launch falls on a
-decision's first step at or after the launch time). BeiDou reports and
-near misses need no block to end: they are booked after each block from its rows (every step's positions,
-speeds, phases, charges, and the data left of each link's USV step by step), in the order single steps
-would book them. So a decision costs a few calls of the compiled loop, and the episode is the one of taking
+other than its own link's, that USV leaving the range, the step its data is all read, the step a UAV's
+battery reserve could fire (a launch falls on a decision's first step at or after the launch time). BeiDou
+reports and near misses need no block to end: they are booked after each block from its rows (every step's
+positions, speeds, phases, charges, and the data left of each link's USV step by step), in the order single
+steps would book them. So a decision costs a few calls of the compiled loop, and the episode is the one of taking
 the steps one at a time (tests/test_fleet_env.py). The decision's Python works on arrays over the fleet, with
 the float operations of one agent at a time: the thermometers of a fleet (40 USVs or more) are stepped together
 (sensing.TemperatureBank), all agents' observations are computed at once, a report goes to every receiver as
@@ -71,6 +73,7 @@ from ..scenario import Scenario, ScenarioError
 from ..units import RoleReader, RoleWriter
 from .actions import action_speed
 from .base import MissionEnv
+from .bounds import Aircraft
 from .comms import BeidouNetwork, DataLink, Report, decode, encode
 from .geometry import clamp
 from .rendezvous import (
@@ -87,6 +90,7 @@ from .rendezvous import (
     read_uav_model,
     usv_speed_limits,
 )
+from .reserve import drain_rate, energy_model, margin_left, steps_before
 from .sensing import SensorSummary, TemperatureBank, onboard_observation, sensor_info, summaries
 from .settings import FleetSettings
 
@@ -116,6 +120,8 @@ class FleetUav(UavState):
     V_best: float = 20.0          # best-range airspeed [m/s]
     wh_per_m: float = 0.0
     launch_time: float = 0.0      # the earliest it may take off [s]
+    model: Aircraft | None = None  # its energy model, for the battery reserve
+    reserve_rate: float = 0.0     # the most its reserve's margin falls in a second [Wh/s]
     home_flag: bool = False       # its last action holds it on deck / heads it home
     reads: list[str] = field(default_factory=list)            # the USVs whose read its radio completed
     served: dict[str, int] = field(default_factory=dict)      # steps its radio served each USV
@@ -201,6 +207,10 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         for (u, air), t_launch in zip(self.aircraft.items(), times):
             read_uav_model(air, par, u)
             air.launch_time = float(t_launch)
+            a_max, mass, eta, E_vtol, t_vtol = energy_model(par, u)
+            air.model = Aircraft(*air.V_limits, a_max, mass, eta, *air.cruise_power, E_vtol, air.E_bat)
+            air.reserve_rate = drain_rate(air.model, self.settings.battery_reserve, air.wh_per_m, t_vtol,
+                                          self.scenario.step_size)
 
     def _redraw(self) -> None:  # MissionEnv: a scenario family drew this episode's parameters and settings
         super()._redraw()
@@ -315,6 +325,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d, self._off_course(usv[u]))
         for u, air in self.aircraft.items():
             air.reset_fleet(uav[u], float(np.clip(20.0, *air.V_limits)), self._energy_account(air, uav[u]))
+            air.reserve_margin = self._reserve_left(air, uav[u])
         self.network = BeidouNetwork(s.beidou_loss, s.beidou_delay, self.episode_seed)
         self.knowledge = {a: {} for a in self.possible_agents}
         n = len(self.possible_agents)
@@ -353,6 +364,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                 air.action_change = abs(act[0] - air.last_action)
                 air.last_action = act[0]
                 air.home_flag = len(act) > 1 and act[1] > 0.0
+                if air.reserve_return:
+                    air.V_cmd = air.V_best  # the battery reserve flies it home at best-range speed, whatever it asks
             else:
                 v = self.vehicles[a]
                 v.last_action = act[0]
@@ -464,6 +477,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                 return 1, []  # the link ends at the next step
             if not flying:
                 continue
+            if not air.reserve_return and self.uav_turn[u] is not None:
+                n = min(n, steps_before(air.reserve_margin, air.reserve_rate, m.step_size, n))
             near = reach + air.V_limits[1] * n * m.step_size
             # a USV in range while the radio serves a nearer one: no event until it could be the nearer, the
             # two distances closing at most twice the fastest a UAV and a USV move
@@ -558,8 +573,38 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                 taken.add(link.active)
             if air.home_flag and not air.turned and air.phase == OUTBOUND and link.active is None:
                 self._turn(u)
+        self._battery_reserve()
         self._send_reports(block.times, vals)
         self._bits_hist = {}
+
+    def _reserve_left(self, air: FleetUav, st: dict) -> float:
+        way_home = math.hypot(st["x"] - air.home[0], st["y"] - air.home[1])
+        return margin_left(self.settings.battery_reserve, air.model, air.wh_per_m, st["energy_used"], way_home)
+
+    def _battery_reserve(self) -> None:
+        """The battery reserve on every UAV in flight that it has not sent home yet (and that can be turned):
+        with no more energy left than the way home needs, the UAV turns home and flies at best-range speed."""
+        live = [u for u, air in self.aircraft.items()
+                if air.phase in FLYING and not air.reserve_return and self.uav_turn[u] is not None]
+        if not live or self.settings.battery_reserve is False:
+            return
+        uav = self.uav_state()
+        fired = False
+        for u in live:
+            air, st = self.aircraft[u], uav[u]
+            air.reserve_margin = self._reserve_left(air, st)
+            if air.reserve_margin > 0:
+                continue
+            if air.phase == OUTBOUND and not air.turned:
+                self.uav_turn[u].write([1.0])
+                air.turned = True
+            air.reserve_return = fired = True
+            air.V_cmd = air.V_best
+            self.emit("reserve_return", f"{u}: battery reserve, home at best-range speed", level="warning",
+                      agent=u, x=st["x"], y=st["y"], energy_wh=st["energy_used"],
+                      energy_left_wh=air.E_bat - st["energy_used"], radio=self.links[u].active)
+        if fired:
+            self.uav_speed.write([air.V_cmd for air in self.aircraft.values()])
 
     def _flight_event(self, u: str, air: FleetUav, phase: int, x: float, y: float) -> None:
         if phase == air.phase:
@@ -916,6 +961,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         landed = {u: uav[u]["phase"] == LANDED for u in self.uavs}
         empty = {u: uav[u]["phase"] == EMPTY for u in self.uavs}
         launched = {u: a.launched for u, a in self.aircraft.items()}
+        reserve = {u: a.reserve_return for u, a in self.aircraft.items()}
         return {
             "usvs": n,
             "usvs_read": n_read,
@@ -934,6 +980,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             "uavs_launched": sum(launched.values()),
             "uavs_landed": sum(landed.values()),
             "uavs_battery_empty": sum(empty.values()),
+            "uav_reserve_return": reserve,
+            "uavs_reserve_return": sum(reserve.values()),
             "usvs_read_per_uav": {u: len(a.reads) for u, a in self.aircraft.items()},
             "near_miss_separation_m": self.settings.separation_m,
             "uav_near_misses": self.near_misses,

@@ -58,6 +58,7 @@ from .base import MissionEnv, UsvState
 from .bounds import CURRENT_MAX, Aircraft, Bounds, Course, Reach, Track, flight_bounds
 from .comms import BeidouNetwork, BeidouSchedule, DataLink, Report, decode, encode
 from .geometry import clamp
+from .reserve import drain_rate, energy_model, margin_left, steps_before
 from .sensing import SensorSummary, onboard_observation, sensor_info
 from .settings import RendezvousSettings
 
@@ -191,28 +192,10 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         """The UAV's speed range, course, battery and cruise power, as the parameters (this episode's) give them."""
         read_uav_model(self, self.start_value, self.uav)
         c1, c2 = self.cruise_power
-        a_max, mass, eta, E_vtol = self._energy_model()
+        a_max, mass, eta, E_vtol, self.t_vtol = energy_model(self.start_value, self.uav)
         self.aircraft_model = Aircraft(*self.V_limits, a_max, mass, eta, c1, c2, E_vtol, self.E_bat)
-        self._reserve_rate = self._reserve_drain()
-
-    def _energy_model(self) -> tuple[float, float, float, float]:
-        """a_max, m, eta and E_vtol for the battery reserve and the bounds; a partner UAV that lacks one gets the
-        values that keep both safe (no acceleration limit: any energy a metre may go to accelerating; no
-        landing energy counted)."""
-        try:
-            accel = tuple(float(self.start_value(self.uav, n, "")) for n in ("a_max", "m", "eta"))
-        except ScenarioError:
-            accel = (math.inf, 1.0, 1.0)
-        try:
-            E_vtol = float(self.start_value(self.uav, "E_vtol", ""))
-        except ScenarioError:
-            E_vtol = 0.0
-        try:
-            self.t_vtol = float(self.start_value(self.uav, "t_vtol", ""))
-        except ScenarioError:
-            self.t_vtol = 0.0  # (the bounds then let it be wing-borne at launch_time; the reserve's vertical
-            #                    power: E_vtol a step)
-        return (*accel, E_vtol)
+        self._reserve_rate = drain_rate(self.aircraft_model, self.settings.battery_reserve, self.wh_per_m,
+                                        self.t_vtol, self.scenario.step_size)
 
     def _redraw(self) -> None:  # MissionEnv: a scenario family drew this episode's parameters and settings
         super()._redraw()
@@ -532,36 +515,15 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             self.emit("launch_held", f"{self.uav} takes off at t = {t:.0f} s", agent=self.uav, launch_time_s=t)
         return t
 
-    def _reserve_drain(self) -> float:
-        """The most the reserve's margin (`_reserve_left`) can fall in a second [Wh/s]: the UAV's largest power
-        (cruise at a speed limit plus acceleration, or a vertical manoeuvre) and the way home growing at V_max."""
-        ac, margin = self.aircraft_model, self.settings.battery_reserve
-        if margin is False:
-            return 0.0
-        t_vtol = self.t_vtol if self.t_vtol > 0 else self.scenario.step_size
-        power = max(ac.power(ac.V_min), ac.power(ac.V_max)) + ac.mass * ac.V_max * ac.a_max / ac.eta
-        power = max(power, ac.E_vtol * 3600.0 / t_vtol)
-        return power / 3600.0 + (1.0 + margin) * self.wh_per_m * ac.V_max
-
     def _reserve_left(self, uav: dict) -> float:
-        """The energy left beyond what the way home needs [Wh]: at best-range speed, times 1 + battery_reserve,
-        plus the landing. The reserve sends the UAV home when it is no more than 0."""
-        margin = self.settings.battery_reserve
-        if margin is False:
-            return math.inf
         home = math.hypot(uav["x"] - self.home[0], uav["y"] - self.home[1])
-        need = (1.0 + margin) * self.wh_per_m * home + self.aircraft_model.E_vtol
-        return self.E_bat - uav["energy_used"] - need
+        return margin_left(self.settings.battery_reserve, self.aircraft_model, self.wh_per_m, uav["energy_used"], home)
 
     def _reserve_steps(self) -> int:
-        """Steps a block of flight may take before the reserve could be due (at least 1): the margin falls by at
-        most `_reserve_drain` a second, so a block ends no later than the step the rule fires."""
         air = self.aircraft
         if air.reserve_return or self.settings.battery_reserve is False or self.uav_turn is None:
             return self.steps_per_decision
-        fall = 1.01 * self._reserve_rate * self.scenario.step_size
-        steps = air.reserve_margin / fall if fall > 0 else math.inf
-        return int(max(1, min(steps, self.steps_per_decision)))
+        return steps_before(air.reserve_margin, self._reserve_rate, self.scenario.step_size, self.steps_per_decision)
 
     def _battery_reserve(self, uav: dict) -> None:
         """The battery reserve (every controller gets it): flying, with no more energy left than the way home
