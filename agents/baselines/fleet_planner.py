@@ -52,8 +52,8 @@ window (and by how far the course misses its isotherm).
    within two take-off times of it. It heads home (at once, or
    when its radio is free) at its turn point, once all of its USVs are known read (by its own radio or by
    their reports: data left 0), or once what its battery buys at V* (its range_left) is within 10 % and 5 km
-   of the way home: 5 km before the env's battery reserve (orchestrator/envs/reserve.py), the hard limit
-   round every controller, would send it.
+   of the way home, at its decisions; between them the env's battery reserve (orchestrator/envs/reserve.py),
+   the hard limit round every controller, checks every step.
 """
 from __future__ import annotations
 
