@@ -44,17 +44,17 @@ USVs read, UAV energy in total and per UAV, USVs read per Wh, time to read all, 
 than `separation_m` horizontally while both are airborne (take-off to landing), launched / landed / battery
 empty and sent home by the reserve per UAV; a metric without a value is None, never NaN.
 
-Stepping: a decision's steps go through the compiled loop in blocks (MissionEnv.advance) that end at every
-event of a step: a UAV's launch time, a phase change, a UAV coming within radio range of an unread USV
-other than its own link's, that USV leaving the range, the step its data is all read, the step a UAV's
-battery reserve could fire (a launch falls on a decision's first step at or after the launch time). BeiDou
-reports and near misses need no block to end: they are booked after each block from its rows (every step's
-positions, speeds, phases, charges, and the data left of each link's USV step by step), in the order single
-steps would book them. So a decision costs a few calls of the compiled loop, and the episode is the one of taking
-the steps one at a time (tests/test_fleet_env.py). The decision's Python works on arrays over the fleet, with
-the float operations of one agent at a time: the thermometers of a fleet (40 USVs or more) are stepped together
-(sensing.TemperatureBank), all agents' observations are computed at once, a report goes to every receiver as
-one broadcast (BeidouNetwork.broadcast), and the block plan and near misses take distances over arrays
+Stepping: a decision's steps go through the compiled loop in blocks (MissionEnv.advance) that end at every event
+of a step: a UAV's launch time, a phase change, a UAV coming within radio range of an unread USV other than its
+own link's, that USV leaving the range, the step its data is all read, the step a UAV's battery reserve could
+fire (a launch falls on a decision's first step at or after the launch time). BeiDou reports and near misses need
+no block to end: they are booked after each block from its rows (every step's positions, speeds, phases, charges,
+the UAVs' energy used, and the data left of each link's USV step by step), in the order single steps would book
+them. So a decision costs a few calls of the compiled loop, and the episode is the one of taking the steps one at
+a time (tests/test_fleet_env.py). The decision's Python works on arrays over the fleet, with the float operations
+of one agent at a time: the thermometers of a fleet (40 USVs or more) are stepped together
+(sensing.TemperatureBank), all agents' observations are computed at once, a report goes to every receiver as one
+broadcast (BeidouNetwork.broadcast), and the block plan and near misses take distances over arrays
 (bench/fleet.py measures what is left).
 """
 from __future__ import annotations
@@ -95,7 +95,7 @@ from .sensing import SensorSummary, TemperatureBank, onboard_observation, sensor
 from .settings import FleetSettings
 
 UAV_STATE = (*UAV_OUTPUTS, "range_left")  # what a UAV's state holds (range_left: NaN where its FMU lacks it)
-ROW_UAV = ("x", "y", "V", "phase", "soc")  # what a block's rows carry of each UAV, and of each USV:
+ROW_UAV = ("x", "y", "V", "phase", "soc", "energy_used")  # what a block's rows carry of each UAV, and of each USV:
 ROW_USV = ("x", "y", "U", "soc")
 AIRBORNE = (TAKE_OFF, OUTBOUND, INBOUND)
 FLYING = (OUTBOUND, INBOUND)
@@ -325,7 +325,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d, self._off_course(usv[u]))
         for u, air in self.aircraft.items():
             air.reset_fleet(uav[u], float(np.clip(20.0, *air.V_limits)), self._energy_account(air, uav[u]))
-            air.reserve_margin = self._reserve_left(air, uav[u])
+            air.reserve_margin = self._reserve_left(air, uav[u]["x"], uav[u]["y"], uav[u]["energy_used"])
         self.network = BeidouNetwork(s.beidou_loss, s.beidou_delay, self.episode_seed)
         self.knowledge = {a: {} for a in self.possible_agents}
         n = len(self.possible_agents)
@@ -573,26 +573,26 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
                 taken.add(link.active)
             if air.home_flag and not air.turned and air.phase == OUTBOUND and link.active is None:
                 self._turn(u)
-        self._battery_reserve()
+        self._battery_reserve(last)
         self._send_reports(block.times, vals)
         self._bits_hist = {}
 
-    def _reserve_left(self, air: FleetUav, st: dict) -> float:
-        way_home = math.hypot(st["x"] - air.home[0], st["y"] - air.home[1])
-        return margin_left(self.settings.battery_reserve, air.model, air.wh_per_m, st["energy_used"], way_home)
+    def _reserve_left(self, air: FleetUav, x: float, y: float, energy_used: float) -> float:
+        way_home = math.hypot(x - air.home[0], y - air.home[1])
+        return margin_left(self.settings.battery_reserve, air.model, air.wh_per_m, energy_used, way_home)
 
-    def _battery_reserve(self) -> None:
-        """The battery reserve on every UAV in flight that it has not sent home yet (and that can be turned):
-        with no more energy left than the way home needs, the UAV turns home and flies at best-range speed."""
-        live = [u for u, air in self.aircraft.items()
-                if air.phase in FLYING and not air.reserve_return and self.uav_turn[u] is not None]
-        if not live or self.settings.battery_reserve is False:
+    def _battery_reserve(self, row: np.ndarray) -> None:
+        """The battery reserve on every UAV in flight that it has not sent home yet (and that can be turned), from
+        a block's last row: with no more energy left than the way home needs, the UAV turns home and flies at
+        best-range speed."""
+        if self.settings.battery_reserve is False:
             return
-        uav = self.uav_state()
-        fired = False
-        for u in live:
-            air, st = self.aircraft[u], uav[u]
-            air.reserve_margin = self._reserve_left(air, st)
+        a, fired = len(ROW_UAV), False
+        for j, (u, air) in enumerate(self.aircraft.items()):
+            if air.phase not in FLYING or air.reserve_return or self.uav_turn[u] is None:
+                continue
+            x, y, used = float(row[a * j]), float(row[a * j + 1]), float(row[a * j + 5])
+            air.reserve_margin = self._reserve_left(air, x, y, used)
             if air.reserve_margin > 0:
                 continue
             if air.phase == OUTBOUND and not air.turned:
@@ -601,8 +601,8 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
             air.reserve_return = fired = True
             air.V_cmd = air.V_best
             self.emit("reserve_return", f"{u}: battery reserve, home at best-range speed", level="warning",
-                      agent=u, x=st["x"], y=st["y"], energy_wh=st["energy_used"],
-                      energy_left_wh=air.E_bat - st["energy_used"], radio=self.links[u].active)
+                      agent=u, x=x, y=y, energy_wh=used, energy_left_wh=air.E_bat - used,
+                      radio=self.links[u].active)
         if fired:
             self.uav_speed.write([air.V_cmd for air in self.aircraft.values()])
 
@@ -694,7 +694,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         M, a, b = len(self.uavs), len(ROW_UAV), len(ROW_USV)
         if agent in self.aircraft:
             j = k - len(self.usvs)
-            x, y, V, ph, soc = row[a * j:a * j + a].tolist()
+            x, y, V, ph, soc = row[a * j:a * j + 5].tolist()
             return Report(k, t, x, y, V, int(round(ph)), soc, 0.0)
         x, y, U, soc = row[a * M + b * k:a * M + b * k + b].tolist()
         if r == last:
