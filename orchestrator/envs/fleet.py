@@ -97,6 +97,7 @@ from .settings import FleetSettings
 UAV_STATE = (*UAV_OUTPUTS, "range_left")  # what a UAV's state holds (range_left: NaN where its FMU lacks it)
 ROW_UAV = ("x", "y", "V", "phase", "soc", "energy_used")  # what a block's rows carry of each UAV, and of each USV:
 ROW_USV = ("x", "y", "U", "soc")
+USED = ROW_UAV.index("energy_used")  # where a UAV's energy used sits among its row's values
 AIRBORNE = (TAKE_OFF, OUTBOUND, INBOUND)
 FLYING = (OUTBOUND, INBOUND)
 USV_OWN, USV_PER_UAV, USV_PER_USV, SUMMARY = 5, 7, 5, 4
@@ -591,7 +592,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         for j, (u, air) in enumerate(self.aircraft.items()):
             if air.phase not in FLYING or air.reserve_return or self.uav_turn[u] is None:
                 continue
-            x, y, used = float(row[a * j]), float(row[a * j + 1]), float(row[a * j + 5])
+            x, y, used = float(row[a * j]), float(row[a * j + 1]), float(row[a * j + USED])
             air.reserve_margin = self._reserve_left(air, x, y, used)
             if air.reserve_margin > 0:
                 continue
@@ -694,7 +695,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         M, a, b = len(self.uavs), len(ROW_UAV), len(ROW_USV)
         if agent in self.aircraft:
             j = k - len(self.usvs)
-            x, y, V, ph, soc = row[a * j:a * j + 5].tolist()
+            x, y, V, ph, soc, _used = row[a * j:a * j + a].tolist()
             return Report(k, t, x, y, V, int(round(ph)), soc, 0.0)
         x, y, U, soc = row[a * M + b * k:a * M + b * k + b].tolist()
         if r == last:
