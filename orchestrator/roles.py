@@ -119,6 +119,7 @@ UAV = [
     _parameter("c1", None, "mission 2: cruise power P = c1 V^3 + c2 / V (in the FMU's units)"),
     _parameter("c2", None, "mission 2: cruise power P = c1 V^3 + c2 / V (in the FMU's units)"),
     _parameter("t_vtol", "s", "planner: take-off time"),
+    _parameter("E_vtol", "Wh", "mission 2: energy of the landing (battery reserve, energy bound)"),
     _parameter("a_max", "m/s2", "planner: acceleration model"),
     _parameter("m", "kg", "planner: acceleration energy"),
     _parameter("eta", "1", "planner: acceleration energy"),

@@ -462,6 +462,7 @@ class _Component:
     decimation: int = 1
     enabled: bool = True
     units: dict[str, str] = field(default_factory=dict)  # the FMU's variable name -> unit (the scenario's `units`)
+    model: dict[str, float | bool] = field(default_factory=dict)  # our parameter -> the missions' value (`model`)
     found: bool = True  # False: its source is missing (a problem already listed), so nothing else is checked
 
 
@@ -488,6 +489,7 @@ def resolve(raw: dict[str, Any], path: Path | None = None) -> Scenario:
     family: dict[str, Distribution] = {}
     given, params = _parameters(spec.parameters, spec.seed, system, system_path, comps, infos, where, problems,
                                 family)
+    _model_values(comps, infos, where, problems, given)
     mission = _mission(spec.mission, spec.seed, where, family)
     connections, dropped = _check_roles(comps, infos, connections, probes, problems)
     problems.raise_any()
@@ -571,7 +573,7 @@ def _components(tables: Mapping[str, ComponentTable], system: System, system_pat
                 comp.found = False
         comp.role = table.role or comp.role
         comp.aliases, comp.decimation, comp.enabled = dict(table.aliases), table.decimation, table.enabled
-        comp.units = dict(table.units)
+        comp.units, comp.model = dict(table.units), dict(table.model)
         if table.sha256 is not None and comp.found:
             # The hash of the bytes describe() read and extracted (what will run), not of a second read.
             try:
@@ -739,6 +741,37 @@ def _to_fmu(info: FmuInfo, comp: _Component, var: str, value: Any) -> Any:
         return value
     f, o = conversion(info, fmu_name, unit, comp.units)  # the role check has refused a wrong quantity
     return value if (f, o) == IDENTITY else (value - o) / f
+
+
+def _model_values(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], where: _Where,
+                  problems: _Problems, given: dict[str, dict[str, Any]]) -> None:
+    """Each component's `model` table into what the missions read of it (`given`): a parameter of its role
+    (roles.contract) that its FMU has no variable for - a partner UAV with a power model of its own has no c1 or
+    c2, one with a fixed take-off no t_vtol - with a value of the parameter's kind, in the role's unit. The FMU gets
+    nothing of it. A parameter the FMU does have is set in [parameters], so that no value can go unseen by it."""
+    for name, info in infos.items():
+        comp = comps[name]
+        for var, value in comp.model.items():
+            key = f"components.{name}.model.{var}"
+            reqs = {r.name: r for r in contract(comp.role)} if comp.role else {}
+            req = reqs.get(var)
+            fmu_name = comp.aliases.get(var, var)
+            if req is None or req.causality != "parameter":
+                names = ", ".join(r.name for r in reqs.values() if r.causality == "parameter")
+                problems.add(_err(where, key, f"a parameter of the {comp.role} role ({names})" if comp.role else
+                                  "a component with a role (eddy, usv_k, uav_k, or `role` in its table)", var,
+                                  show_got=False))
+            elif fmu_name in info.variables:
+                problems.add(_err(where, key, f"a parameter that {info.path.name} has no variable for (it has "
+                                              f"'{fmu_name}': set \"{name}.{var}\" in [parameters])", var,
+                                  show_got=False))
+            elif (req.kind == "boolean") != isinstance(value, bool):
+                problems.add(_err(where, key, "true or false" if req.kind == "boolean" else
+                                  f"a number, in {req.unit or 'the unit of the role'}", value))
+            elif not isinstance(value, bool) and not math.isfinite(value):
+                problems.add(_err(where, key, "a finite number", value))
+            else:
+                given[name][var] = value if isinstance(value, bool) else float(value)
 
 
 _KIND_CHECKS = {"real": _is_number, "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),

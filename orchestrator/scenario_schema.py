@@ -76,6 +76,10 @@ class ComponentTable(_Table):
     aliases: dict[str, str] = Field({}, description="a table of our variable name = the FMU's variable name")
     units: dict[str, UnitName] = Field(
         {}, description="a table of the FMU's variable name = its unit, for variables the FMU declares no unit for")
+    model: dict[str, bool | float] = Field(
+        {}, description="a table of our parameter name = the value the missions take for a parameter of the role "
+                        "that the FMU has no variable for (its power model, take-off, ...), in the role's unit; the "
+                        "FMU gets none of them")
     sha256: Annotated[str, Field(pattern=r"^[0-9a-fA-F]{64}$")] | None = Field(
         None, description="the FMU's SHA-256 as 64 hex digits")
     role: Literal["eddy", "usv", "uav"] | None = Field(None, description='"eddy", "usv" or "uav"')

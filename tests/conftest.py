@@ -32,6 +32,32 @@ def partner_scenario(tmp: Path, partner: Path, *, name: str = "partner", duratio
     return path
 
 
+def inline_table(table: dict[str, object]) -> str:
+    """A TOML inline table of strings or numbers."""
+    return "{ " + ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in table.items()) + " }"
+
+
+def swapped_scenario(tmp: Path, shipped: str, component: str, fmu: Path, *, name: str,
+                     parameters: dict[str, object], aliases: dict[str, str] | None,
+                     units: dict[str, str] | None, model: dict[str, object] | None = None) -> Path:
+    """A shipped scenario (its system, if it names one, by absolute path) with `component` swapped for the FMU
+    file `fmu`, under `aliases`, `units` and `model`, and `parameters` added to its [parameters]."""
+    text = (SCENARIOS / f"{shipped}.toml").read_text(encoding="utf-8")
+    system = next((line for line in text.splitlines() if line.startswith("system = ")), None)
+    if system is not None:  # a fleet's system is generated
+        text = text.replace(system, f"system = {json.dumps(str(SCENARIOS / json.loads(system.split('=', 1)[1])))}")
+    text = text.replace(f'name = "{shipped}"', f'name = "{name}"')
+    text = text.replace("[parameters]\n", "[parameters]\n" + "".join(f'"{k}" = {json.dumps(v)}\n'
+                                                                     for k, v in parameters.items()), 1)
+    table = [f"[components.{component}]", f"source = {json.dumps(str(fmu))}"]
+    table += [f"aliases = {inline_table(aliases)}"] if aliases else []
+    table += [f"units = {inline_table(units)}"] if units else []
+    table += [f"model = {inline_table(model)}"] if model else []
+    path = tmp / f"{name}.toml"
+    path.write_text(text + "\n" + "\n".join(table) + "\n", encoding="utf-8")
+    return path
+
+
 def built_fmu(name: str) -> Path:
     path = (TEST_FMU_DIR / name.removeprefix("testing/") if name.startswith("testing/") else FMU_DIR / name)
     path = path.with_name(path.name + ".fmu")

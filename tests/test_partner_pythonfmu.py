@@ -12,7 +12,7 @@ to be the role's, with a one-line warning.
 """
 from __future__ import annotations
 
-import json
+import functools
 import math
 import subprocess
 import sys
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SCENARIOS
+from conftest import swapped_scenario
 
 import seaair
 from seaair import cli
@@ -132,25 +132,8 @@ SHIPPED_LIMITS = {"usv_1.U0": 1.5, "usv_1.U_min": 0.5, "usv_1.U_max": 2.5, "usv_
 TRACK_TOLERANCE_M = 1e-3
 
 
-def _inline(table: dict[str, object]) -> str:
-    return "{ " + ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in table.items()) + " }"
-
-
-def swapped(tmp: Path, shipped: str, component: str, boat: Path, *, name: str, parameters: dict[str, object],
-            aliases: dict[str, str] | None = ALIASES, units: dict[str, str] | None = UNITS) -> Path:
-    """A shipped scenario (its system by absolute path) with `component` swapped for the boat."""
-    text = (SCENARIOS / f"{shipped}.toml").read_text(encoding="utf-8")
-    system = next(line for line in text.splitlines() if line.startswith("system = "))
-    text = text.replace(system, f"system = {json.dumps(str(SCENARIOS / json.loads(system.split('=', 1)[1])))}")
-    text = text.replace(f'name = "{shipped}"', f'name = "{name}"')
-    text = text.replace("[parameters]\n", "[parameters]\n" + "".join(f'"{k}" = {json.dumps(v)}\n'
-                                                                     for k, v in parameters.items()), 1)
-    table = [f"[components.{component}]", f"source = {json.dumps(str(boat))}"]
-    table += [f"aliases = {_inline(aliases)}"] if aliases else []
-    table += [f"units = {_inline(units)}"] if units else []
-    path = tmp / f"{name}.toml"
-    path.write_text(text + "\n" + "\n".join(table) + "\n", encoding="utf-8")
-    return path
+# a shipped scenario with `component` swapped for the boat (conftest.swapped_scenario)
+swapped = functools.partial(swapped_scenario, aliases=ALIASES, units=UNITS)
 
 
 def with_units(boat: Path, dest: Path, units: dict[str, str]) -> Path:

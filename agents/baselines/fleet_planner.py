@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from seaair.orchestrator.envs.actions import speed_action
+from seaair.orchestrator.envs.base import missing_parameters
 from seaair.orchestrator.envs.comms import Report
 
 from .contour import ContourTracker
@@ -205,16 +206,17 @@ class FleetPlanner:
 
     def reset(self, env: Any) -> None:
         self.env = env
-        p = self.plan = env.plan()
+        with missing_parameters():  # all that the plan needs and a partner FMU lacks, in one error
+            p = self.plan = env.plan()
+            eddy = {n: float(env.start_value(env.eddy, n, "the planner's isotherm model"))
+                    for n in ("a", "b", "theta", "drift_u", "drift_v")}
+            self.courses = {u: self._course(env, u, q) for u, q in p["uavs"].items()}
         self.usvs, self.uavs = list(p["usvs"]), list(p["uavs"])
         self.coordinator = self.uavs[0]
         self.T, self.h = p["control_period"], p["step_size"]
-        eddy = {n: float(env.start_value(env.eddy, n, "the planner's isotherm model"))
-                for n in ("a", "b", "theta", "drift_u", "drift_v")}
         self.model = IsothermModel(tuple(p["eddy_centre"]), (eddy["drift_u"], eddy["drift_v"]), eddy["a"], eddy["b"],
                                    eddy["theta"])
         self.iso = _Isotherms(self.model)
-        self.courses = {u: self._course(env, u, q) for u, q in p["uavs"].items()}
         self.direction = np.array([p["direction"][u] for u in self.usvs], dtype=float)
         self.lo = np.array([p["usv_limits"][u][0] for u in self.usvs])
         self.hi = np.array([p["usv_limits"][u][1] for u in self.usvs])

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from seaair.orchestrator.envs.actions import speed_action
+from seaair.orchestrator.envs.base import missing_parameters
 
 ON_DECK, TAKE_OFF, OUTBOUND, INBOUND = 0, 1, 2, 3  # the UAV's phases (orchestrator.envs.rendezvous)
 TWO_PI = 2.0 * math.pi
@@ -174,17 +175,18 @@ class SchedulePlanner:
 
     def reset(self, env: Any) -> None:
         self.env = env
-        p = self.plan = env.plan()
-        # the eddy's shape and drift as the run sees them (the scenario's values, else the FMU's start values)
-        eddy = {n: float(env.start_value(env.eddy, n, "the planner's isotherm model"))
-                for n in ("a", "b", "theta", "drift_u", "drift_v")}
+        with missing_parameters():  # all that the plan needs and a partner FMU lacks, in one error
+            p = self.plan = env.plan()
+            # the eddy's shape and drift as the run sees them (the scenario's values, else the FMU's start values)
+            eddy = {n: float(env.start_value(env.eddy, n, "the planner's isotherm model"))
+                    for n in ("a", "b", "theta", "drift_u", "drift_v")}
+            self.a_max = float(env.start_value(p["uav"], "a_max", "the planner's acceleration model"))
+            self.m, self.eta = (float(env.start_value(p["uav"], n, "the planner's acceleration energy"))
+                                for n in ("m", "eta"))
         self.model = IsothermModel(tuple(p["eddy_centre"]), (eddy["drift_u"], eddy["drift_v"]), eddy["a"], eddy["b"],
                                    eddy["theta"])
         self.V_min, self.V_max = p["V_limits"]
         self.V_star = float(np.clip((p["c2"] / p["c1"]) ** 0.25, self.V_min, self.V_max))
-        self.a_max = float(env.start_value(p["uav"], "a_max", "the planner's acceleration model"))
-        self.m, self.eta = (float(env.start_value(p["uav"], n, "the planner's acceleration energy"))
-                            for n in ("m", "eta"))
         self.t_launch = p["launch_time"]  # the planned take-off: launch_time, or later when the plan holds it
         self.t_out = p["launch_time"] + p["t_vtol"]  # wing-borne, at V_min
         self.T = p["control_period"]

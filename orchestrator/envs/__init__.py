@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..scenario import Scenario, load_scenario
+from .base import missing_parameters
 from .isotherm import IsothermEnv
 from .settings import mission_family, parse_settings
 
@@ -22,16 +23,17 @@ def make(scenario: str | Scenario, render_mode: str | None = None, **overrides: 
     distribution table among them is drawn per episode, as in a scenario file)."""
     sc = _scenario(scenario)
     settings = parse_settings(sc, overrides)
-    if settings.kind == "isotherm":
-        env = IsothermEnv(sc, settings, render_mode=render_mode)
-    elif settings.kind == "fleet":
-        from .fleet import FleetEnv
+    with missing_parameters():  # a partner FMU lacking several parameters hears of all of them at once
+        if settings.kind == "isotherm":
+            env = IsothermEnv(sc, settings, render_mode=render_mode)
+        elif settings.kind == "fleet":
+            from .fleet import FleetEnv
 
-        env = FleetEnv(sc, settings, render_mode=render_mode)
-    else:
-        from .rendezvous import RendezvousEnv
+            env = FleetEnv(sc, settings, render_mode=render_mode)
+        else:
+            from .rendezvous import RendezvousEnv
 
-        env = RendezvousEnv(sc, settings, render_mode=render_mode)
+            env = RendezvousEnv(sc, settings, render_mode=render_mode)
     env.mission_family = mission_family(sc, overrides)  # a setting given here is not drawn (a table here is)
     return env
 

@@ -22,7 +22,9 @@ rate `r` from successive headings (`usv_state`) and reports the metrics it canno
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
@@ -36,6 +38,49 @@ from ..units import Linear, RoleReader, RoleWriter
 from .geometry import wrap
 from .sensing import CompassFilter, TemperatureBank, TemperatureFilter, add_columns
 from .settings import episode_settings, mission_family, per_agent
+
+# What `start_value` found missing while `missing_parameters` gathers: (component, name) -> (where, what, key).
+_MISSING: ContextVar[dict[tuple[str, str], tuple[str, str, str]] | None] = ContextVar("missing_parameters",
+                                                                                      default=None)
+
+
+def _missing_error(missing: dict[tuple[str, str], tuple[str, str, str]]) -> ScenarioError:
+    (where, what, key), *more = missing.values()
+    (component, name), *_ = missing
+    if not more:
+        return ScenarioError(f"{where}: {what}: the scenario sets none and the FMU has no start value; set {key} in "
+                             f"[parameters], map '{name}' to the FMU's variable in [components.{component}] aliases, "
+                             f"or, where the FMU has no such parameter, state the value the mission is to take in "
+                             f"[components.{component}] model = {{ {name} = ... }}")
+    lines = "\n  ".join(f"{what}: set {key}" for _, what, key in missing.values())
+    return ScenarioError(f"{where}: {len(missing)} parameters that the mission needs have no value (the scenario sets "
+                         f"none and the FMUs have no start value):\n  {lines}\nSet each in [parameters], map it to the "
+                         "FMU's variable in [components.NAME] aliases, or, where the FMU has no such parameter, state "
+                         "the value the mission is to take (in the role's unit) in [components.NAME] model")
+
+
+@contextmanager
+def missing_parameters() -> Iterator[None]:
+    """Gather every parameter that `start_value` finds missing inside (it reads NaN meanwhile) and refuse them
+    all in one ScenarioError at the end, so that a partner FMU lacking several is told of all of them at once.
+    An error raised inside after something was missing is that one's consequence: the list replaces it."""
+    if _MISSING.get() is not None:  # nested: the outer one gathers
+        yield
+        return
+    token = _MISSING.set({})
+    failure: Exception | None = None
+    try:
+        yield
+    except Exception as exc:  # noqa: BLE001 - re-raised below unless a missing parameter caused it
+        failure = exc
+    finally:
+        missing = _MISSING.get() or {}
+        _MISSING.reset(token)
+    if missing:
+        raise _missing_error(missing) from failure
+    if failure is not None:
+        raise failure
+
 
 USV_OUTPUTS = ("x", "y", "psi", "r", "U", "energy_used", "soc")
 PROBE_OUTPUTS = ("T", "T_true", "dTdx", "dTdy")
@@ -147,18 +192,24 @@ class MissionEnv(ParallelEnv, Generic[V]):
     def start_value(self, component: str, name: str, purpose: str) -> Any:
         """A parameter as the run sees it: the scenario's value, else the FMU's start value (through the
         component's aliases). A partner FMU may have neither; then the mission cannot run, and says why."""
-        drawn = self._drawn.get(f"{component}.{name}")
-        value = drawn if drawn is not None else self.scenario.parameter(component, name)
+        value = self.optional_value(component, name)
         if value is None:
             spec = self.scenario.component(component)
             fmu_name = spec.aliases.get(name, name)
             alias = f" (alias of '{name}')" if fmu_name != name else ""
-            raise ScenarioError(
-                f"{self.where}: component {component} ({spec.path.name}): no value for parameter '{fmu_name}'"
-                f"{alias}, which the mission needs ({purpose}): the scenario sets none and the FMU has no start "
-                f"value; set \"{component}.{name}\" in [parameters], or map '{name}' to the FMU's variable in "
-                f"[components.{component}] aliases")
+            found = (self.where, f"component {component} ({spec.path.name}): no value for parameter '{fmu_name}'"
+                                 f"{alias}, which the mission needs ({purpose})", f'"{component}.{name}"')
+            gathering = _MISSING.get()
+            if gathering is None:
+                raise _missing_error({(component, name): found})
+            gathering.setdefault((component, name), found)
+            return math.nan
         return value
+
+    def optional_value(self, component: str, name: str) -> Any:
+        """A parameter that the mission can do without, as `start_value` reads it: None where there is none."""
+        drawn = self._drawn.get(f"{component}.{name}")
+        return drawn if drawn is not None else self.scenario.parameter(component, name)
 
     def _fmu_name(self, component: str, name: str) -> str:
         return self.scenario.component(component).aliases.get(name, name)

@@ -208,7 +208,7 @@ class FleetEnv(MissionEnv[RendezvousUsv]):
         for (u, air), t_launch in zip(self.aircraft.items(), times):
             read_uav_model(air, par, u)
             air.launch_time = float(t_launch)
-            a_max, mass, eta, E_vtol, t_vtol = energy_model(par, u)
+            a_max, mass, eta, E_vtol, t_vtol = energy_model(self, u, self.settings.battery_reserve)
             air.model = Aircraft(*air.V_limits, a_max, mass, eta, *air.cruise_power, E_vtol, air.E_bat)
             air.reserve_rate = drain_rate(air.model, self.settings.battery_reserve, air.wh_per_m, t_vtol,
                                           self.scenario.step_size)

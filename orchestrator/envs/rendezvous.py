@@ -192,7 +192,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         """The UAV's speed range, course, battery and cruise power, as the parameters (this episode's) give them."""
         read_uav_model(self, self.start_value, self.uav)
         c1, c2 = self.cruise_power
-        a_max, mass, eta, E_vtol, self.t_vtol = energy_model(self.start_value, self.uav)
+        a_max, mass, eta, E_vtol, self.t_vtol = energy_model(self, self.uav, self.settings.battery_reserve)
         self.aircraft_model = Aircraft(*self.V_limits, a_max, mass, eta, c1, c2, E_vtol, self.E_bat)
         self._reserve_rate = drain_rate(self.aircraft_model, self.settings.battery_reserve, self.wh_per_m,
                                         self.t_vtol, self.scenario.step_size)

@@ -9,28 +9,27 @@ lives here: the UAV's energy model as its parameters give it, the margin left, a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
-from ..scenario import ScenarioError
 from .bounds import Aircraft
 
 
-def energy_model(par: Callable[[str, str, str], Any], uav: str) -> tuple[float, float, float, float, float]:
-    """a_max, m, eta, E_vtol and t_vtol of a UAV (`par`: MissionEnv.start_value). A partner UAV that lacks one gets
-    the values that keep the reserve and the bounds safe: no acceleration limit (any energy a metre may go to
-    accelerating), no landing energy counted, wing-borne at once (the vertical power is then E_vtol a step)."""
-    try:
-        accel = tuple(float(par(uav, n, "")) for n in ("a_max", "m", "eta"))
-    except ScenarioError:
-        accel = (math.inf, 1.0, 1.0)
-    values = []
-    for name in ("E_vtol", "t_vtol"):
-        try:
-            values.append(float(par(uav, name, "")))
-        except ScenarioError:
-            values.append(0.0)
-    return (*accel, *values)
+def energy_model(env: Any, uav: str, margin: float | bool) -> tuple[float, float, float, float, float]:
+    """a_max, m, eta, E_vtol and t_vtol of a UAV, as `env` (a MissionEnv) reads parameters. A partner UAV that lacks
+    one of the acceleration model or t_vtol gets the values that keep the reserve and the bounds safe: no
+    acceleration limit (any energy a metre may go to accelerating), wing-borne at once (the vertical power is then
+    E_vtol a step). The landing energy has no safe default for the reserve (none counted, a reserve that fires on
+    time lands with too little), so with the reserve on (`margin`) E_vtol is required; without, the bounds count
+    none."""
+    a_max, m, eta = (env.optional_value(uav, n) for n in ("a_max", "m", "eta"))
+    accel = (math.inf, 1.0, 1.0) if None in (a_max, m, eta) else (float(a_max), float(m), float(eta))
+    if margin is not False:
+        E_vtol = env.start_value(uav, "E_vtol", "the battery reserve's landing energy: 0 for a UAV that lands "
+                                                "without a vertical manoeuvre; or mission.battery_reserve = false")
+    else:
+        E_vtol = env.optional_value(uav, "E_vtol")
+    t_vtol = env.optional_value(uav, "t_vtol")
+    return (*accel, 0.0 if E_vtol is None else float(E_vtol), 0.0 if t_vtol is None else float(t_vtol))
 
 
 def margin_left(margin: float | bool, aircraft: Aircraft, wh_per_m: float, energy_used: float,
