@@ -232,6 +232,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     if assumed:
         print(f"\nwarning: {assumed} (the role's units); declare other units with --unit FMU_NAME=UNIT "
               "(in a scenario: [components.NAME] units = {...})", file=sys.stderr)
+    absent = [r.requirement.name for r in report.rows
+              if r.requirement.causality == "parameter" and r.status == "optional, absent"]
+    if absent:
+        print(f"\nParameters it has no variable for ({', '.join(absent)}): a mission that reads one takes it from "
+              "the scenario, [components.NAME] model = { NAME = VALUE } in the role's unit, and refuses the run "
+              "without it.")
     if report.ok:
         print(f"\nOK: {info.path.name} can play '{args.role}'.")
         return 0

@@ -23,6 +23,7 @@ import pytest
 from conftest import swapped_scenario
 
 import seaair
+from seaair import cli
 from seaair.agents.evaluate import run_episode
 from seaair.agents.policy import load_policy
 from seaair.orchestrator.envs import make
@@ -182,6 +183,16 @@ def test_the_plane_is_another_exporters_fmu_that_tells_nothing_of_its_power_or_t
     assert all(v.unit is None for v in info.variables.values()) and not info.can_get_set_state
     assert set(ALIASES.values()) <= set(info.variables)
     assert {*MISSION, *PLAN, "range_left"}.isdisjoint(info.variables)
+
+
+def test_check_plays_the_plane_as_a_uav_and_says_where_the_parameters_it_lacks_go(plane, capsys):
+    argv = ["check", str(plane), "--role", "uav", *(f"--alias={k}={v}" for k, v in ALIASES.items()),
+            *(f"--unit={k}={v}" for k, v in UNITS.items())]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "OK: PartnerPlane.fmu can play 'uav'." in out
+    assert ("Parameters it has no variable for (return_home, return_x, return_y, c1, c2, t_vtol, E_vtol, a_max, m, "
+            "eta): a mission that reads one takes it from the scenario, [components.NAME] model") in out
 
 
 def test_a_plane_that_tells_nothing_is_refused_before_the_run_with_everything_it_lacks(tmp_path, plane):
