@@ -32,11 +32,25 @@ class Requirement:
     unit: str | None = None  # a name of orchestrator.units.UNITS: what the mission reads and writes it in
     required: bool = True
     purpose: str = ""
+    lo: float | None = None  # a parameter's physical range, for values no FMU checks (a component's `model`)
+    hi: float | None = None
+    lo_open: bool = False    # lo itself is out (a divisor)
+
+    def out_of_range(self, value: float) -> str | None:
+        """What a value of this parameter must be, where `value` is not that; None where it is."""
+        low = self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo)
+        if low or (self.hi is not None and value > self.hi):
+            parts = ([f"{'>' if self.lo_open else '>='} {self.lo:g}"] if self.lo is not None else []) + (
+                [f"<= {self.hi:g}"] if self.hi is not None else [])
+            return "a value " + " and ".join(parts)
+        return None
 
 
-def _parameter(name: str, unit: str | None, purpose: str) -> Requirement:
+def _parameter(name: str, unit: str | None, purpose: str, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False) -> Requirement:
     # every parameter is optional for the role (see the module docstring); only reals, which have units
-    return Requirement(name, "parameter", "real", unit, required=False, purpose=purpose)
+    return Requirement(name, "parameter", "real", unit, required=False, purpose=purpose, lo=lo, hi=hi,
+                       lo_open=lo_open)
 
 
 def _probe_requirements(n: int) -> list[Requirement]:
@@ -61,8 +75,8 @@ EDDY = [
     Requirement("centre_y", "output", unit="m", required=False, purpose="moving centre (else where it starts)"),
     _parameter("x0", "m", "centre at the start: without centre outputs, and the planner"),
     _parameter("y0", "m", "centre at the start: without centre outputs, and the planner"),
-    _parameter("a", "m", "planner: isotherm model"),
-    _parameter("b", "m", "planner: isotherm model"),
+    _parameter("a", "m", "planner: isotherm model", lo=0.0, lo_open=True),
+    _parameter("b", "m", "planner: isotherm model", lo=0.0, lo_open=True),
     _parameter("theta", "rad", "planner: isotherm model"),
     _parameter("drift_u", "m/s", "planner: isotherm model"),
     _parameter("drift_v", "m/s", "planner: isotherm model"),
@@ -86,10 +100,10 @@ USV = [
     _parameter("x0", "m", "start position (scenarios set it; start_jitter_m moves it)"),
     _parameter("y0", "m", "start position (scenarios set it; start_jitter_m moves it)"),
     _parameter("psi0", "rad", "start heading (scenarios set it)"),
-    _parameter("U0", "m/s", "missions: first speed command"),
-    _parameter("r_max", "rad/s", "missions: scale of the observed yaw rate"),
-    _parameter("U_min", "m/s", "mission 2: range of the speed action"),
-    _parameter("U_max", "m/s", "mission 2: range of the speed action"),
+    _parameter("U0", "m/s", "missions: first speed command", lo=0.0),
+    _parameter("r_max", "rad/s", "missions: scale of the observed yaw rate", lo=0.0, lo_open=True),
+    _parameter("U_min", "m/s", "mission 2: range of the speed action", lo=0.0, lo_open=True),
+    _parameter("U_max", "m/s", "mission 2: range of the speed action", lo=0.0, lo_open=True),
 ]
 
 UAV = [
@@ -107,22 +121,24 @@ UAV = [
     _parameter("x0", "m", "mission 2: the course's origin"),
     _parameter("y0", "m", "mission 2: the course's origin"),
     _parameter("heading", "rad", "mission 2: the course"),
-    _parameter("range_out", "m", "mission 2: how far it flies out"),
-    _parameter("V_min", "m/s", "mission 2: range of the speed action"),
-    _parameter("V_max", "m/s", "mission 2: range of the speed action"),
-    _parameter("E_bat", "Wh", "mission 2: scale of the energy reward"),
+    _parameter("range_out", "m", "mission 2: how far it flies out", lo=0.0, lo_open=True),
+    _parameter("V_min", "m/s", "mission 2: range of the speed action", lo=0.0, lo_open=True),
+    _parameter("V_max", "m/s", "mission 2: range of the speed action", lo=0.0, lo_open=True),
+    _parameter("E_bat", "Wh", "mission 2: scale of the energy reward", lo=0.0, lo_open=True),
     # boolean: no unit (not a _parameter); listed because mission 2 reads it, so aliases may name it
     Requirement("return_home", "parameter", "boolean", required=False,
                 purpose="mission 2: lands where it took off (else at return_x, return_y)"),
     _parameter("return_x", "m", "mission 2: where it lands (return_home false)"),
     _parameter("return_y", "m", "mission 2: where it lands (return_home false)"),
-    _parameter("c1", None, "mission 2: cruise power P = c1 V^3 + c2 / V (in the FMU's units)"),
-    _parameter("c2", None, "mission 2: cruise power P = c1 V^3 + c2 / V (in the FMU's units)"),
-    _parameter("t_vtol", "s", "planner: take-off time"),
-    _parameter("E_vtol", "Wh", "mission 2: energy of the landing (battery reserve, energy bound)"),
-    _parameter("a_max", "m/s2", "planner: acceleration model"),
-    _parameter("m", "kg", "planner: acceleration energy"),
-    _parameter("eta", "1", "planner: acceleration energy"),
+    _parameter("c1", None, "mission 2: cruise power P = c1 V^3 + c2 / V (W with V in m/s)", lo=0.0,
+               lo_open=True),
+    _parameter("c2", None, "mission 2: cruise power P = c1 V^3 + c2 / V (W with V in m/s)", lo=0.0,
+               lo_open=True),
+    _parameter("t_vtol", "s", "planner: take-off time", lo=0.0),
+    _parameter("E_vtol", "Wh", "mission 2: energy of the landing (battery reserve, energy bound)", lo=0.0),
+    _parameter("a_max", "m/s2", "planner: acceleration model", lo=0.0, lo_open=True),
+    _parameter("m", "kg", "planner: acceleration energy", lo=0.0),
+    _parameter("eta", "1", "planner: acceleration energy", lo=0.0, hi=1.0, lo_open=True),
 ]
 
 ROLES = ("eddy", "usv", "uav")

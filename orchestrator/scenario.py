@@ -747,8 +747,9 @@ def _model_values(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
                   problems: _Problems, given: dict[str, dict[str, Any]]) -> None:
     """Each component's `model` table into what the missions read of it (`given`): a parameter of its role
     (roles.contract) that its FMU has no variable for - a partner UAV with a power model of its own has no c1 or
-    c2, one with a fixed take-off no t_vtol - with a value of the parameter's kind, in the role's unit. The FMU gets
-    nothing of it. A parameter the FMU does have is set in [parameters], so that no value can go unseen by it."""
+    c2, one with a fixed take-off no t_vtol - with a value of the parameter's kind and range, in the role's unit.
+    The FMU gets nothing of it. A parameter the FMU does have is set in [parameters], so that no value can go
+    unseen by it."""
     for name, info in infos.items():
         comp = comps[name]
         for var, value in comp.model.items():
@@ -770,6 +771,9 @@ def _model_values(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
                                   f"a number, in {req.unit or 'the unit of the role'}", value))
             elif not isinstance(value, bool) and not math.isfinite(value):
                 problems.add(_err(where, key, "a finite number", value))
+            elif not isinstance(value, bool) and req.out_of_range(value):
+                problems.add(_err(where, key, f"{req.out_of_range(value)} (the {comp.role}'s {var}: no FMU checks "
+                                              "it)", value))
             else:
                 given[name][var] = value if isinstance(value, bool) else float(value)
 

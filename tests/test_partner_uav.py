@@ -229,6 +229,8 @@ def test_what_the_scenario_states_of_the_plane_the_missions_read_and_the_fmu_nev
     ({"c1": "fast"}, r"key 'components.uav_0.model': expected a table of our parameter name = the value"),
     ({"E_vtol": True}, r"key 'components.uav_0.model.E_vtol': expected a number, in Wh, got True"),
     ({"return_home": 1.0}, r"key 'components.uav_0.model.return_home': expected true or false, got 1.0"),
+    ({"c1": 0.0}, r"key 'components.uav_0.model.c1': expected a value > 0 \(the uav's c1: no FMU checks it\), got 0"),
+    ({"eta": 1.5}, r"key 'components.uav_0.model.eta': expected a value > 0 and <= 1"),
     ({"c3": 1.0}, r"key 'components.uav_0.model.c3': expected a parameter of the uav role \(x0, y0, heading"),
     ({"range_left": 1.0}, r"key 'components.uav_0.model.range_left': expected a parameter of the uav role"),
     # one the FMU has goes to the FMU: [parameters], where the FMU gets it (the plane's V_min is spd_min)
