@@ -13,6 +13,7 @@ from typing import Any
 import pytest
 from conftest import ROOT, SCENARIOS
 
+import seaair
 from seaair import cli
 from seaair.batch import expand
 from seaair.orchestrator.scenario import MAX_EXTENDS, ScenarioError, load_scenario, parse_swaps
@@ -280,6 +281,12 @@ def test_the_readmes_partner_swap_loads_and_check_shows_the_same_mapping(tmp_pat
     usv = s.component("usv_1")
     assert usv.aliases == PARTNER and usv.parameters["x0"] == pytest.approx(20.0)
     assert s.dropped == ["eddy.probe[2].u -> usv_1.u_c", "eddy.probe[2].v -> usv_1.v_c"]
+    # what its model table states, the missions read, and the FMU never gets; with it, the planner reads all three
+    assert {k: usv.given[k] for k in ("U0", "U_min", "U_max", "r_max")} == {"U0": 1.5, "U_min": 0.5, "U_max": 2.5,
+                                                                           "r_max": 0.1745}
+    assert {"U0", "U_min", "U_max", "r_max"}.isdisjoint(usv.parameters)
+    result = seaair.run(tmp_path / "partner-rendezvous.toml", policy="planner")
+    assert (result.status, result.metrics["usvs_read"]) == ("ok", 3), result.error
     aliases = [f"--alias={k}={v}" for k, v in PARTNER.items()]
     assert cli.main(["check", str(partner_usv_fmu), "--role", "usv", *aliases]) == 0
     table = capsys.readouterr().out
