@@ -182,8 +182,12 @@ def test_a_partner_usv_without_the_mission_parameters_is_refused_by_name(tmp_pat
              "[mission]", "sample_rate = 2.0"]
     file = tmp_path / "partner.toml"
     file.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    with pytest.raises(ScenarioError, match=r"component usv_0 \(PartnerUSV.fmu\): no value for parameter 'r_max'"):
+    with pytest.raises(ScenarioError) as err:
         make(load_scenario(file))
+    msg = str(err.value)  # all it lacks, in one refusal
+    assert msg.startswith(f"{file}: 2 parameters that the mission needs have no value")
+    for name in ("r_max", "U0"):
+        assert f"component usv_0 (PartnerUSV.fmu): no value for parameter '{name}'" in msg
 
 
 def test_a_uav_without_its_battery_capacity_is_refused_by_name(monkeypatch):
