@@ -752,13 +752,13 @@ def _model_values(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
     unseen by it."""
     for name, info in infos.items():
         comp = comps[name]
+        reqs = {r.name: r for r in contract(comp.role) if r.causality == "parameter"} if comp.role else {}
         for var, value in comp.model.items():
             key = f"components.{name}.model.{var}"
-            reqs = {r.name: r for r in contract(comp.role)} if comp.role else {}
             req = reqs.get(var)
             fmu_name = comp.aliases.get(var, var)
-            if req is None or req.causality != "parameter":
-                names = ", ".join(r.name for r in reqs.values() if r.causality == "parameter")
+            if req is None:
+                names = ", ".join(reqs)
                 problems.add(_err(where, key, f"a parameter of the {comp.role} role ({names})" if comp.role else
                                   "a component with a role (eddy, usv_k, uav_k, or `role` in its table)", var,
                                   show_got=False))

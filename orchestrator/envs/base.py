@@ -54,9 +54,9 @@ def _missing_error(missing: dict[tuple[str, str], tuple[str, str, str]]) -> Scen
                              f"[components.{component}] model = {{ {name} = ... }}")
     lines = ";\n  ".join(f"{what}: set {key}" for _, what, key in missing.values())
     return ScenarioError(f"{where}: {len(missing)} parameters that the mission needs have no value (the scenario sets "
-                         f"none and the FMUs have no start value):\n  {lines}.\nSet each in [parameters], map it to the "
-                         "FMU's variable in [components.NAME] aliases, or, where the FMU has no such parameter, state "
-                         "the value the mission is to take (in the role's unit) in [components.NAME] model")
+                         f"none and the FMUs have no start value):\n  {lines}.\nSet each in [parameters], map it to "
+                         "the FMU's variable in [components.NAME] aliases, or, where the FMU has no such parameter, "
+                         "state the value the mission is to take (in the role's unit) in [components.NAME] model")
 
 
 @contextmanager
