@@ -418,8 +418,8 @@ def parse_swaps(swaps: list[str] | None = None, aliases: list[str] | None = None
 
 def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Path | None = None) -> dict[str, Any]:
     """NAME=VALUE overrides: a top-level key (seed, duration, ...), `mission.KEY` / `trace.KEY`, a component
-    table's key `components.COMPONENT.KEY` (source, enabled, ...; `aliases.OUR_NAME` and `units.FMU_NAME`
-    one entry each), or a parameter `component.variable`."""
+    table's key `components.COMPONENT.KEY` (source, enabled, ...; `aliases.OUR_NAME`, `units.FMU_NAME` and
+    `model.OUR_NAME` one entry each), or a parameter `component.variable`."""
     raw = copy.deepcopy(raw)
     # `extends` relates files; from the command line it would be relative to nothing
     settable = [k for k in ScenarioFile.model_fields if k not in TABLES and k != "extends"]
@@ -437,7 +437,7 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], path: Pat
                 raise ScenarioError(f"{_where(path)}: override {name!r}: expected components.COMPONENT.KEY, e.g. "
                                     "components.usv_1.source")
             table, (sub, _, var) = _table(_table(raw, "components"), component), key.partition(".")
-            if sub in ("aliases", "units") and var:  # one entry of the table, the others kept
+            if sub in ("aliases", "units", "model") and var:  # one entry of the table, the others kept
                 _table(table, sub)[var] = value
             else:
                 table[key] = value  # a key the table lacks is refused by the schema, as in a file

@@ -287,6 +287,9 @@ def test_the_readmes_partner_swap_loads_and_check_shows_the_same_mapping(tmp_pat
     assert {"U0", "U_min", "U_max", "r_max"}.isdisjoint(usv.parameters)
     result = seaair.run(tmp_path / "partner-rendezvous.toml", policy="planner")
     assert (result.status, result.metrics["usvs_read"]) == ("ok", 3), result.error
+    # one entry of it from the command line, the others kept
+    changed = load_scenario(tmp_path / "partner-rendezvous.toml", {"components.usv_1.model.U0": 2})
+    assert changed.component("usv_1").given["U0"] == 2.0 and changed.component("usv_1").given["U_max"] == 2.5
     aliases = [f"--alias={k}={v}" for k, v in PARTNER.items()]
     assert cli.main(["check", str(partner_usv_fmu), "--role", "usv", *aliases]) == 0
     table = capsys.readouterr().out
