@@ -792,7 +792,12 @@ def _checked_parameter(info: FmuInfo, fmu_name: str, var: str, value: Any, key: 
         # a role's parameter by our name, of a partner FMU that names it otherwise: say how to map it
         component = key.removeprefix("parameters.").partition(".")[0]
         ours = role is not None and var == fmu_name and var in {r.name for r in contract(role)}
-        hint = f"; map '{var}' to the FMU's name in [components.{component}] aliases" if ours else ""
+        if ours:
+            hint = f"; map '{var}' to the FMU's name in [components.{component}] aliases"
+        else:  # a typo, or a mission setting (the UAV's launch time) written as a variable
+            settable = [n for n, v in info.variables.items() if v.causality in ("parameter", "input")]
+            hint = (f"{_close(var, settable)}; [parameters] sets FMU variables (`seaair check {info.path.name}` "
+                    "lists them), [mission] the mission's settings")
         raise _err(where, key, f"a variable of {info.path.name}{hint}", var, show_got=False)
     if fmu_var.causality not in ("parameter", "input"):
         raise _err(where, key, f"a parameter or input (it is an {fmu_var.causality})", var, show_got=False)

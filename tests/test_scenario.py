@@ -168,6 +168,12 @@ def test_unknown_variable_in_parameters(tmp_path):
             "key 'parameters.usv_0.speed'", "expected a variable of USV.fmu")
 
 
+def test_a_misspelt_variable_is_answered_with_the_closest_settable_name(tmp_path):
+    refused(scenario_file(tmp_path, '[parameters]\n"usv_0.U_mx" = 1.0\n'),
+            "key 'parameters.usv_0.U_mx'", "expected a variable of USV.fmu (did you mean 'U_max'?)",
+            "`seaair check USV.fmu` lists them")
+
+
 def test_an_output_is_not_a_parameter(tmp_path):
     refused(scenario_file(tmp_path, '[parameters]\n"usv_0.soc" = 1.0\n'),
             "key 'parameters.usv_0.soc'", "expected a parameter or input (it is an output)")
