@@ -86,32 +86,31 @@ def record(scenario: str, seed: int) -> list[dict[str, Any]]:
     env.close()
     return [{"first": first[u], "decisions": recorders[u].decisions, "estimates": recorders[u].estimates,
              "truth": truth[u], "dt": dt,
-             "filter_tau": settings.filter_tau, "T_scale": settings.T_scale,
+             "filter_tau": settings.filter_tau, "ekf_q_omega": settings.ekf_q_omega, "T_scale": settings.T_scale,
              "horizon": 10.0 * settings.control_period} for u in truth]
+
+
+def replay(usv: dict[str, Any], f: Any) -> list[Any]:
+    """Filter `f`, started from the USV's first reading, over its recorded decisions: each decision's summary."""
+    f.reset(usv["first"])
+    out = []
+    for zs, headings in usv["decisions"]:
+        f.add_many(zs, headings)
+        out.append(f.summary())
+    return out
 
 
 def replays_exactly(usv: dict[str, Any]) -> bool:
     """The recording is the whole input: the env's own filter, replayed over it, gives its estimates bit for bit."""
-    f = TemperatureFilter(usv["filter_tau"], usv["dt"])
-    f.reset(usv["first"])
-    replayed = []
-    for zs, headings in usv["decisions"]:
-        f.add_many(zs, headings)
-        replayed.append(f.summary().filtered)
-    return replayed == usv["estimates"]
+    replayed = replay(usv, TemperatureFilter(usv["filter_tau"], usv["dt"]))
+    return [s.filtered for s in replayed] == usv["estimates"]
 
 
-def errors(usv: dict[str, Any], make_filter) -> list[float]:
-    """A fresh filter over one USV's recorded samples: its cross-track error [m] at each scored decision."""
-    f = make_filter(usv)
-    f.reset(usv["first"])
-    out = []
-    for k, ((zs, headings), (T_true, grad)) in enumerate(zip(usv["decisions"], usv["truth"], strict=True)):
-        f.add_many(zs, headings)
-        s = f.summary()
-        if k >= SKIP and grad > 0:
-            out.append((s.filtered - T_true) / grad)
-    return out
+def errors(usv: dict[str, Any], f: Any) -> list[float]:
+    """Filter `f` over one USV's recording: its cross-track error [m] at each scored decision."""
+    return [(s.filtered - T_true) / grad
+            for k, (s, (T_true, grad)) in enumerate(zip(replay(usv, f), usv["truth"], strict=True))
+            if k >= SKIP and grad > 0]
 
 
 def rms(xs: list[float]) -> float:
@@ -125,8 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     filters = {f"alpha-beta tau {tau:g} s": (lambda u, tau=tau: TemperatureFilter(tau, u["dt"]))
                for tau in ALPHA_BETA_TAU}
-    filters |= {f"compass ekf_q {q:g}": (lambda u, q=q: CompassFilter(u["dt"], u["T_scale"], u["horizon"], q, 0.03))
-                for q in EKF_Q}
+    filters |= {f"compass ekf_q {q:g}": (lambda u, q=q: CompassFilter(u["dt"], u["T_scale"], u["horizon"], q,
+                                                                      u["ekf_q_omega"])) for q in EKF_Q}
     started = time.perf_counter()
     seeds = list(range(HELDOUT_SEED_MIN, HELDOUT_SEED_MIN + args.episodes))
     results: dict[str, Any] = {}
@@ -134,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         episodes = [record(scenario, seed) for seed in seeds]
         rows = {}
         for name, make_filter in filters.items():
-            per_episode = [[e for usv in ep for e in errors(usv, make_filter)] for ep in episodes]
+            per_episode = [[e for usv in ep for e in errors(usv, make_filter(usv))] for ep in episodes]
             each = [rms(e) for e in per_episode]
             rows[name] = {"rms_m": rms([e for ep in per_episode for e in ep]), "episode_rms_median_m":
                           statistics.median(each), "episode_rms_min_m": min(each), "episode_rms_max_m": max(each)}
