@@ -191,8 +191,13 @@ class Row:
         return self.unit_source == "none" and self.requirement.unit not in (None, "1")
 
     @property
+    def absent(self) -> bool:
+        """An optional requirement the FMU has no variable for."""
+        return self.status == "optional, absent"
+
+    @property
     def ok(self) -> bool:
-        return self.status in ("ok", "optional, absent")
+        return self.status == "ok" or self.absent
 
 
 @dataclass(frozen=True)

@@ -771,9 +771,8 @@ def _model_values(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo],
                                   f"a number, in {req.unit or 'the unit of the role'}", value))
             elif not isinstance(value, bool) and not math.isfinite(value):
                 problems.add(_err(where, key, "a finite number", value))
-            elif not isinstance(value, bool) and req.out_of_range(value):
-                problems.add(_err(where, key, f"{req.out_of_range(value)} (the {comp.role}'s {var}: no FMU checks "
-                                              "it)", value))
+            elif not isinstance(value, bool) and (expected := req.out_of_range(value)):
+                problems.add(_err(where, key, f"{expected} (the {comp.role}'s {var}: no FMU checks it)", value))
             else:
                 given[name][var] = value if isinstance(value, bool) else float(value)
 

@@ -232,8 +232,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     if assumed:
         print(f"\nwarning: {assumed} (the role's units); declare other units with --unit FMU_NAME=UNIT "
               "(in a scenario: [components.NAME] units = {...})", file=sys.stderr)
-    absent = [r.requirement.name for r in report.rows
-              if r.requirement.causality == "parameter" and r.status == "optional, absent"]
+    absent = [r.requirement.name for r in report.rows if r.requirement.causality == "parameter" and r.absent]
     if absent:
         print(f"\nParameters it has no variable for ({', '.join(absent)}): a mission that reads one takes it from "
               "the scenario, [components.NAME] model = { NAME = VALUE } in the role's unit, and refuses the run "
