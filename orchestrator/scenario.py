@@ -653,7 +653,7 @@ def _check_roles(comps: Mapping[str, _Component], infos: Mapping[str, FmuInfo], 
         if assumed and report.ok:  # one line per component; the same scenario loaded again says it once
             problems.assumed.append(f"{name} ({info.path.name}) as {role}: {assumed} (the role's units); if they "
                                     f"are not, declare them in [components.{name}] units")
-        absent = {r.requirement.name for r in report.rows if r.status == "optional, absent"}
+        absent = {r.requirement.name for r in report.rows if r.absent}
         keep = []
         for c in connections:
             end = c.start_connector if c.start_element == name else c.end_connector if c.end_element == name else None
