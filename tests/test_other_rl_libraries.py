@@ -20,6 +20,12 @@ from seaair.orchestrator.envs import make, make_gym
 from seaair.orchestrator.scenario import load_scenario
 
 
+@pytest.fixture(autouse=True)
+def sb3_logs_in_the_tests_folder(tmp_path, monkeypatch):
+    """SB3's logger makes a folder for every model, in the system's temp folder unless told otherwise."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3"))
+
+
 def gym_env(name: str = "isotherm-paper", duration: float = 40.0):
     return make_gym(load_scenario(name, {"duration": duration}))
 
