@@ -82,6 +82,13 @@ def read_config(folder: Path) -> dict[str, Any]:
     return config
 
 
+def trained_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """The mission settings a policy was trained with: its preset's, and `seaair train --set mission.KEY=VALUE`
+    (which newer configs hold in both, older ones only in `sets`)."""
+    sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
+    return {**sets, **config["hyperparameters"].get("env", {})}
+
+
 def load_tensors(path: Path, what: str) -> Any:
     """torch.load(weights_only=True) of a file of ours; one that needs more (pickled code, a foreign file) is
     refused naming the file, never with advice to load it unsafely."""

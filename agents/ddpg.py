@@ -349,6 +349,7 @@ class DDPGPolicy:
     def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any],
                  base: str = "none", residual_scale: float = 0.1, residual_gate: float | None = None):
         self.actor, self.norm, self.name, self.env_overrides = actor, norm, name, env_overrides
+        self.obs_dim = actor.net[0].in_features
         self.base, self.residual_scale, self.residual_gate = base, residual_scale, residual_gate
         self.residual: ResidualActions | None = None if base != "none" else ResidualActions("none", 0.0, [])
         self.actor.eval()
@@ -382,6 +383,10 @@ class DDPGPolicy:
         for a, o in observations.items():
             i = res.agents.index(a) if res.controller is not None else 0
             x = torch.as_tensor(res.augment(np.asarray(o, dtype=np.float32), base, i))
+            if x.shape[-1] != self.obs_dim:  # e.g. mission 2's headings sensed with another estimator
+                raise ValueError(f"policy {self.name!r} observes {self.obs_dim} values per USV, {a} gives "
+                                 f"{x.shape[-1]}: run it with the mission settings it was trained with "
+                                 f"({', '.join(f'{k}={v!r}' for k, v in sorted(self.env_overrides.items()))})")
             if self.norm is not None:
                 x = self.norm(x)
             out[a] = res.combine(self.actor(x).numpy()[None, :], base[i:i + 1], res.weights[i:i + 1])[0]

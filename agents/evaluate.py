@@ -109,6 +109,11 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             out["uav_energy_ratio_mean"] = _agg([r.get("uav_energy_ratio") for r in runs])
             out["uav_battery_empty_rate"] = float(np.mean([bool(r.get("uav_battery_empty")) for r in runs]))
             out["uav_reserve_return_rate"] = float(np.mean([bool(r.get("uav_reserve_return")) for r in runs]))
+        if "usv_cross_track_mean_m" in runs[0]:  # the USVs' tracking while the mission needed them
+            means = [r.get("usv_cross_track_mean_m") for r in runs]
+            out["usv_cross_track_mean_m"] = _agg(means)
+            out["usv_cross_track_mean_worst_m"] = _agg(means, "max")
+            out["usv_cross_track_max_m"] = _agg([r.get("usv_cross_track_max_m") for r in runs], "max")
         if "fraction_read" in runs[0]:  # the fleet mission (orchestrator.envs.fleet)
             out["fraction_read_mean"] = _agg([r["fraction_read"] for r in runs])
             out["fraction_read_min"] = -_agg([-r["fraction_read"] for r in runs], "max")

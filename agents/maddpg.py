@@ -30,9 +30,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .baselines.contour import ContourTracker
-from .checkpoint import CheckpointError, load_policy_files, policy_folder
-from .ddpg import DDPGPolicy
+from .checkpoint import CheckpointError
+from .heading import heading_controller
 from .networks import soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer
@@ -380,20 +379,6 @@ class MADDPGLearner(LearnerState):
 
 def make_shield(config: MADDPGConfig, residual: ResidualActions, agents: list[str], uav: str) -> ReadShield | None:
     return ReadShield(residual.controller, agents, uav) if config.read_shield else None
-
-
-def heading_controller(spec: str) -> Any:
-    """The USVs' mission-1 heading controller: the contour tracker or a trained DDPG policy."""
-    if spec == "contour":
-        return ContourTracker()
-    folder = policy_folder(spec)
-    if folder is None:
-        raise ValueError(f"heading controller {spec!r}: use contour or a trained DDPG policy folder or name")
-    state, config = load_policy_files(folder)
-    if config["algo"] != "ddpg":
-        raise CheckpointError(f"heading controller {spec!r}: a {config['algo']} policy; expected a mission-1 "
-                              f"DDPG policy or contour")
-    return DDPGPolicy.from_checkpoint(state, config, folder)
 
 
 # ---- the acting policy: sub-policy k's actors, each USV's heading from its mission-1 controller ----

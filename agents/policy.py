@@ -9,6 +9,9 @@ folder or the name of a shipped one in agents/pretrained/. `planner-offset` is t
 speed offsets that do best on training seeds (agents/baselines/offset.py); `planner-offset:USV,UAV` gives them;
 `planner-offset-shielded[:USV,UAV]` is the same inside the read shield (agents/shield.py), and `NAME+shield` puts
 that shield round a trained MADDPG policy over the planner whatever preset trained it.
+A mission-2 built-in takes each USV's heading from the contour tracker; `SPEEDS@HEADING` takes it from a trained
+mission-1 DDPG policy instead (`planner@isotherm-eddy-ddpg`: the planner's speeds, the DDPG policy's headings,
+with the mission settings that policy senses by, agents/heading.py).
 In the fleet mission (kind "fleet") `planner` and `fleet-planner` are the fleet planner
 (agents/baselines/fleet_planner.py) and `contour` its contour headings with nominal speeds.
 The schedule planner also holds the UAV's take-off (RendezvousEnv.hold_launch) when the USVs need the time:
@@ -25,13 +28,23 @@ import numpy as np
 
 from seaair.orchestrator.envs.isotherm import IsothermEnv
 
-from .checkpoint import PRETRAINED, CheckpointError, load_policy_files, policy_folder, pretrained_names, read_config
+from .checkpoint import (
+    PRETRAINED,
+    CheckpointError,
+    load_policy_files,
+    policy_folder,
+    pretrained_names,
+    read_config,
+    trained_settings,
+)
 
 BUILTIN = ("contour", "planner", "planner-offset", "planner-offset-shielded", "random", "fleet-planner")
 FLEET_BUILTIN = ("contour", "planner", "random", "fleet-planner")  # built-ins that act in the fleet mission
 MISSION2_ONLY = ("planner", "planner-offset", "planner-offset-shielded")
+MISSION2_HEADED = ("contour", *MISSION2_ONLY)  # the built-ins whose USV headings SPEEDS@HEADING may set
 MISSION_OF_ALGO = {"ddpg": "isotherm", "maddpg": "rendezvous", "shared": "rendezvous"}
 SHIELD_SUFFIX = "+shield"  # NAME+shield: a MADDPG policy over the planner, acting inside the read shield
+HEADING_SEP = "@"  # SPEEDS@HEADING: a mission-2 built-in with each USV's heading from a DDPG policy
 
 __all__ = ["BUILTIN", "PRETRAINED", "Policy", "PolicyInfo", "RandomPolicy", "load_policy", "policy_env_overrides",
            "policy_info"]
@@ -80,6 +93,17 @@ class PolicyInfo:
 
 def policy_info(spec: str) -> PolicyInfo:
     """Describe a policy spec; an unknown one is refused with the list of what exists."""
+    split = _with_heading(spec)
+    if split is not None:
+        speeds, heading = split
+        info = policy_info(speeds)
+        if info.folder is not None or "rendezvous" not in info.missions or speeds == "random":
+            raise ValueError(f"policy {spec!r}: {HEADING_SEP}HEADING gives a mission-2 built-in "
+                             f"({', '.join(MISSION2_HEADED)}) its USVs' headings; a trained policy keeps the heading "
+                             f"controller it was trained with")
+        from .heading import heading_settings
+
+        return PolicyInfo(spec, ("rendezvous",), {**info.env, **heading_settings(heading)})
     base = _shielded(spec)
     if base is not None:
         info = policy_info(base)
@@ -106,14 +130,7 @@ def policy_info(spec: str) -> PolicyInfo:
     config = read_config(folder)
     # a shared-actor policy acts in the mission kind it was trained in (rendezvous, fleet), whatever the fleet
     mission = config.get("mission") if config["algo"] == "shared" else None
-    return PolicyInfo(spec, (mission or MISSION_OF_ALGO[config["algo"]],), _trained_env(config), folder, config)
-
-
-def _trained_env(config: dict[str, Any]) -> dict[str, Any]:
-    # its preset's mission settings; `seaair train --set mission.KEY=VALUE` adds those to both, older configs
-    # hold them only in `sets`
-    sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
-    return {**sets, **config["hyperparameters"].get("env", {})}
+    return PolicyInfo(spec, (mission or MISSION_OF_ALGO[config["algo"]],), trained_settings(config), folder, config)
 
 
 def policy_env_overrides(spec: str) -> dict[str, Any]:
@@ -124,8 +141,21 @@ def policy_env_overrides(spec: str) -> dict[str, Any]:
 def load_policy(spec: str, env: Any) -> Policy:
     """The acting policy for `env` (built-ins are made for the env's mission)."""
     from .baselines.contour import ContourTracker
+    from .heading import heading_controller
     from .hybrid import HybridPolicy, NominalSpeed
 
+    split = _with_heading(spec)
+    if split is not None:
+        policy_info(spec)  # refused here if it is not a mission-2 built-in
+        spec, heading_spec = split
+        if _fleet(env):
+            raise ValueError(f"policy {spec}{HEADING_SEP}{heading_spec}: the fleet mission's built-ins take the "
+                             f"contour tracker's headings")
+
+        def heading() -> Any:
+            return heading_controller(heading_spec)
+    else:
+        heading = ContourTracker
     mission1 = isinstance(env, IsothermEnv)
     if spec in FLEET_BUILTIN and spec != "random" and _fleet(env):
         from .baselines.fleet_planner import fleet_policy
@@ -137,13 +167,13 @@ def load_policy(spec: str, env: Any) -> Policy:
     if spec == "random":
         return RandomPolicy(env.scenario.seed)
     if spec == "contour":
-        return ContourTracker() if mission1 else HybridPolicy(ContourTracker(), NominalSpeed())
+        return ContourTracker() if mission1 else HybridPolicy(heading(), NominalSpeed())
     if spec == "planner":
         if mission1:
             raise ValueError("--policy planner is the mission-2 schedule planner; for mission 1 use contour")
         from .baselines.planner import SchedulePlanner
 
-        return HybridPolicy(ContourTracker(), SchedulePlanner())
+        return HybridPolicy(heading(), SchedulePlanner())
     if spec in ("planner-offset", "planner-offset-shielded") or _offset_spec(spec):
         if mission1:
             raise ValueError(f"--policy {spec} is a mission-2 baseline (the schedule planner plus speed offsets)")
@@ -152,7 +182,7 @@ def load_policy(spec: str, env: Any) -> Policy:
         shield = spec.startswith("planner-offset-shielded")
 
         def policy_for(usv: float, uav: float) -> HybridPolicy:
-            return HybridPolicy(ContourTracker(), OffsetSpeeds(usv, uav, shield=shield))
+            return HybridPolicy(heading(), OffsetSpeeds(usv, uav, shield=shield))
 
         offsets = parse_spec(spec) or fit_offsets(env, policy_for, variant="shielded" if shield else "")
         return policy_for(*offsets)
@@ -164,6 +194,17 @@ def load_policy(spec: str, env: Any) -> Policy:
         acting.shield = ReadShield(acting.residual.controller, acting.agents, acting.uav)
         acting.name += SHIELD_SUFFIX
     return acting
+
+
+def _with_heading(spec: str) -> tuple[str, str] | None:
+    """(SPEEDS, HEADING) of `SPEEDS@HEADING` (None for any other spec, and for a folder of that very name)."""
+    speeds, sep, heading = spec.partition(HEADING_SEP)
+    if not sep or policy_folder(spec) is not None:
+        return None
+    if not speeds or not heading:
+        raise ValueError(f"policy {spec!r}: expected SPEEDS{HEADING_SEP}HEADING, e.g. planner{HEADING_SEP}"
+                         f"isotherm-eddy-ddpg")
+    return speeds, heading
 
 
 def _shielded(spec: str) -> str | None:

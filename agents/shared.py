@@ -53,8 +53,9 @@ from torch import nn
 from seaair.orchestrator.roles import role_of
 
 from .checkpoint import CheckpointError
+from .heading import heading_controller
 from .maddpg import PRESETS as MADDPG_PRESETS
-from .maddpg import BatchedMLP, MADDPGConfig, heading_controller
+from .maddpg import BatchedMLP, MADDPGConfig
 from .networks import Actor, soft_update
 from .noise import OUNoise, make_noise
 from .replay import ReplayBuffer

@@ -23,6 +23,12 @@ rendezvous-paper-random: mission2_learning_scratch.json; the default preset's se
 mission2_learning_600.json; the default preset's seeds with the read shield put round them at evaluation,
 --shield: mission2_learning_shield_{eddy,paper}.json; --preset shielded's seeds, trained with the shield:
 mission2_learning_shielded_{eddy,paper}.json).
+
+Each family's baselines take the USVs' headings from the learned policies' heading controller (their config's
+"heading"; --heading overrides), so that only the speeds differ: with a DDPG heading controller they run as
+planner@POLICY, ..., and the classical hybrid (`planner`: contour headings) is evaluated beside them, with the
+USVs' mean cross-track distance (usv_cross_track_mean_m) in every row (mission2_learning_hybrid_eddy.json and
+_hybrid_eddy_random.json: the policies trained with --heading isotherm-eddy-ddpg).
 """
 from __future__ import annotations
 
@@ -41,7 +47,7 @@ from publish import invocation, machine, publish  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from seaair.agents.evaluate import evaluate_seeds, json_safe  # noqa: E402
-from seaair.agents.policy import SHIELD_SUFFIX  # noqa: E402
+from seaair.agents.policy import SHIELD_SUFFIX, policy_info  # noqa: E402
 from seaair.orchestrator.families import HELDOUT_SEED_MIN  # noqa: E402
 from seaair.orchestrator.scenario import load_scenario  # noqa: E402
 from seaair.runs import build  # noqa: E402
@@ -52,11 +58,17 @@ FAMILIES = {"rendezvous-paper-random": "rendezvous-paper-random-maddpg",
             "rendezvous-eddy-random": "rendezvous-eddy-random-maddpg"}
 BASELINES = ("planner", "planner-offset", "planner-offset-shielded")
 KEYS = ("success_rate", "usvs_read_mean", "uav_energy_wh_mean", "uav_distance_km_mean", "uav_distance_ratio_mean",
-        "uav_energy_ratio_mean", "uav_battery_empty_rate", "uav_reserve_return_rate")
+        "uav_energy_ratio_mean", "uav_battery_empty_rate", "uav_reserve_return_rate", "usv_cross_track_mean_m",
+        "usv_cross_track_mean_worst_m")
 
 
 def ratio(a: float | None, b: float | None) -> float | None:
     return a / b if a is not None and b else None
+
+
+def heading_of(spec: str) -> str:
+    """The heading controller a trained mission-2 policy acts with."""
+    return policy_info(spec).config["hyperparameters"].get("heading", "contour")
 
 
 def evaluate(scenario: Any, spec: str, seeds: list[int], bar: Any, shield: bool = False) -> dict[str, Any]:
@@ -105,23 +117,33 @@ def main() -> None:
     ap.add_argument("--shield", action="store_true",
                     help="evaluate the learned policies inside the read shield (agents/shield.py) "
                          "whatever preset trained them (the baselines as they are); the JSON's \"shielded\" records it")
+    ap.add_argument("--heading", default=None, metavar="POLICY",
+                    help="the USVs' heading controller of the baselines (contour or a DDPG policy: planner@POLICY "
+                         "...; default: the learned policies', from their config); with a DDPG policy the contour "
+                         "tracker's planner is evaluated beside them too, as the classical hybrid")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args()
     families = ({k: v.split(",") for k, v in (f.split("=", 1) for f in args.family)} if args.family
                 else {k: [v] for k, v in FAMILIES.items()})
     seeds = list(range(HELDOUT_SEED_MIN, HELDOUT_SEED_MIN + args.episodes))
     t0 = time.perf_counter()
-    bar = tqdm(total=sum(len(p) + len(BASELINES) for p in families.values()) * len(seeds), disable=args.quiet,
+    headings = {f: args.heading or heading_of(p[0]) for f, p in families.items()}
+    bar = tqdm(total=sum(len(p) + len(BASELINES) + (h != "contour") for p, h in zip(families.values(),
+                                                                                    headings.values())) * len(seeds),
+               disable=args.quiet,
                unit="episode", file=sys.stderr, dynamic_ncols=True)
     out: dict[str, Any] = {}
     for scenario_name, policies in families.items():
         scenario = load_scenario(scenario_name)
         rows: dict[str, Any] = {}
-        for spec in (*BASELINES, *policies):
+        heading = headings[scenario_name]
+        baseline_specs = BASELINES if heading == "contour" else tuple(f"{b}@{heading}" for b in BASELINES)
+        references = () if heading == "contour" else ("planner",)
+        for spec in (*baseline_specs, *references, *policies):
             bar.set_description(f"{scenario_name}: {Path(spec).name}")
-            rows[spec] = evaluate(scenario, spec, seeds, bar, shield=args.shield and spec not in BASELINES)
-        baselines = {b: rows[b] for b in BASELINES}
-        out[scenario_name] = {"controllers": rows,
+            rows[spec] = evaluate(scenario, spec, seeds, bar, shield=args.shield and spec in policies)
+        baselines = {b: rows[spec] for b, spec in zip(BASELINES, baseline_specs)}
+        out[scenario_name] = {"heading": heading, "controllers": rows,
                               "learned": over_seeds({p: rows[p] for p in policies}, baselines)}
     bar.close()
     publish(json_safe({"benchmark": "mission2_learning", "command": invocation(), "machine": machine(),

@@ -40,7 +40,7 @@ def run_pages(run: RunData) -> list[Page]:
              Page("scenario", "Scenario and mission settings", lambda: scenario_pages(run, banner))]
     if run.vehicles:
         pages.append(Page("map", "Trajectories over the temperature field", lambda: map_page(run, frame(), banner)))
-    if run.kind == "isotherm" and any(_has_cross_track(run, u) for u in run.usvs):
+    if any(_has_cross_track(run, u) for u in run.usvs):  # mission 1, and mission 2's USVs until they are read
         pages.append(Page("cross-track", "Cross-track distance", lambda: cross_track_page(run, banner)))
     probed = [u for u in run.usvs if _temperatures(run, u) is not None]
     for k in range(0, len(probed), USVS_PER_PAGE):
@@ -235,8 +235,9 @@ def _event_lines(ax: Axes, run: RunData, names: tuple[str, ...], ts: float) -> l
 
 
 def cross_track_page(run: RunData, banner: str | None) -> Figure:
+    until = "; each USV until the UAV has read it" if run.uavs else ""
     fig = new_page("Cross-track distance to the target isotherm",
-                   "true signed distance (from ground truth) at each decision; grey band: ± tolerance", banner)
+                   f"true signed distance (from ground truth) at each decision; grey band: ± tolerance{until}", banner)
     gs = fig.add_gridspec(2, 2, width_ratios=[3.2, 1], left=0.09, right=0.97, top=0.86, bottom=0.08,
                           hspace=0.3, wspace=0.18)
     ax, axh, axa, axt = (fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, 0]),
@@ -276,7 +277,7 @@ def cross_track_page(run: RunData, banner: str | None) -> Figure:
         m = run.metrics.get(usv.name, run.metrics.get("all", {}) if len(run.usvs) == 1 else {})
         summary.append([usv.name, _short(m.get("cross_track_mean_m")), _short(m.get("cross_track_rms_m")),
                         _short(m.get("cross_track_max_m")), _short(m.get("within_tolerance_frac")),
-                        _short(t_acq)])
+                        _short(t_acq if t_acq is not None else m.get("acquire_time_s"))])
     ax.set_ylabel("cross-track distance [m]\n(+: core side)")
     ax.set_title("signed (dotted: isotherm acquired)")
     ax.legend(loc="upper right", ncol=2)

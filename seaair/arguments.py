@@ -13,7 +13,8 @@ POLICY_HELP = ("contour (mission-1 isoline tracker), planner (mission-2 schedule
                "planner-offset (the planner plus the constant speed offsets best on training seeds 0-4; "
                "planner-offset:USV,UAV gives them; planner-offset-shielded[:USV,UAV]: the same inside the read "
                "shield), random, or a trained policy folder or name in agents/pretrained/ (NAME+shield: a MADDPG "
-               "policy over the planner inside the read shield)")
+               "policy over the planner inside the read shield). A mission-2 built-in takes DDPG headings as "
+               "SPEEDS@HEADING, e.g. planner@isotherm-eddy-ddpg")
 
 
 def count(minimum: int, maximum: int | None = None) -> Callable[[str], int]:

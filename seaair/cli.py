@@ -131,7 +131,11 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise ValueError("--focal sets the shared learner's trained agents per transition: use --algo shared")
         changes["focal"] = args.focal
     config = preset(args.preset, **changes)
-    # `--set mission.KEY=VALUE` wins over the preset's mission settings, and the policy keeps it
+    if args.heading not in (None, "none"):  # a DDPG heading controller senses as it was trained to
+        from .agents.heading import heading_settings
+
+        config.env.update(heading_settings(args.heading))
+    # `--set mission.KEY=VALUE` wins over the preset's and the heading's mission settings, and the policy keeps it
     config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
 
     def make_env():
@@ -275,6 +279,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"demo: USVs read {m.get('usvs_read')}/{usvs}, UAV energy used "
               f"{m.get('uav_energy_wh', nan):.0f} Wh, left {m.get('uav_energy_left_wh', nan):.0f} Wh, flown "
               f"{m.get('uav_distance_km', nan):.1f} km, {'landed' if m.get('uav_landed') else 'NOT landed'}")
+        if m.get("usv_cross_track_mean_m") is not None:
+            print(f"demo: USVs {m['usv_cross_track_mean_m']:.0f} m from their isotherms on average until read "
+                  f"(at most {m['usv_cross_track_max_m']:.0f} m)")
     print(f"demo: trace  {trace}")
     pdf = out / f"{scenario.name}.pdf"
     make_report(trace, pdf)
@@ -381,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "residual (ddpg) = a learned correction of the contour tracker's heading changes; "
                         "residual-gated (ddpg) = the same, acting only near the isotherm (the tracker approaches)")
     p.add_argument("--heading", default=None, metavar="POLICY",
-                   help="maddpg, shared: each USV's heading controller (contour or a DDPG policy; default contour; "
+                   help="maddpg, shared: each USV's heading controller (contour or a DDPG policy such as "
+                        "isotherm-eddy-ddpg, whose estimator and heading range the env then takes; default contour; "
                         "shared also takes none: the actor sets the whole action)")
     p.add_argument("--focal", type=count(1), default=None, metavar="K",
                    help="shared: train the critics and actors on K agents of each role per sampled transition "

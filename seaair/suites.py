@@ -45,7 +45,8 @@ MAX_SUITE_SEEDS = 10_000
 # per mission: the per-episode metrics whose spread (standard deviation, worst episode) a table shows, and
 # which way is worse
 SPREAD = {"isotherm": {"cross_track_mean_m": max, "cross_track_max_m": max},
-          "rendezvous": {"uav_energy_wh": max, "uav_distance_km": max, "usvs_read": min},
+          "rendezvous": {"uav_energy_wh": max, "uav_distance_km": max, "usvs_read": min,
+                         "usv_cross_track_mean_m": max},
           "fleet": {"uav_energy_wh": max, "fraction_read": min, "time_to_read_all_s": max}}
 
 __all__ = ["HELDOUT_SEED_MIN", "Suite", "SuiteError", "Variant", "find_suite", "format_suite", "load_suite",

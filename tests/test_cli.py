@@ -172,7 +172,7 @@ def test_demo_runs(tmp_path, monkeypatch, capsys):
     assert (demo / "rendezvous-eddy.mcap").exists()
     assert (demo / "rendezvous-eddy.pdf").read_bytes().startswith(b"%PDF")
     out = capsys.readouterr().out
-    assert "demo: USVs read" in out and "UAV energy used" in out
+    assert "demo: USVs read" in out and "UAV energy used" in out and "m from their isotherms on average" in out
     assert f"demo: report {Path('out') / 'demo' / 'rendezvous-eddy.pdf'}" in out
 
 

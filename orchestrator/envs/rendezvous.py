@@ -57,7 +57,8 @@ from .actions import action_speed
 from .base import MissionEnv, UsvState
 from .bounds import CURRENT_MAX, Aircraft, Bounds, Course, Reach, Track, flight_bounds
 from .comms import BeidouNetwork, BeidouSchedule, DataLink, Report, decode, encode
-from .geometry import clamp
+from .geometry import clamp, cross_track
+from .metrics import TrackingMetrics
 from .reserve import drain_rate, energy_model, margin_left, steps_before
 from .sensing import SensorSummary, onboard_observation, sensor_info
 from .settings import RendezvousSettings
@@ -80,14 +81,18 @@ class RendezvousUsv(UsvState):
     prev_distance: float = math.nan   # from the UAV at the last decision [m]
     prev_off_course: float = math.nan  # from the UAV's course line at the last decision [m]
     knowledge: dict[str, Report] = field(default_factory=dict)  # the others' last reports it received
+    tracking: TrackingMetrics | None = None  # its true cross-track distance while it is an agent (mission 1's)
 
-    def reset_mission(self, T_true: float, T: float, psi: float, distance: float, off_course: float) -> None:
-        """Start an episode (UsvState.reset) from the first distances from the UAV and from its course."""
+    def reset_mission(self, T_true: float, T: float, psi: float, distance: float, off_course: float,
+                      tolerance: float | None = None) -> None:
+        """Start an episode (UsvState.reset) from the first distances from the UAV and from its course; with a
+        tolerance [m], its isotherm tracking is measured too."""
         UsvState.reset(self, T_true, T, psi)  # (slots dataclasses cannot use the bare super())
         self.read_time = None
         self.min_distance = self.prev_distance = distance
         self.prev_off_course = off_course
         self.knowledge = {}
+        self.tracking = None if tolerance is None else TrackingMetrics(tolerance, self.direction)
 
 
 @dataclass(slots=True)
@@ -258,7 +263,8 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         usv, probe, uav = self.usv_state(), self.probe_state(), self.uav_state()
         d = self._distances(usv, uav)
         for u, v in self.vehicles.items():
-            v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d[u], self._off_course(usv[u]))
+            v.reset_mission(probe[u]["T_true"], probe[u]["T"], usv[u]["psi"], d[u], self._off_course(usv[u]),
+                            s.tolerance_m)
         self.link = DataLink(self.usvs, s.d_max, s.link_rate, s.data_volume)
         self.aircraft.reset(uav, float(np.clip(20.0, *self.V_limits)), self._energy_account(uav))
         self.aircraft.launch_at = s.launch_time
@@ -346,6 +352,7 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
         usv, uav = self.usv_state(), self.uav_state()
         self._flight_events(uav)
         summary = {u: v.filter.summary() for u, v in self.vehicles.items()}
+        tracks = self._track_isotherms(usv)
         d = self._distances(usv, uav)
         over = uav["phase"] in (LANDED, EMPTY)
         truncated = self.truncated_now and not over
@@ -357,12 +364,29 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             done = self._is_read(a) or over
             terms[a] = bool(done)
             truncs[a] = bool(truncated and not done)
+            if a in tracks:
+                infos[a]["cross_track_m"] = tracks[a]
+                if done or truncs[a]:
+                    infos[a]["metrics"] = self._usv_metrics(self.vehicles[a])
         for u, v in self.vehicles.items():
             v.path.append((usv[u]["x"], usv[u]["y"]))
             v.prev_distance = d[u]
         air.prev_V = uav["V"]
         self._end_step(terms, truncs, infos, lambda: self.metrics(uav))
         return obs, rewards, terms, truncs, infos
+
+    def _track_isotherms(self, usv: dict) -> dict[str, float]:
+        """Each USV agent's true cross-track distance from its isotherm after this decision (ground truth, for
+        the metrics and the trace: what its heading controller achieved while the mission needed it)."""
+        probe, (cx, cy), t = self.probe_state(), self.centre(), self.master.time
+        out = {}
+        for u in self.agents:
+            if u in self.vehicles:
+                v, p, st = self.vehicles[u], probe[u], usv[u]
+                e = clamp(cross_track(p["T_true"], v.T_target, p["dTdx"], p["dTdy"], self.pol), -1e9, 1e9)
+                v.tracking.update(t, e, st["x"], st["y"], cx, cy, st["energy_used"])
+                out[u] = e
+        return out
 
     def _is_read(self, agent: str) -> bool:
         """Whether the agent is a USV whose data the UAV has read."""
@@ -725,7 +749,24 @@ class RendezvousEnv(MissionEnv[RendezvousUsv]):
             "mission_time_s": self.master.time,
             "read_times_s": {u: v.read_time for u, v in self.vehicles.items()},
             "min_distance_m": {u: v.min_distance for u, v in self.vehicles.items()},
+            **self._tracking_metrics(),
         }
+
+    def _usv_metrics(self, v: RendezvousUsv) -> dict[str, Any]:
+        """One USV's tracking metrics, for its /mission/metrics record; no energy where its FMU gives none."""
+        m: dict[str, Any] = v.tracking.result()
+        if not math.isfinite(m["energy_wh"]):
+            m["energy_wh"] = None
+        return m
+
+    def _tracking_metrics(self) -> dict[str, float | None]:
+        """The USVs' isotherm tracking while they were agents: the mean over the USVs of each one's mean
+        cross-track distance, and the largest distance any reached (None before the first decision)."""
+        results = [v.tracking.result() for v in self.vehicles.values() if v.tracking is not None]
+        means = [r["cross_track_mean_m"] for r in results if r["cross_track_mean_m"] is not None]
+        peaks = [r["cross_track_max_m"] for r in results if r["cross_track_max_m"] is not None]
+        return {"usv_cross_track_mean_m": float(np.mean(means)) if means else None,
+                "usv_cross_track_max_m": max(peaks) if peaks else None}
 
     def state(self) -> np.ndarray:
         usv, uav = self.usv_state(), self.uav_state()
