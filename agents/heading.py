@@ -11,6 +11,7 @@ fixed in its own file (isotherm-eddy's filter_tau) is the mission-2 scenario's t
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from .baselines.contour import ContourTracker
@@ -22,7 +23,7 @@ HEADING_KEYS = ("estimator", "ekf_q", "ekf_q_omega", "filter_tau", "heading_rang
 __all__ = ["HEADING_KEYS", "heading_controller", "heading_settings"]
 
 
-def _ddpg_folder(spec: str) -> tuple[Any, dict[str, Any]]:
+def _ddpg_folder(spec: str) -> tuple[Path, dict[str, Any]]:
     folder = policy_folder(spec)
     if folder is None:
         raise ValueError(f"heading controller {spec!r}: use contour or a trained DDPG policy folder or name")

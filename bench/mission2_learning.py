@@ -128,10 +128,8 @@ def main() -> None:
     seeds = list(range(HELDOUT_SEED_MIN, HELDOUT_SEED_MIN + args.episodes))
     t0 = time.perf_counter()
     headings = {f: args.heading or heading_of(p[0]) for f, p in families.items()}
-    bar = tqdm(total=sum(len(p) + len(BASELINES) + (h != "contour") for p, h in zip(families.values(),
-                                                                                    headings.values())) * len(seeds),
-               disable=args.quiet,
-               unit="episode", file=sys.stderr, dynamic_ncols=True)
+    runs = sum(len(p) + len(BASELINES) + (headings[f] != "contour") for f, p in families.items())  # per seed
+    bar = tqdm(total=runs * len(seeds), disable=args.quiet, unit="episode", file=sys.stderr, dynamic_ncols=True)
     out: dict[str, Any] = {}
     for scenario_name, policies in families.items():
         scenario = load_scenario(scenario_name)
