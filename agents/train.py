@@ -13,7 +13,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,19 @@ class TrainResult:
     episodes: int
     wall_s: float
     final_eval: dict[str, Any]
+
+
+def training_config(preset: Callable[..., Any], name: str, sets: Mapping[str, Any], **changes: Any) -> Any:
+    """The config `seaair train` trains with: preset `name` with the command's option changes (--episodes,
+    --seed, --heading, --focal), a DDPG heading controller's sensing (agents/heading.py), then the command's
+    `--set mission.KEY=VALUE`, which wins and which the policy keeps."""
+    config = preset(name, **changes)
+    if changes.get("heading") not in (None, "none"):  # a DDPG heading controller senses as it was trained to
+        from .heading import heading_settings
+
+        config.env.update(heading_settings(changes["heading"]))
+    config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
+    return config
 
 
 def _mean(stats: list[dict[str, float]], key: str) -> float | None:

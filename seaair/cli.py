@@ -103,7 +103,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from .agents.train import train
+    from .agents.train import train, training_config
     from .orchestrator.envs import make
     from .orchestrator.scenario import load_scenario, parse_sets
 
@@ -130,13 +130,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.algo != "shared":
             raise ValueError("--focal sets the shared learner's trained agents per transition: use --algo shared")
         changes["focal"] = args.focal
-    config = preset(args.preset, **changes)
-    if args.heading not in (None, "none"):  # a DDPG heading controller senses as it was trained to
-        from .agents.heading import heading_settings
-
-        config.env.update(heading_settings(args.heading))
-    # `--set mission.KEY=VALUE` wins over the preset's and the heading's mission settings, and the policy keeps it
-    config.env.update({k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith("mission.")})
+    config = training_config(preset, args.preset, sets, **changes)
 
     def make_env():
         return make(scenario, **config.env)

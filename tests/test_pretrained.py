@@ -7,8 +7,8 @@ import json
 import pytest
 
 from seaair.agents.evaluate import run_episode
-from seaair.agents.heading import heading_settings
 from seaair.agents.policy import PRETRAINED, load_policy, policy_env_overrides
+from seaair.agents.train import training_config
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.scenario import load_scenario
 
@@ -52,10 +52,7 @@ def test_shipped_policy_was_made_with_todays_preset(name):
     hyper = config["hyperparameters"]
     # what `seaair train` options set over the preset (--episodes, --seed, --heading, --focal, --set mission.*)
     flags = {k: hyper[k] for k in ("episodes", "seed", "heading", "focal") if k in hyper}
-    today = preset(config["preset"], **flags)
-    if hyper.get("heading") not in (None, "none"):  # a DDPG heading controller's sensing, as `seaair train` adds it
-        today.env.update(heading_settings(hyper["heading"]))
-    today.env.update({k.split(".", 1)[1]: v for k, v in config["sets"].items() if k.startswith("mission.")})
+    today = training_config(preset, config["preset"], config["sets"], **flags)
     assert json.loads(json.dumps(today.to_json())) == hyper
 
 
