@@ -97,9 +97,22 @@ def load_tensors(path: Path, what: str) -> Any:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle and zip errors come in many types
-        first = (str(exc).strip().splitlines() or [""])[0][:200]
         raise CheckpointError(f"{path} is not a {what} that loads safely (torch.load with weights_only=True "
-                              f"refused it: {type(exc).__name__}: {first})") from None
+                              f"refused it: {type(exc).__name__}: {_refusal(exc)})") from None
+
+
+# the paragraphs torch wraps round a weights_only refusal: they advise loading the file unsafely or allowlisting
+# what it would call
+TORCH_ADVICE = ("Weights only load failed", "Please file an issue", "Check the documentation", "(1)", "(2)")
+
+
+def _refusal(exc: Exception) -> str:
+    """Why torch refused a file (its first sentence), without torch's advice around it."""
+    text = str(exc)
+    text = text.split("WeightsUnpickler error:", 1)[-1]  # where torch says why, when it does
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    reasons = [line for line in lines if not line.startswith(TORCH_ADVICE)]
+    return (reasons or lines or [""])[0].split(". ", 1)[0][:200]
 
 
 def load_policy_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -161,7 +161,8 @@ def test_a_pickled_object_is_refused_by_weights_only_not_executed(tmp_path):
     folder = policy_folder(tmp_path, "evil", DDPG_CONFIG)
     torch.save({"format": "seaair.policy/1", "actor": Payload(marker)}, folder / "policy.pt")
     live = (folder / "policy.pt").read_bytes()
-    refused(folder, str(folder / "policy.pt"), "weights_only")
+    message = refused(folder, str(folder / "policy.pt"), "weights_only", "_side_effect")  # why: what it would call
+    assert "set to `False`" not in message and "will likely succeed" not in message  # not torch's unsafe advice
     torch.save(Payload(marker), folder / "policy.pt")
     refused(folder, str(folder / "policy.pt"), "weights_only")
     (folder / "policy.pt").write_bytes(pickle.dumps(Payload(marker), protocol=2))  # a bare pickle, not torch's zip
