@@ -54,6 +54,11 @@ def save_policy(folder: Path, state: dict[str, Any], config: dict[str, Any]) -> 
 
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "policy.pt", lambda tmp: torch.save({"format": FORMAT, **state}, tmp))
+    save_config(folder, config)
+
+
+def save_config(folder: Path, config: dict[str, Any]) -> None:
+    """Write config.json (beside a policy.pt) through a temporary file renamed on success."""
     text = json.dumps(json_safe(config), indent=2, sort_keys=True, allow_nan=False) + "\n"
     write_atomic(folder / "config.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
 

@@ -83,6 +83,21 @@ def evaluate_seeds(env: Any, policy: Any, seeds: list[int],
     return aggregate(runs), runs
 
 
+def selection_key(metrics: dict[str, Any]) -> tuple[float, ...]:
+    """How `seaair train --select-best` ranks its periodic evaluations, the smallest first: mission 1 by the mean
+    cross-track error (every episode counts); mission 2 by the success rate (the highest first), then the
+    fraction read (the fleet mission), then the UAV energy. A missing or NaN value ranks last."""
+    def value(key: str, missing: float) -> float:
+        v = metrics.get(key)
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else missing
+
+    if "cross_track_mean_m" in metrics:
+        return (value("cross_track_mean_m", math.inf),)
+    if "success_rate" in metrics:
+        return (-value("success_rate", 0.0), -value("fraction_read_mean", 0.0), value("uav_energy_wh_mean", math.inf))
+    return (-value("return_mean", -math.inf),)
+
+
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The evaluation's metrics over episodes' metrics (run_episode's): means, the largest cross-track error,
     fractions; NaN where no episode has a value."""

@@ -25,8 +25,8 @@ from tqdm import tqdm
 from seaair.orchestrator.families import HELDOUT_SEED_MIN
 from seaair.orchestrator.trace import TraceWriter
 
-from .checkpoint import CheckpointError, load_tensors, save_policy, write_atomic
-from .evaluate import evaluate, json_safe
+from .checkpoint import CheckpointError, load_tensors, save_config, save_policy, write_atomic
+from .evaluate import evaluate, json_safe, selection_key
 
 EPISODE_SCHEMA = {"type": "object", "title": "One training episode",
                   "properties": {"episode": {"type": "integer"}, "return": {"type": "number"},
@@ -79,16 +79,22 @@ def check_training_seeds(seed: int, episodes: int, eval_seed: int, eval_episodes
 
 def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path, seed: int, eval_every: int,
           eval_episodes: int, config: dict[str, Any], resume: bool = False, progress: bool = True,
-          eval_seed: int = 10_000, on_episode: Callable[[int, Any], None] | None = None) -> TrainResult:
+          eval_seed: int = 10_000, on_episode: Callable[[int, Any], None] | None = None,
+          select_best: bool = False) -> TrainResult:
     """Train `learner` for `episodes` on envs from `make_env`; writes out/policy.pt, config.json,
     training_state.pt (for --resume), eval.json and out/training.mcap. `on_episode(episodes_done, learner)`,
-    if given, is called after each episode (benchmarks evaluate there at chosen episodes)."""
+    if given, is called after each episode (benchmarks evaluate there at chosen episodes).
+
+    policy.pt is the last evaluation's policy, or with `select_best` the best evaluation's (by
+    evaluate.selection_key; the earliest of equals): DDPG's last iterate can be a worse policy than one it had
+    passed, and the evaluation seeds (from `eval_seed`) are apart from training's and from the held-out ones."""
     check_training_seeds(seed, episodes, eval_seed, eval_episodes)
     torch.set_num_threads(1)  # small networks: threads cost more than they give, and results stay reproducible
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     state_file = out / "training_state.pt"
     start_episode, history = 0, []
+    best: dict[str, Any] | None = None  # the selected evaluation: its key, episode and metrics
     if resume:
         if not state_file.exists():
             raise FileNotFoundError(f"--resume: {state_file} not found; train without --resume first")
@@ -99,6 +105,7 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
         learner.load_training_state(saved["learner"])
         start_episode = int(saved["episode"])
         history = json.loads(saved["history"])
+        best = json.loads(saved["best"]) if saved.get("best") else None
     env = make_env()
     eval_env = make_env()
     trace_path = out / ("training.mcap" if start_episode == 0 else f"training-from-{start_episode}.mcap")
@@ -146,11 +153,26 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
                 step_rewards: list[float] = []  # the paper's "timing reward" (Figure 18)
                 final_eval = evaluate(eval_env, learner.policy(), episodes=eval_episodes, seed=eval_seed,
                                       step_rewards=step_rewards)
-                trace.write("/train/eval", ep, {"episode": ep, **final_eval})
+                key = list(selection_key(final_eval))
+                improved = best is None or key < best["key"]
+                trace.write("/train/eval", ep, {"episode": ep, **final_eval, **({"selected": improved}
+                                                                               if select_best else {})})
                 trace.write("/train/eval_rewards", ep, {"episode": ep, "reward": step_rewards,
                                                         "control_period_s": eval_env.settings.control_period})
-                save_policy(out, learner.policy_state(), {**config, "episodes_trained": ep + 1, "eval": final_eval})
-                state = {"learner": learner.training_state(), "episode": ep + 1, "history": json.dumps(history)}
+                if improved:
+                    best = {"key": key, "episode": ep + 1, "eval": final_eval}
+                if not select_best:
+                    save_policy(out, learner.policy_state(), {**config, "episodes_trained": ep + 1, "eval": final_eval})
+                else:  # config.json follows the training; policy.pt stays the best evaluation's
+                    selected = {**config, "episodes_trained": best["episode"], "eval": best["eval"],
+                                "selected": {"by": "seaair train --select-best", "episode": best["episode"],
+                                             "of_episodes": ep + 1}}
+                    if improved:
+                        save_policy(out, learner.policy_state(), selected)
+                    else:
+                        save_config(out, selected)
+                state = {"learner": learner.training_state(), "episode": ep + 1, "history": json.dumps(history),
+                         "best": json.dumps(best)}
                 write_atomic(state_file, lambda tmp, state=state: torch.save(state, tmp))
             if on_episode is not None:
                 on_episode(ep + 1, learner)
@@ -160,4 +182,4 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
     wall = time.monotonic() - wall0
     text = json.dumps(json_safe(history), allow_nan=False) + "\n"
     write_atomic(out / "history.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return TrainResult(out, episodes, wall, final_eval)
+    return TrainResult(out, episodes, wall, best["eval"] if select_best and best else final_eval)

@@ -103,6 +103,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     import shlex
     import time
 
+    from .agents.checkpoint import read_config
     from .agents.train import train, training_config
     from .orchestrator.envs import make
     from .orchestrator.scenario import load_scenario, parse_sets
@@ -126,6 +127,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.algo not in ("maddpg", "shared"):
             raise ValueError("--heading sets mission 2's heading controller: use it with --algo maddpg or shared")
         changes["heading"] = args.heading
+    if args.eval_episodes is not None:
+        changes["eval_episodes"] = args.eval_episodes
     if args.focal is not None:
         if args.algo != "shared":
             raise ValueError("--focal sets the shared learner's trained agents per transition: use --algo shared")
@@ -143,9 +146,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             "command": "seaair " + shlex.join(args.argv)}
     t0 = time.monotonic()
     result = train(make_env, learner, episodes=config.episodes, out=out, seed=args.seed, eval_every=config.eval_every,
-                   eval_episodes=config.eval_episodes, config=meta, resume=args.resume, progress=not args.quiet)
+                   eval_episodes=config.eval_episodes, config=meta, resume=args.resume, progress=not args.quiet,
+                   select_best=args.select_best)
+    chosen = (f"the best evaluation's, after {read_config(out)['selected']['episode']} episodes"
+              if args.select_best else "the last evaluation's")
     print(f"trained {args.algo} ({args.preset}) on {scenario.name} for {config.episodes} episodes in "
-          f"{time.monotonic() - t0:.0f} s; policy in {out}/policy.pt, training trace in {out}/")
+          f"{time.monotonic() - t0:.0f} s; policy ({chosen}) in {out}/policy.pt, training trace in {out}/")
     print(format_metrics(result.final_eval))
     return 0
 
@@ -389,6 +395,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shared: train the critics and actors on K agents of each role per sampled transition "
                         "(random, live ones first; the mean-field pools still see all): on a large fleet an update "
                         "then costs K agents' heads instead of N's (default: all agents)")
+    p.add_argument("--eval-episodes", type=count(1), default=None, metavar="N",
+                   help="episodes of each periodic evaluation, on the evaluation seeds from 10000 (never a "
+                        "training or held-out seed; default: the preset's, 1 for ddpg, 3 for maddpg and shared)")
+    p.add_argument("--select-best", action="store_true",
+                   help="keep the policy of the best periodic evaluation instead of the last: mission 1 by mean "
+                        "cross-track error, mission 2 by success rate, then UAV energy (config.json's "
+                        "'selected' says which episode's). Those seeds, seaair eval's default too, are then the "
+                        "policy's validation seeds: judge it on held-out ones (seaair eval --seed 1000000)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from OUT/training_state.pt")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 import torch
 from conftest import ROOT
+from mcap.reader import make_reader
 
 from seaair import cli
 from seaair.agents.checkpoint import CheckpointError
 from seaair.agents.ddpg import DDPGConfig, DDPGLearner
+from seaair.agents.evaluate import evaluate
 from seaair.agents.policy import load_policy, load_trained_policy
 from seaair.agents.train import train
 from seaair.orchestrator.envs import make
@@ -37,15 +39,25 @@ def small_ddpg(**changes) -> DDPGConfig:
     return DDPGConfig(**{**base, **changes})
 
 
-def train_ddpg(out: Path, cfg: DDPGConfig, episodes: int, resume: bool = False) -> DDPGLearner:
+def train_ddpg(out: Path, cfg: DDPGConfig, episodes: int, resume: bool = False, select_best: bool = False
+               ) -> DDPGLearner:
     probe = isotherm(**cfg.env)
     learner = DDPGLearner(probe, cfg)
     probe.close()
     meta = {"algo": "ddpg", "preset": "test", "scenario": "isotherm-paper", "hyperparameters": cfg.to_json(),
             **learner.describe()}
     train(lambda: isotherm(**cfg.env), learner, episodes=episodes, out=out, seed=cfg.seed,
-          eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, config=meta, resume=resume, progress=False)
+          eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, config=meta, resume=resume, progress=False,
+          select_best=select_best)
     return learner
+
+
+def eval_records(out: Path) -> list[dict]:
+    records = []
+    for trace in sorted(out.glob("training*.mcap")):
+        with open(trace, "rb") as f:
+            records += [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/train/eval"])]
+    return sorted(records, key=lambda r: r["episode"])
 
 
 # ---- checkpoint round trip ----
@@ -88,6 +100,49 @@ def test_resume_reproduces_uninterrupted_training(tmp_path):
     h1, h2 = ((tmp_path / run / "history.json").read_text() for run in ("straight", "split"))
     assert h1 == h2 and [row["episode"] for row in json.loads(h2)] == [0, 1, 2]
     assert (tmp_path / "split" / "training-from-2.mcap").exists()
+
+
+# ---- which policy is kept ----
+
+def test_select_best_keeps_the_best_evaluation_and_plain_training_the_last(tmp_path):
+    cfg = small_ddpg(eval_every=2, eval_episodes=2)
+    train_ddpg(tmp_path / "best", cfg, episodes=8, select_best=True)
+    records = eval_records(tmp_path / "best")
+    errors = [r["cross_track_mean_m"] for r in records]
+    assert len(errors) == 4 and len(set(errors)) > 1  # the evaluations differ, so there is a choice
+    chosen = errors.index(min(errors))  # the earliest of equals
+    config = json.loads((tmp_path / "best" / "config.json").read_text())
+    assert config["selected"]["episode"] == config["episodes_trained"] == 2 * (chosen + 1)
+    assert config["eval"]["cross_track_mean_m"] == min(errors)
+    assert [r["selected"] for r in records] == [e < min(errors[:k], default=np.inf) for k, e in enumerate(errors)]
+    env = isotherm()  # the kept policy evaluates as it did when it was kept
+    assert evaluate(env, load_policy(str(tmp_path / "best"), env), episodes=2)["cross_track_mean_m"] == min(errors)
+    env.close()
+    train_ddpg(tmp_path / "last", cfg, episodes=8)
+    config = json.loads((tmp_path / "last" / "config.json").read_text())
+    assert "selected" not in config and config["episodes_trained"] == 8
+    assert config["eval"]["cross_track_mean_m"] == errors[-1]  # the same training, the last evaluation
+
+
+def test_select_best_survives_a_resume(tmp_path):
+    cfg = small_ddpg(eval_every=2, eval_episodes=2)
+    train_ddpg(tmp_path / "straight", cfg, episodes=8, select_best=True)
+    train_ddpg(tmp_path / "split", cfg, episodes=4, select_best=True)
+    train_ddpg(tmp_path / "split", cfg, episodes=8, resume=True, select_best=True)
+    straight, split = (json.loads((tmp_path / run / "config.json").read_text()) for run in ("straight", "split"))
+    assert split["selected"] == straight["selected"] and split["eval"] == straight["eval"]
+    assert (tmp_path / "split" / "policy.pt").read_bytes() == (tmp_path / "straight" / "policy.pt").read_bytes()
+
+
+def test_cli_select_best_and_eval_episodes_are_recorded(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "20", "--eval-episodes", "2",
+                     "--select-best", "--out", str(out), "--set", "duration=20", "-q"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["hyperparameters"]["eval_episodes"] == 2 and config["eval"]["episodes"] == 2
+    assert config["selected"]["of_episodes"] == 20 and config["selected"]["episode"] in (10, 20)
+    assert "--select-best" in config["command"]
+    assert f"the best evaluation's, after {config['selected']['episode']} episodes" in capsys.readouterr().out
 
 
 def test_cli_train_resume_continues_episodes_and_history(tmp_path, capsys):
