@@ -130,6 +130,7 @@ def test_select_best_survives_a_resume(tmp_path):
     train_ddpg(tmp_path / "split", cfg, episodes=4, select_best=True)
     train_ddpg(tmp_path / "split", cfg, episodes=8, resume=True, select_best=True)
     straight, split = (json.loads((tmp_path / run / "config.json").read_text()) for run in ("straight", "split"))
+    assert straight["selected"]["episode"] <= 4  # kept before the resume: the resumed run must remember it
     assert split["selected"] == straight["selected"] and split["eval"] == straight["eval"]
     assert (tmp_path / "split" / "policy.pt").read_bytes() == (tmp_path / "straight" / "policy.pt").read_bytes()
 
