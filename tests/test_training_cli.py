@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 import torch
 from conftest import ROOT
-from mcap.reader import make_reader
 
 from seaair import cli
 from seaair.agents.checkpoint import CheckpointError
@@ -23,6 +22,7 @@ from seaair.agents.policy import load_policy, load_trained_policy
 from seaair.agents.train import train
 from seaair.orchestrator.envs import make
 from seaair.orchestrator.scenario import load_scenario
+from seaair.orchestrator.trace import read_trace
 
 torch.set_num_threads(1)
 
@@ -53,10 +53,7 @@ def train_ddpg(out: Path, cfg: DDPGConfig, episodes: int, resume: bool = False, 
 
 
 def eval_records(out: Path) -> list[dict]:
-    records = []
-    for trace in sorted(out.glob("training*.mcap")):
-        with open(trace, "rb") as f:
-            records += [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/train/eval"])]
+    records = [p for trace in out.glob("training*.mcap") for _, p in read_trace(trace).messages("/train/eval")]
     return sorted(records, key=lambda r: r["episode"])
 
 
