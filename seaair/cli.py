@@ -129,6 +129,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         changes["heading"] = args.heading
     if args.eval_episodes is not None:
         changes["eval_episodes"] = args.eval_episodes
+    if args.eval_every is not None:
+        changes["eval_every"] = args.eval_every
     if args.focal is not None:
         if args.algo != "shared":
             raise ValueError("--focal sets the shared learner's trained agents per transition: use --algo shared")
@@ -398,6 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=count(1), default=None, metavar="N",
                    help="episodes of each periodic evaluation, on the evaluation seeds from 10000 (never a "
                         "training or held-out seed; default: the preset's, 1 for ddpg, 3 for maddpg and shared)")
+    p.add_argument("--eval-every", type=count(1), default=None, metavar="N",
+                   help="evaluate (and with --select-best, choose) every N training episodes, and after the last "
+                        "(default: the preset's, 10 for ddpg, 25 for maddpg and shared)")
     p.add_argument("--select-best", action="store_true",
                    help="keep the policy of the best periodic evaluation instead of the last: mission 1 by mean "
                         "cross-track error, mission 2 by success rate, then UAV energy (config.json's "

@@ -132,13 +132,15 @@ def test_select_best_survives_a_resume(tmp_path):
     assert (tmp_path / "split" / "policy.pt").read_bytes() == (tmp_path / "straight" / "policy.pt").read_bytes()
 
 
-def test_cli_select_best_and_eval_episodes_are_recorded(tmp_path, capsys):
+def test_cli_select_best_eval_episodes_and_eval_every_are_recorded(tmp_path, capsys):
     out = tmp_path / "run"
-    assert cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "20", "--eval-episodes", "2",
-                     "--select-best", "--out", str(out), "--set", "duration=20", "-q"]) == 0
+    assert cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "7", "--eval-episodes", "2",
+                     "--eval-every", "3", "--select-best", "--out", str(out), "--set", "duration=20", "-q"]) == 0
     config = json.loads((out / "config.json").read_text())
     assert config["hyperparameters"]["eval_episodes"] == 2 and config["eval"]["episodes"] == 2
-    assert config["selected"]["of_episodes"] == 20 and config["selected"]["episode"] in (10, 20)
+    assert config["hyperparameters"]["eval_every"] == 3
+    assert [r["episode"] + 1 for r in eval_records(out)] == [3, 6, 7]  # every third episode, and the last
+    assert config["selected"]["of_episodes"] == 7 and config["selected"]["episode"] in (3, 6, 7)
     assert "--select-best" in config["command"]
     assert f"the best evaluation's, after {config['selected']['episode']} episodes" in capsys.readouterr().out
 
