@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from seaair.orchestrator.envs.settings import WORLD
+
 from .evaluate import json_safe
 
 FORMAT = "seaair.policy/1"
@@ -92,6 +94,12 @@ def trained_settings(config: dict[str, Any]) -> dict[str, Any]:
     (which newer configs hold in both, older ones only in `sets`)."""
     sets = {k.split(".", 1)[1]: v for k, v in (config.get("sets") or {}).items() if k.startswith("mission.")}
     return {**sets, **config["hyperparameters"].get("env", {})}
+
+
+def acting_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """The trained mission settings a policy takes wherever it runs: not the world's (settings.WORLD: the radio
+    range, launch time, comms, targets), which come from the scenario it runs in."""
+    return {k: v for k, v in trained_settings(config).items() if k not in WORLD}
 
 
 def load_tensors(path: Path, what: str) -> Any:

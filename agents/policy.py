@@ -31,11 +31,11 @@ from seaair.orchestrator.envs.isotherm import IsothermEnv
 from .checkpoint import (
     PRETRAINED,
     CheckpointError,
+    acting_settings,
     load_policy_files,
     policy_folder,
     pretrained_names,
     read_config,
-    trained_settings,
 )
 
 BUILTIN = ("contour", "planner", "planner-offset", "planner-offset-shielded", "random", "fleet-planner")
@@ -130,7 +130,7 @@ def policy_info(spec: str) -> PolicyInfo:
     config = read_config(folder)
     # a shared-actor policy acts in the mission kind it was trained in (rendezvous, fleet), whatever the fleet
     mission = config.get("mission") if config["algo"] == "shared" else None
-    return PolicyInfo(spec, (mission or MISSION_OF_ALGO[config["algo"]],), trained_settings(config), folder, config)
+    return PolicyInfo(spec, (mission or MISSION_OF_ALGO[config["algo"]],), acting_settings(config), folder, config)
 
 
 def policy_env_overrides(spec: str) -> dict[str, Any]:

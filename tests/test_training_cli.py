@@ -7,6 +7,7 @@ import json
 import pickle
 import subprocess
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +19,13 @@ from seaair import cli
 from seaair.agents.checkpoint import CheckpointError
 from seaair.agents.ddpg import DDPGConfig, DDPGLearner
 from seaair.agents.evaluate import evaluate
-from seaair.agents.policy import load_policy, load_trained_policy
+from seaair.agents.policy import load_policy, load_trained_policy, policy_info
 from seaair.agents.train import train
 from seaair.orchestrator.envs import make
+from seaair.orchestrator.envs.settings import WORLD, FleetSettings, IsothermSettings, RendezvousSettings
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.trace import read_trace
+from seaair.runs import build
 
 torch.set_num_threads(1)
 
@@ -143,6 +146,26 @@ def test_cli_select_best_eval_episodes_and_eval_every_are_recorded(tmp_path, cap
     assert config["selected"]["of_episodes"] == 7 and config["selected"]["episode"] in (3, 6, 7)
     assert "--select-best" in config["command"]
     assert f"the best evaluation's, after {config['selected']['episode']} episodes" in capsys.readouterr().out
+
+
+def test_a_policy_takes_its_sensing_with_it_and_the_world_from_the_scenario_it_runs_in(tmp_path):
+    """Trained with --set mission.ekf_q (its filter) and --set mission.start_jitter_m (a training condition), the
+    policy runs anywhere with its own filter, and with the starts of the scenario it is run in."""
+    out = tmp_path / "run"
+    assert cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "1", "--out", str(out), "-q",
+                     "--set", "duration=20", "--set", "mission.ekf_q=0.2", "--set", "mission.start_jitter_m=500"]) == 0
+    assert json.loads((out / "config.json").read_text())["hyperparameters"]["env"]["start_jitter_m"] == 500
+    info = policy_info(str(out))
+    assert info.env["ekf_q"] == 0.2 and "start_jitter_m" not in info.env
+    for sets, jitter in (({}, 0.0), ({"mission.start_jitter_m": 50.0}, 50.0)):
+        env, _ = build(load_scenario("isotherm-paper", {"duration": 20.0, **sets}), str(out))
+        assert (env.settings.ekf_q, env.settings.start_jitter_m) == (0.2, jitter)
+        env.close()
+
+
+def test_every_world_setting_is_a_mission_setting():
+    names = {f.name for cls in (IsothermSettings, RendezvousSettings, FleetSettings) for f in fields(cls)}
+    assert WORLD <= names and not WORLD & {"observation", "estimator", "ekf_q", "heading_range_deg", "reward"}
 
 
 def test_cli_train_resume_continues_episodes_and_history(tmp_path, capsys):

@@ -24,6 +24,13 @@ FIXED = {"kind": "it is the mission", "observation": "it shapes the observation 
          "sample_rate": "it sets the sensor sampling", "k_usvs": "it shapes the observation space",
          "k_uavs": "it shapes the observation space"}
 
+# Settings of the world and the task, not of the controller. A policy trained with one of them set (`seaair train
+# --set mission.d_max=...`, a training distribution) acts wherever it runs with the scenario's own, while its
+# observation, sensing, action range and reward settings travel with it.
+WORLD = frozenset({"kind", "T_target", "direction", "polarity", "tolerance_m", "lost_mean_m", "start_jitter_m",
+                   "lost_m", "comms", "beidou_period", "beidou_loss", "beidou_delay", "beidou_bytes", "d_max",
+                   "link_rate", "data_volume", "launch_time", "launch_hold_max", "battery_reserve", "separation_m"})
+
 
 def _num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
