@@ -109,6 +109,7 @@ class Scenario:
     # a scenario family's distributions (orchestrator.families) by --set name: "eddy.a", "mission.launch_time";
     # the parameters and mission above hold their draws for `seed`, and each episode draws anew
     family: dict[str, Distribution] = field(default_factory=dict)
+    overridden: frozenset[str] = frozenset()  # the --set names applied over the files ("mission.ekf_q", ...)
 
     @property
     def steps(self) -> int:
@@ -278,7 +279,9 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     if overrides:
         # set in this file's keys, they win over what a scenario it extends says, as its own keys do
         raw = apply_overrides(raw, overrides, path)
-    return resolve(raw, path)
+    scenario = resolve(raw, path)
+    scenario.overridden = frozenset(overrides or ())
+    return scenario
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -26,6 +26,7 @@ def main(argv: list[str]) -> int:
         marker = memoryview(mmap.mmap(f.fileno(), 8)).cast("i")  # the mapping outlives the file object
     try:
         scenario = resolve(spec["raw"], Path(spec["path"]) if spec["path"] else None)
+        scenario.overridden = frozenset(spec["overridden"])
         result = run(scenario, spec["policy"], spec["trace"], trace_writer=partial(PipeTraceWriter, fd),
                      marker=marker)
     except ValueError as exc:  # the user's mistake found before the run (a policy that does not fit, ...)

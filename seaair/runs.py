@@ -1,7 +1,8 @@
 """The one run path: scenario -> env for this policy -> policy -> trace.
 
-`build` makes the mission env for a scenario and a policy (with the mission settings the policy was trained
-with) and the policy for it, after checking that they fit; `run` runs one episode of a scenario into an
+`build` makes the mission env for a scenario and a policy (with the mission settings that describe the policy,
+agents.checkpoint.acting_settings, where the scenario's --set does not give them) and the policy for it, after
+checking that they fit; `run` runs one episode of a scenario into an
 MCAP trace. `seaair run`, `eval`, `batch` (local and Dask), `demo` and the Python façade all come here, so
 they cannot drift apart.
 """
@@ -37,10 +38,12 @@ def scenario_of(scenario: str | Path | Scenario, sets: Mapping[str, Any] | None 
 def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy]:
     """The mission env for `scenario` as `policy` needs it, and the policy, checked against each other.
 
-    `settings` are mission settings on top of the policy's own (they win)."""
+    `settings` are mission settings on top of the policy's own (they win), and so is the scenario's `--set
+    mission.KEY` of a setting the policy was trained with: the user asked for it."""
     info = policy_info(policy)
     _check_mission(scenario, info, policy)
-    env = make(scenario, **{**info.env, **settings})
+    trained = {k: v for k, v in info.env.items() if f"mission.{k}" not in scenario.overridden}
+    env = make(scenario, **{**trained, **settings})
     try:
         _check_fit(info, env, scenario)
         return env, load_policy(policy, env)

@@ -181,6 +181,7 @@ def run_isolated(scenario: Scenario, policy: str | None, trace: str | Path, *, p
         # the scenario as read (overrides applied): the child resolves exactly the same one
         spec_path.write_text(json.dumps({
             "raw": scenario.raw, "path": str(scenario.path) if scenario.path else None, "policy": policy,
+            "overridden": sorted(scenario.overridden),
             "trace": str(trace), "fd": write_fd, "marker": str(marker_path)}), encoding="utf-8")
         log_path = Path(scratch) / "output.log"
         with open(log_path, "w+b") as log, open(marker_path, "r+b") as mf:

@@ -25,7 +25,7 @@ from seaair.orchestrator.envs import make
 from seaair.orchestrator.envs.settings import WORLD, FleetSettings, IsothermSettings, RendezvousSettings
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.trace import read_trace
-from seaair.runs import build
+from seaair.runs import build, run
 
 torch.set_num_threads(1)
 
@@ -150,17 +150,28 @@ def test_cli_select_best_eval_episodes_and_eval_every_are_recorded(tmp_path, cap
 
 def test_a_policy_takes_its_sensing_with_it_and_the_world_from_the_scenario_it_runs_in(tmp_path):
     """Trained with --set mission.ekf_q (its filter) and --set mission.start_jitter_m (a training condition), the
-    policy runs anywhere with its own filter, and with the starts of the scenario it is run in."""
+    policy runs anywhere with its own filter, and with the starts of the scenario it is run in; a --set of its
+    filter where it is run wins, in this process and in a run's child process alike."""
     out = tmp_path / "run"
     assert cli.main(["train", "isotherm-paper", "--algo", "ddpg", "--episodes", "1", "--out", str(out), "-q",
                      "--set", "duration=20", "--set", "mission.ekf_q=0.2", "--set", "mission.start_jitter_m=500"]) == 0
     assert json.loads((out / "config.json").read_text())["hyperparameters"]["env"]["start_jitter_m"] == 500
     info = policy_info(str(out))
     assert info.env["ekf_q"] == 0.2 and "start_jitter_m" not in info.env
-    for sets, jitter in (({}, 0.0), ({"mission.start_jitter_m": 50.0}, 50.0)):
-        env, _ = build(load_scenario("isotherm-paper", {"duration": 20.0, **sets}), str(out))
-        assert (env.settings.ekf_q, env.settings.start_jitter_m) == (0.2, jitter)
+    observations = {}
+    for name, sets, isolate, (ekf_q, jitter) in (("own", {}, False, (0.2, 0.0)),
+                                                  ("set", {"mission.ekf_q": 0.3, "mission.start_jitter_m": 50.0},
+                                                   False, (0.3, 50.0)),
+                                                  ("child", {"mission.ekf_q": 0.3, "mission.start_jitter_m": 50.0},
+                                                   True, (0.3, 50.0))):
+        scenario = load_scenario("isotherm-paper", {"duration": 20.0, **sets})
+        env, _ = build(scenario, str(out))
+        assert (env.settings.ekf_q, env.settings.start_jitter_m) == (ekf_q, jitter)
         env.close()
+        run(scenario, str(out), tmp_path / f"{name}.mcap", isolate=isolate)
+        observations[name] = [m["observation"] for _, m in read_trace(tmp_path / f"{name}.mcap").messages(
+            "/agents/usv_0")]
+    assert observations["child"] == observations["set"] != observations["own"]
 
 
 def test_every_world_setting_is_a_mission_setting():
