@@ -94,6 +94,10 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
     if info.folder is None:
         return
     config, where = info.config, f"policy {info.spec!r} (trained on {info.trained_on})"
+    replaced = sorted(k for k in info.env if f"mission.{k}" in scenario.overridden)
+    with_settings = "with the policy's mission settings" + (
+        f" and your --set of {', '.join(replaced)} (trained with "
+        f"{', '.join(f'{k}={info.env[k]!r}' for k in replaced)})" if replaced else "")
     # a residual policy also observes its base controller's action: one entry more per agent
     extra = 0 if config.get("base", config["hyperparameters"].get("base", "none")) == "none" else 1
     if info.config["algo"] == "ddpg":
@@ -102,7 +106,7 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
             got = env.observation_space(agent).shape[0] + extra
             if got != want:
                 raise PolicyMismatch(f"{where} observes {want} values per USV, but {agent} of scenario "
-                                     f"{scenario.name!r} gives {got} with the policy's mission settings")
+                                     f"{scenario.name!r} gives {got} {with_settings}")
         return
     if info.config["algo"] == "shared":  # one actor per role: any number of agents, the same spaces per role
         from .agents.shared import shared_misfit
@@ -119,7 +123,7 @@ def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
         got = env.observation_space(agent).shape[0] + extra
         if got != want:
             raise PolicyMismatch(f"{where} observes {want} values for {agent}, but scenario {scenario.name!r} "
-                                 f"gives {got} with the policy's mission settings")
+                                 f"gives {got} {with_settings}")
 
 
 MISSION_LABELS = {"isotherm": "1 (isotherm tracking)", "rendezvous": "2 (sea-air rendezvous)",

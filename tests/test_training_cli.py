@@ -172,6 +172,8 @@ def test_a_policy_takes_its_sensing_with_it_and_the_world_from_the_scenario_it_r
         observations[name] = [m["observation"] for _, m in read_trace(tmp_path / f"{name}.mcap").messages(
             "/agents/usv_0")]
     assert observations["child"] == observations["set"] != observations["own"]
+    with pytest.raises(ValueError, match=r"your --set of observation \(trained with observation='onboard'\)"):
+        build(load_scenario("isotherm-paper", {"duration": 20.0, "mission.observation": "paper"}), str(out))
 
 
 def test_every_world_setting_is_a_mission_setting():
