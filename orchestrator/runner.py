@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -172,8 +172,11 @@ def run_mission(env: Any, policy: Any, trace_path: str | Path, *, seed: int | No
                 env.observers.append(record)
             recorder.scene(env.master.time, recorder.record(env.master.time))
             drawn = getattr(env, "episode_parameters", None)  # a scenario family's draws for this episode
+            # the mission settings as the env applied them: the scenario's, a trained policy's own, this episode's draws
+            applied = asdict(env.settings) if is_dataclass(getattr(env, "settings", None)) else None
             trace.event(env.master.time, "start", f"{scenario.name} with policy {policy_spec}, seed {seed}",
-                        policy=policy_spec, seed=seed, **({"episode_parameters": dict(drawn)} if drawn else {}))
+                        policy=policy_spec, seed=seed, **({"episode_parameters": dict(drawn)} if drawn else {}),
+                        **({"mission_settings": applied} if applied else {}))
             bar = tqdm(total=scenario.steps, disable=not progress, unit="step", desc=f"{scenario.name} {policy_spec}")
             while env.agents:
                 actions = policy.act({a: obs[a] for a in env.agents}, infos)

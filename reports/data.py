@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from seaair.orchestrator.envs.settings import CommonSettings, RendezvousSettings
+from seaair.orchestrator.envs.settings import CommonSettings, FleetSettings, IsothermSettings, RendezvousSettings
 from seaair.orchestrator.fmu import FmuError
 from seaair.orchestrator.roles import ROLES, role_of
 from seaair.orchestrator.trace import Trace, TraceError
@@ -258,10 +258,25 @@ class RunData:
             out.setdefault(agent, float(e.get("time", 0.0)))
         return out
 
+    @property
+    def applied(self) -> dict[str, Any]:
+        """The mission settings as the run's env applied them, from its start event (the scenario's, a trained
+        policy's own, the episode's draws); {} for a plain run and for traces written before it was recorded."""
+        start = self.events_named("start")
+        applied = start[0].get("fields", {}).get("mission_settings") if start else None
+        return applied if isinstance(applied, dict) else {}
+
+    def applied_otherwise(self) -> dict[str, Any]:
+        """The applied settings that are not what the scenario's [mission] block (or, for a key it leaves out,
+        the settings' default) says."""
+        defaults = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings,
+                    "fleet": FleetSettings}.get(self.applied.get("kind"), CommonSettings)
+        return {k: v for k, v in self.applied.items() if v != self.mission.get(k, getattr(defaults, k, None))}
+
     def setting(self, key: str, settings: type[CommonSettings] = CommonSettings) -> Any:
-        """A mission setting as the run had it: the scenario's [mission] value, else the default of the
-        settings class that defines it (orchestrator/envs/settings.py), as the environment applied it."""
-        return self.mission.get(key, getattr(settings, key))
+        """A mission setting as the run had it: as applied (`applied`), else the scenario's [mission] value, else
+        the default of the settings class that defines it (orchestrator/envs/settings.py)."""
+        return self.applied.get(key, self.mission.get(key, getattr(settings, key)))
 
     def d_max(self) -> float:
         value = self.setting("d_max", RendezvousSettings)

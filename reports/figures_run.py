@@ -168,11 +168,14 @@ def scenario_pages(run: RunData, banner: str | None) -> list[Figure]:
             rows.append([f"{comp} (aliases)", wrap(_value_text(spec["aliases"]), 34)])
     for key, value in run.mission.items():
         rows.append([f"mission.{key}", wrap(_value_text(value), 34)])
+    for key, value in run.applied_otherwise().items():  # a trained policy's own settings, a family's draws
+        rows.append([f"mission.{key} (as run)", wrap(_value_text(value), 34)])
     for key in ("trace",):
         if run.resolved.get(key):
             rows.append([key, wrap(_value_text(run.resolved[key]), 34)])
     return table_pages("Scenario parameters and mission settings", rows, [0.5, 0.5], header=["name", "value"],
-                       subtitle="as resolved for this run (parameters not listed keep the FMU's start values)",
+                       subtitle="as resolved for this run (parameters not listed keep the FMU's start values); "
+                                "(as run): a mission setting the run had otherwise, a trained policy's own",
                        banner=banner, empty="the trace has no resolved scenario", columns=2)
 
 

@@ -14,6 +14,7 @@ from conftest import FMU_DIR, SCENARIOS
 from seaair.orchestrator.runner import run_plain
 from seaair.orchestrator.scenario import load_scenario
 from seaair.orchestrator.trace import parse_start_time, read_trace
+from seaair.reports.data import load_run
 
 DURATION = 20.0  # isotherm-paper: 200 steps of 0.1 s
 
@@ -192,3 +193,23 @@ def test_a_plain_runs_trace_reads_directly_as_mcaps_reader_reads_it(runs):
         through_mcap = read_trace(trace.path)
         through_mcap._read_messages()
         assert read_trace(trace.path)._read_chunks() == through_mcap._raw
+
+
+def test_a_mission_trace_records_the_settings_the_env_applied(tmp_path):
+    """The scenario's [mission] block, a trained policy's own settings and a --set: the start event says which
+    values the run had (isotherm-eddy-ddpg was trained with the compass filter's ekf_q 0.2 and 20 degrees a
+    decision; the scenario's heading range is the tracker's)."""
+    from seaair import runs as run_path
+
+    scenario = load_scenario("isotherm-eddy", {"duration": 120.0, "mission.tolerance_m": 7.0})
+    path = tmp_path / "mission.mcap"
+    assert run_path.run(scenario, "isotherm-eddy-ddpg", path).status == "ok"
+    start = next(m for _, m in read_trace(path).messages("/events/detail") if m["name"] == "start")
+    applied = start["fields"]["mission_settings"]
+    assert (applied["estimator"], applied["ekf_q"], applied["heading_range_deg"]) == ("compass", 0.2, 20.0)
+    assert applied["tolerance_m"] == 7.0 and applied["kind"] == "isotherm"
+    assert scenario.mission.get("heading_range_deg") != 20.0
+    run = load_run(read_trace(path))  # the report reads them so, and lists what the scenario does not say
+    assert run.setting("heading_range_deg") == 20.0 and run.setting("tolerance_m") == 7.0
+    assert {"ekf_q", "heading_range_deg", "estimator"} <= set(run.applied_otherwise())
+    assert "tolerance_m" not in run.applied_otherwise()  # the scenario's --set says it
