@@ -23,8 +23,9 @@ rendezvous-paper-random: mission2_learning_scratch.json; the default preset's se
 mission2_learning_600.json; the default preset's seeds with the read shield put round them at evaluation,
 --shield: mission2_learning_shield_{eddy,paper}.json; --preset shielded's seeds, trained with the shield:
 mission2_learning_shielded_{eddy,paper}.json; the default preset's seeds trained with --select-best
---eval-episodes 20, and with half of the training's radio ranges from 2-2.6 km, without and with --shield:
-mission2_learning_select_best_{paper,shield_paper}.json and mission2_learning_radio_{paper,shield_paper}.json).
+--eval-episodes 20, with half of the training's radio ranges from 2-2.6 km, and with half of its episodes at
+both a 2-2.3 km radio and a late launch, without and with --shield: mission2_learning_select_best_{paper,
+shield_paper}.json, mission2_learning_radio_{paper,shield_paper}.json and mission2_learning_hard_{...}.json).
 
 Each family's baselines take the USVs' headings from the learned policies' heading controller (their config's
 "heading"; --heading overrides), so that only the speeds differ: with a DDPG heading controller they run as
