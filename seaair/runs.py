@@ -2,9 +2,8 @@
 
 `build` makes the mission env for a scenario and a policy (with the mission settings that describe the policy,
 agents.checkpoint.acting_settings, where the scenario's --set does not give them) and the policy for it, after
-checking that they fit; `run` runs one episode of a scenario into an
-MCAP trace. `seaair run`, `eval`, `batch` (local and Dask), `demo` and the Python façade all come here, so
-they cannot drift apart.
+checking that they fit; `run` runs one episode of a scenario into an MCAP trace. `seaair run`, `eval`, `batch`
+(local and Dask), `demo` and the Python façade all come here, so they cannot drift apart.
 """
 from __future__ import annotations
 
