@@ -46,7 +46,8 @@ class TrainResult:
     out: Path
     episodes: int
     wall_s: float
-    final_eval: dict[str, Any]
+    final_eval: dict[str, Any]  # the kept policy's evaluation
+    kept_episode: int | None = None  # with select_best, the episode of the kept policy
 
 
 def training_config(preset: Callable[..., Any], name: str, sets: Mapping[str, Any], **changes: Any) -> Any:
@@ -182,4 +183,6 @@ def train(make_env: Callable[[], Any], learner: Any, *, episodes: int, out: Path
     wall = time.monotonic() - wall0
     text = json.dumps(json_safe(history), allow_nan=False) + "\n"
     write_atomic(out / "history.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return TrainResult(out, episodes, wall, best["eval"] if select_best and best else final_eval)
+    if select_best and best:
+        return TrainResult(out, episodes, wall, best["eval"], best["episode"])
+    return TrainResult(out, episodes, wall, final_eval)

@@ -12,6 +12,7 @@ import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -258,7 +259,7 @@ class RunData:
             out.setdefault(agent, float(e.get("time", 0.0)))
         return out
 
-    @property
+    @cached_property
     def applied(self) -> dict[str, Any]:
         """The mission settings as the run's env applied them, from its start event (the scenario's, a trained
         policy's own, the episode's draws); {} for a plain run and for traces written before it was recorded."""

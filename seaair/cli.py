@@ -103,7 +103,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from .agents.checkpoint import read_config
     from .agents.train import train, training_config
     from .orchestrator.envs import make
     from .orchestrator.scenario import load_scenario, parse_sets
@@ -150,8 +149,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     result = train(make_env, learner, episodes=config.episodes, out=out, seed=args.seed, eval_every=config.eval_every,
                    eval_episodes=config.eval_episodes, config=meta, resume=args.resume, progress=not args.quiet,
                    select_best=args.select_best)
-    chosen = (f"the best evaluation's, after {read_config(out)['selected']['episode']} episodes"
-              if args.select_best else "the last evaluation's")
+    chosen = (f"the best evaluation's, after {result.kept_episode} episodes"
+              if result.kept_episode is not None else "the last evaluation's")
     print(f"trained {args.algo} ({args.preset}) on {scenario.name} for {config.episodes} episodes in "
           f"{time.monotonic() - t0:.0f} s; policy ({chosen}) in {out}/policy.pt, training trace in {out}/")
     print(format_metrics(result.final_eval))

@@ -41,10 +41,10 @@ def build(scenario: Scenario, policy: str, **settings: Any) -> tuple[Any, Policy
     mission.KEY` of a setting the policy was trained with: the user asked for it."""
     info = policy_info(policy)
     _check_mission(scenario, info, policy)
-    trained = {k: v for k, v in info.env.items() if f"mission.{k}" not in scenario.overridden}
-    env = make(scenario, **{**trained, **settings})
+    replaced = sorted(k for k in info.env if f"mission.{k}" in scenario.overridden)
+    env = make(scenario, **{**{k: v for k, v in info.env.items() if k not in replaced}, **settings})
     try:
-        _check_fit(info, env, scenario)
+        _check_fit(info, env, scenario, replaced)
         return env, load_policy(policy, env)
     except BaseException:
         env.close()
@@ -89,11 +89,11 @@ def _check_mission(scenario: Scenario, info: PolicyInfo, policy: str) -> None:
                              + (f" (the policy was trained on {info.trained_on})" if info.folder else ""))
 
 
-def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario) -> None:
+def _check_fit(info: PolicyInfo, env: Any, scenario: Scenario, replaced: list[str]) -> None:
+    """`replaced`: the trained settings the scenario's --set gave otherwise (named when the policy does not fit)."""
     if info.folder is None:
         return
     config, where = info.config, f"policy {info.spec!r} (trained on {info.trained_on})"
-    replaced = sorted(k for k in info.env if f"mission.{k}" in scenario.overridden)
     with_settings = "with the policy's mission settings" + (
         f" and your --set of {', '.join(replaced)} (trained with "
         f"{', '.join(f'{k}={info.env[k]!r}' for k in replaced)})" if replaced else "")
