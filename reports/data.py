@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from seaair.orchestrator.envs.settings import CommonSettings, FleetSettings, IsothermSettings, RendezvousSettings
+from seaair.orchestrator.envs.settings import SETTINGS_OF_KIND, CommonSettings, RendezvousSettings
 from seaair.orchestrator.fmu import FmuError
 from seaair.orchestrator.roles import ROLES, role_of
 from seaair.orchestrator.trace import Trace, TraceError
@@ -270,8 +270,7 @@ class RunData:
     def applied_otherwise(self) -> dict[str, Any]:
         """The applied settings that are not what the scenario's [mission] block (or, for a key it leaves out,
         the settings' default) says."""
-        defaults = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings,
-                    "fleet": FleetSettings}.get(self.applied.get("kind"), CommonSettings)
+        defaults = SETTINGS_OF_KIND.get(self.applied.get("kind"), CommonSettings)
         return {k: v for k, v in self.applied.items() if v != self.mission.get(k, getattr(defaults, k, None))}
 
     def setting(self, key: str, settings: type[CommonSettings] = CommonSettings) -> Any:

@@ -180,6 +180,9 @@ class FleetSettings(RendezvousSettings):
     near_miss_penalty: float = setting(5.0, _nonneg, "shaped reward: penalty per near miss of two UAVs")
 
 
+SETTINGS_OF_KIND = {"isotherm": IsothermSettings, "rendezvous": RendezvousSettings, "fleet": FleetSettings}
+
+
 def _where(scenario: Scenario, key: str | None = None) -> str:
     """The file that wrote `mission.KEY` (a scenario it extends, perhaps), else the scenario's."""
     if key is not None and f"mission.{key}" in scenario.origins:
@@ -206,8 +209,7 @@ def parse_settings(scenario: Scenario, overrides: Mapping[str, Any] | None = Non
     family = mission_family(scenario, overrides)
     raw = {**scenario.mission, **(overrides or {}), **{k: d.sample(scenario.seed) for k, d in family.items()}}
     kind = raw.get("kind", "isotherm")
-    cls = ({"isotherm": IsothermSettings, "rendezvous": RendezvousSettings, "fleet": FleetSettings}.get(kind)
-           if isinstance(kind, str) else None)
+    cls = SETTINGS_OF_KIND.get(kind) if isinstance(kind, str) else None
     where = _where(scenario)
     if cls is None:
         raise ScenarioError(f"{where}: key 'mission.kind': expected \"isotherm\", \"rendezvous\" or \"fleet\", "
