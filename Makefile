@@ -49,12 +49,13 @@ sysdeps:
 	  else echo "make test needs Debian's $(strip $(SYSDEPS_MISSING)): sudo apt-get install $(SYSDEPS_MISSING)"; exit 1; fi; \
 	fi
 
+# One pytest worker a core (pytest-xdist): the tests are independent, each in its own temporary folders.
 test: fmus sysdeps
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 # Everything but the wheel round trip (tests marked slow).
 test-fast: fmus
-	$(BIN)/python -m pytest -q -m 'not slow'
+	$(BIN)/python -m pytest -q -n auto -m 'not slow'
 
 lint: venv
 	$(BIN)/ruff check seaair orchestrator agents reports bench tests

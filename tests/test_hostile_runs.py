@@ -25,6 +25,17 @@ def seaair_cmd() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "seaair"]
 
 
+def wait_for_trace(folder: Path, trace: Path, size: int, timeout_s: float = 60.0) -> None:
+    """Until the run's trace, still being written beside its final name, has `size` bytes (a fixed sleep is too
+    short on a loaded machine: start-up alone can take seconds)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if any(p.stat().st_size >= size for p in folder.glob(f".{trace.name}.partial-*")):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"{trace.name} had not reached {size} bytes after {timeout_s} s")
+
+
 def crashing_scenario(tmp: Path, crash_at: float = 3.0, fault: str = "crash_at_time") -> Path:
     """The PartnerUSV scenario whose `fault` (segfault, or hang for good) strikes at crash_at."""
     duration = 1000.0 if fault == "hang_at_time" else 10.0  # a hung run must not end by itself
@@ -61,7 +72,8 @@ def test_ctrl_c_ends_a_run_whose_fmu_hangs_in_native_code(tmp_path):
     scenario = crashing_scenario(tmp_path, 3.0, "hang_at_time")
     proc = subprocess.Popen([*seaair_cmd(), "run", str(scenario), "--trace", str(trace), "-q"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    time.sleep(5.0)  # well past t = 3 s of a run that steps in milliseconds
+    wait_for_trace(tmp_path, trace, 1)  # the run has started
+    time.sleep(2.0)  # well past t = 3 s of a run that steps in milliseconds
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -105,7 +117,7 @@ def test_sigterm_ends_a_run_like_ctrl_c_with_the_trace_finished(tmp_path):
     proc = subprocess.Popen([*seaair_cmd(), "run", "isotherm-paper", "--policy", "contour", "--set",
                              "duration=100000", "--trace", str(trace), "-q"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # the child is stepping by now
+    wait_for_trace(tmp_path, trace, 100_000)  # a chunk of steps flushed: the child is stepping
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -208,7 +220,7 @@ def test_the_lifeline_ends_an_orphaned_run(tmp_path):
     code = ("import sys; from seaair.cli import main; sys.exit(main(['run', 'isotherm-paper', '--policy', 'contour', "
             f"'--set', 'duration=100000', '-q', '--trace', {str(tmp_path / 'o.mcap')!r}]))")
     parent = subprocess.Popen([sys.executable, "-c", code])
-    time.sleep(3.0)
+    wait_for_trace(tmp_path, tmp_path / "o.mcap", 1)  # the run has started, in its child
     children = subprocess.run(["pgrep", "-P", str(parent.pid)], capture_output=True, text=True).stdout.split()
     assert children, "the run has a child process"
     parent.kill()
