@@ -33,7 +33,9 @@ default preset does over the schedule planner): heading action = clip(tracker + 
 network observing the tracker's action beside the onboard observation. It keeps the tracker's mission settings
 (the alpha-beta filter the tracker is tuned with, the scenario's heading range), so with a zero correction it is
 the tracker. PRESETS["residual-gated"] is the residual whose correction acts only near the isotherm (within one
-T_scale of temperature error, fading out by two): the tracker alone approaches from afar.
+T_scale of temperature error, fading out by two): the tracker alone approaches from afar. PRESETS["residual-approach"]
+is gated the other way: the correction acts only on the approach (from two T_scale out, fading out by one), and
+the tracker alone tracks.
 """
 from __future__ import annotations
 
@@ -83,6 +85,7 @@ class DDPGConfig:
     base: str = "none"
     residual_scale: float = 0.1
     residual_gate: float | None = None  # the correction only near the isotherm (agents/residual.py); None: everywhere
+    residual_gate_side: str = "near"  # "far": only on the approach instead (agents/residual.py)
     env: dict[str, Any] = field(default_factory=dict)  # mission-setting overrides for training
 
     def to_json(self) -> dict[str, Any]:
@@ -90,6 +93,8 @@ class DDPGConfig:
         d["hidden"] = list(self.hidden)
         if self.residual_gate is None:  # written only when set: configs from before the gate read as today's
             del d["residual_gate"]
+        if self.residual_gate_side == "near":  # likewise: configs from before the far side read as today's
+            del d["residual_gate_side"]
         return d
 
     @classmethod
@@ -120,6 +125,12 @@ PRESETS = {
     "residual-gated": DDPGConfig(episodes=100, gamma=0.99, base="contour", residual_scale=0.1, residual_gate=1.0,
                                  env={"observation": "onboard", "reward": "shaped", "precision": 0.2,
                                       "approach": 1.0}),
+    # The other side: the correction acts from |e_n| >= 2 out, fading out by 1; near the isotherm the tracker alone
+    # tracks.
+    "residual-approach": DDPGConfig(episodes=100, gamma=0.99, base="contour", residual_scale=0.1, residual_gate=1.0,
+                                    residual_gate_side="far",
+                                    env={"observation": "onboard", "reward": "shaped", "precision": 0.2,
+                                         "approach": 1.0}),
 }
 
 
@@ -249,7 +260,8 @@ class DDPGLearner(LearnerState):
     def __init__(self, env: Any, config: DDPGConfig):
         agent = env.possible_agents[0]
         self.agents = list(env.possible_agents)
-        self.residual = ResidualActions(config.base, config.residual_scale, self.agents, config.residual_gate)
+        self.residual = ResidualActions(config.base, config.residual_scale, self.agents, config.residual_gate,
+                                        config.residual_gate_side)
         obs_dim = int(np.prod(env.observation_space(agent).shape)) + self.residual.features
         act_dim = int(np.prod(env.action_space(agent).shape))
         self.config, self.obs_dim, self.act_dim = config, obs_dim, act_dim
@@ -318,7 +330,7 @@ class DDPGLearner(LearnerState):
 
     def policy(self) -> DDPGPolicy:
         return DDPGPolicy(self.algo.actor, self.algo.norm, "ddpg", self.config.env, self.config.base,
-                          self.config.residual_scale, self.config.residual_gate)
+                          self.config.residual_scale, self.config.residual_gate, self.config.residual_gate_side)
 
 
 # ---- the acting policy: actor and observation normalization, nothing else ----
@@ -347,10 +359,12 @@ class DDPGPolicy:
     base controller where it learned a residual."""
 
     def __init__(self, actor: Actor, norm: RunningNorm | None, name: str, env_overrides: dict[str, Any],
-                 base: str = "none", residual_scale: float = 0.1, residual_gate: float | None = None):
+                 base: str = "none", residual_scale: float = 0.1, residual_gate: float | None = None,
+                 residual_gate_side: str = "near"):
         self.actor, self.norm, self.name, self.env_overrides = actor, norm, name, env_overrides
         self.obs_dim = actor.net[0].in_features
         self.base, self.residual_scale, self.residual_gate = base, residual_scale, residual_gate
+        self.residual_gate_side = residual_gate_side
         self.residual: ResidualActions | None = None if base != "none" else ResidualActions("none", 0.0, [])
         self.actor.eval()
 
@@ -363,13 +377,13 @@ class DDPGPolicy:
         gate = hp.get("residual_gate")
         return cls(actor, load_norm(state.get("obs_norm", {}), obs_dim), Path(folder).name, hp.get("env", {}),
                    hp.get("base", "none"), float(hp.get("residual_scale", 0.1)),
-                   None if gate is None else float(gate))
+                   None if gate is None else float(gate), str(hp.get("residual_gate_side", "near")))
 
     def reset(self, env: Any) -> None:
         """A new episode: the base controller (if any) starts over on env's agents. The actor is stateless."""
         if self.base != "none":
             self.residual = ResidualActions(self.base, self.residual_scale, list(env.possible_agents),
-                                            self.residual_gate)
+                                            self.residual_gate, self.residual_gate_side)
             self.residual.reset(env)
 
     @torch.no_grad()

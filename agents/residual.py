@@ -11,6 +11,8 @@ A gate (mission 1, over the contour tracker) confines the correction to the wate
 in full where the tracker's normalized temperature error |e_n| is at most `gate`, fades linearly to nothing
 at 2 x gate, and the tracker alone steers the approach from afar. Trained on noisy thermometers, ungated
 corrections steered noise-free approaches away from the isotherm (bench/results/mission1_learning_paper.json).
+On the "far" side it is the other way round: the correction acts in full from 2 x gate out, fades to nothing
+at `gate`, and the tracker alone tracks, for the corrections that paid were made on the approach.
 
 The base is called exactly once per decision (it may keep state, as the schedule planner does): during
 training the learner asks for the next state's base actions when it stores a transition, and the next
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 
 BASES = ("none", "planner", "contour")
+GATE_SIDES = ("near", "far")  # where a gated correction acts: near the isotherm, or on the approach from afar
 
 
 def make_base(name: str) -> Any | None:
@@ -42,12 +45,14 @@ def make_base(name: str) -> Any | None:
 class ResidualActions:
     """The base controller's actions, cached per decision, and their combination with the networks'."""
 
-    def __init__(self, base: str, scale: float, agents: list[str], gate: float | None = None):
+    def __init__(self, base: str, scale: float, agents: list[str], gate: float | None = None, side: str = "near"):
         self.controller = make_base(base)
         if gate is not None and not (base == "contour" and gate > 0):
             raise ValueError(f"a residual gate is a positive normalized error of the contour tracker, not {gate!r} "
                              f"over {base!r}")
-        self.scale, self.agents, self.gate = scale, list(agents), gate
+        if side not in GATE_SIDES:
+            raise ValueError(f"a residual gate acts on the side {' or '.join(map(repr, GATE_SIDES))}, not {side!r}")
+        self.scale, self.agents, self.gate, self.side = scale, list(agents), gate, side
         self.features = 1 if self.controller is not None else 0  # observation entries added per agent
         self._cache: tuple[float, np.ndarray, np.ndarray] | None = None
         self.weights = np.ones(len(self.agents), dtype=np.float32)  # of the correction, per agent (the gate)
@@ -74,7 +79,11 @@ class ResidualActions:
             errors = self.controller.errors
             for i, a in enumerate(self.agents):
                 e = abs(errors.get(a, 0.0))
-                self.weights[i] = float(np.clip(2.0 - e / self.gate, 0.0, 1.0)) if np.isfinite(e) else 0.0
+                if not np.isfinite(e):
+                    self.weights[i] = 0.0
+                    continue
+                near = float(np.clip(2.0 - e / self.gate, 0.0, 1.0))
+                self.weights[i] = near if self.side == "near" else 1.0 - near
         self._cache = (t, base, self.weights)
         return base
 

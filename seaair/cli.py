@@ -378,7 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "per role, mean-field critics: agents/shared.py)")
     p.add_argument("--episodes", type=count(1), default=None, help="training episodes (default: the preset's)")
     p.add_argument("--seed", type=seed, default=0, help="seed of networks, exploration and episodes (default 0)")
-    p.add_argument("--preset", choices=("default", "paper", "scratch", "shielded", "residual", "residual-gated"),
+    p.add_argument("--preset", choices=("default", "paper", "scratch", "shielded", "residual", "residual-gated",
+                                             "residual-approach"),
                    default="default",
                    help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
                         "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
@@ -387,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "planner's speed where the learned one would outrun a read, a USV at its meeting point "
                         "waits at its slowest; "
                         "residual (ddpg) = a learned correction of the contour tracker's heading changes; "
-                        "residual-gated (ddpg) = the same, acting only near the isotherm (the tracker approaches)")
+                        "residual-gated (ddpg) = the same, acting only near the isotherm (the tracker approaches); "
+                        "residual-approach (ddpg) = the same, acting only on the approach (the tracker tracks)")
     p.add_argument("--heading", default=None, metavar="POLICY",
                    help="maddpg, shared: each USV's heading controller (contour or a DDPG policy such as "
                         "isotherm-eddy-ddpg, whose estimator and heading range the env then takes; default contour; "

@@ -314,12 +314,16 @@ def test_the_residual_learner_stores_its_correction_beside_the_trackers_action()
     env.close()
 
 
+@pytest.mark.parametrize("name", ["residual-gated", "residual-approach"])
 @pytest.mark.parametrize("x0,near", [(2600.0, False), (600.0, True)])  # 2 km off the isotherm; on it
-def test_a_gated_residual_corrects_near_the_isotherm_and_leaves_the_approach_from_afar_to_the_tracker(x0, near):
+def test_a_gated_residual_corrects_on_its_side_of_the_isotherm_and_leaves_the_other_to_the_tracker(x0, near, name):
+    # residual-gated corrects near the isotherm and leaves the approach from afar to the tracker; residual-approach
+    # the other way round
     from seaair.orchestrator.envs import make
     from seaair.orchestrator.scenario import load_scenario
 
-    cfg = preset("residual-gated", warmup_steps=0, residual_scale=0.5)
+    cfg = preset(name, warmup_steps=0, residual_scale=0.5)
+    acts_near = name == "residual-gated"
     env = make(load_scenario("isotherm-paper", {"eddy.noise_std": 0.0, "usv_0.x0": x0, "usv_0.y0": 200.0,
                                                 "usv_0.psi0": math.pi / 2}), **cfg.env)
     learner = DDPGLearner(env, cfg)
@@ -334,29 +338,43 @@ def test_a_gated_residual_corrects_near_the_isotherm_and_leaves_the_approach_fro
         base, w = learner.residual.base_actions(obs, infos), learner.residual.weights
         net = learner._seen["usv_0"][1][0]
         e = abs(tracker.errors["usv_0"])
-        assert w[0] == pytest.approx(np.clip(2.0 - e / cfg.residual_gate, 0.0, 1.0))
+        w_near = np.clip(2.0 - e / cfg.residual_gate, 0.0, 1.0)
+        assert w[0] == pytest.approx(w_near if acts_near else 1.0 - w_near)
         assert actions["usv_0"][0] == pytest.approx(np.clip(base[0] + 0.5 * w[0] * net, -1, 1), abs=1e-6)
         weights.append(float(w[0]))
         obs, _, _, _, infos = env.step(actions)
-    # 2 km out the tracker alone steers (weight 0); on the isotherm the correction acts in full
-    assert all(x == 1.0 for x in weights) if near else all(x == 0.0 for x in weights)
+    # where the correction acts it acts in full; elsewhere the tracker alone steers (weight 0)
+    assert all(x == (1.0 if near == acts_near else 0.0) for x in weights)
     env.close()
 
 
-def test_a_residual_checkpoint_loads_with_its_tracker(tmp_path):
+def test_a_gate_is_a_positive_error_of_the_tracker_on_one_side_of_the_isotherm():
+    from seaair.agents.residual import ResidualActions
+
+    with pytest.raises(ValueError, match="positive normalized error of the contour tracker, not 1.0 over 'planner'"):
+        ResidualActions("planner", 0.1, ["uav_0"], gate=1.0)
+    with pytest.raises(ValueError, match="positive normalized error of the contour tracker, not -1.0"):
+        ResidualActions("contour", 0.1, ["usv_0"], gate=-1.0)
+    with pytest.raises(ValueError, match="on the side 'near' or 'far', not 'middle'"):
+        ResidualActions("contour", 0.1, ["usv_0"], gate=1.0, side="middle")
+
+
+@pytest.mark.parametrize(("name", "gate", "side"), [("residual", None, "near"), ("residual-approach", 1.0, "far")])
+def test_a_residual_checkpoint_loads_with_its_tracker_and_gate(tmp_path, name, gate, side):
     from seaair import cli
     from seaair.orchestrator.scenario import load_scenario
     from seaair.runs import build
 
     out = tmp_path / "res"
-    assert cli.main(["train", "isotherm-eddy", "--algo", "ddpg", "--preset", "residual", "--episodes", "1",
+    assert cli.main(["train", "isotherm-eddy", "--algo", "ddpg", "--preset", name, "--episodes", "1",
                      "--set", "duration=600", "--out", str(out), "-q"]) == 0
     env, policy = build(load_scenario("isotherm-eddy", {"duration": 600.0}), str(out))
-    assert (policy.base, policy.residual_scale) == ("contour", 0.1)
+    assert (policy.base, policy.residual_scale, policy.residual_gate) == ("contour", 0.1, gate)
     with pytest.raises(RuntimeError, match="call reset"):
         type(policy)(policy.actor, policy.norm, "p", {}, "contour").act({}, {})
     obs, infos = env.reset(seed=0)
     policy.reset(env)
+    assert (policy.residual.gate, policy.residual.side) == (gate, side)
     actions = policy.act(obs, infos)
     assert set(actions) == set(obs) and all(-1.0 <= float(a[0]) <= 1.0 for a in actions.values())
     env.close()
