@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=count(1), default=None, help="training episodes (default: the preset's)")
     p.add_argument("--seed", type=seed, default=0, help="seed of networks, exploration and episodes (default 0)")
     p.add_argument("--preset", choices=("default", "paper", "scratch", "shielded", "residual", "residual-gated",
-                                             "residual-approach"),
+                                        "residual-approach"),
                    default="default",
                    help="hyper-parameters: paper = the paper's Table 2 / Table 4 with its observation and reward; "
                         "default = our tuned settings (maddpg: residual over the schedule planner's speeds); "
