@@ -176,10 +176,13 @@ def test_demo_runs(tmp_path, monkeypatch, capsys):
     assert f"demo: report {Path('out') / 'demo' / 'rendezvous-eddy.pdf'}" in out
 
 
-def subcommands() -> list[str]:
+def subparsers() -> dict[str, argparse.ArgumentParser]:
     parser = cli.build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return list(sub.choices)
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+
+def subcommands() -> list[str]:
+    return list(subparsers())
 
 
 def test_every_subcommand_is_listed():
@@ -199,3 +202,11 @@ def test_help_exits_0_with_text(argv, capsys):
 def test_no_command_prints_help(capsys):
     assert cli.main([]) == 0
     assert "COMMAND" in capsys.readouterr().out
+
+
+def test_train_offers_exactly_the_learners_presets():
+    # The choices are written out so that `seaair --help` loads no torch; this keeps them the learners' own.
+    from seaair.agents import ddpg, maddpg, shared
+
+    (preset,) = [a for a in subparsers()["train"]._actions if a.dest == "preset"]
+    assert set(preset.choices) == set(ddpg.PRESETS) | set(maddpg.PRESETS) | set(shared.PRESETS)
